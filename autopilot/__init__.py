@@ -1,0 +1,1 @@
+"""Explorer USV autopilot: estimation, guidance, RDO-MPC, allocation and the vehicle logic."""

@@ -1,0 +1,1 @@
+"""Mission items, plan files, durable storage and the MAVLink protocol state machines."""

@@ -1,0 +1,1 @@
+"""Software-in-the-loop plant for the Explorer USV: hull, actuators, environment, runners."""
