@@ -1,0 +1,1 @@
+"""Trajectory-tracking controllers: RDO-MPC (ours and as printed), MPC, MPC-WF, ASMC, LOS-PID."""
