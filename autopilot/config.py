@@ -18,6 +18,8 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from autopilot.vehicle_config import VehicleConfig
+
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "explorer.yaml"
 
 
@@ -189,6 +191,7 @@ class ExplorerConfig(_Section):
     limits: ActuatorLimits
     environment: EnvironmentConfig
     simulation: SimulationConfig
+    vehicle: VehicleConfig  # MAVLink vehicle: ids, home, navigation, failsafe, telemetry, signing
 
     @model_validator(mode="after")
     def _consistency(self) -> ExplorerConfig:

@@ -121,3 +121,46 @@ simulation:
   # Relative change of the plant's hydrodynamic parameters against the nominal model
   # (Test 1 of Section 4 uses 10 %). 0 = nominal. Sign pattern: sitl/plant.py.
   parameter_perturbation: 0.0
+
+vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/mavlink.md)
+  system_id: 1             # MAVLink system id; 1 is what every ground station expects by default
+  component_id: 1          # MAV_COMP_ID_AUTOPILOT1
+  mission_capacity: 700    # items (home excluded); ArduPilot Rover's 724 on a 4 kB FRAM, rounded
+  home:                    # default home = origin of the local NED frame until DO_SET_HOME
+    latitude_deg: 31.2000  # deg; Taihu Lake, China: open fresh water, "constrained waters"
+    longitude_deg: 120.2000  # deg
+    altitude_m: 3.0        # m AMSL, the lake's surface
+  navigation:              # autopilot/waypoint_nav.py: LOS guidance + speed/heading PID
+    cruise_speed_m_s: 3.0  # m/s; survey speed of a 9.65 m work boat (Fn ≈ 0.31, below hump)
+    max_speed_m_s: 6.0     # m/s; upper bound DO_CHANGE_SPEED may set (Fn ≈ 0.62)
+    acceptance_radius_m: 5.0   # m; about half a hull length, used when an item gives 0
+    loiter_radius_m: 10.0  # m; LOITER/HOLD-at-point: drive back once drifted this far
+    los_lookahead_m: 25.0  # m; ≈ 2.5 L, Fossen's advice for LOS on a directionally unstable hull
+    # Speed loop: τ_u = drag feed-forward + kp·e_u + ki·∫e_u. kp = m11/τ with τ ≈ 5 s:
+    # 10 290 kg / 5 s ≈ 2000 N·s/m. ki small, it only removes the current/wind bias.
+    speed_kp_N_s_m: 2000.0     # N per m/s
+    speed_ki_N_m: 100.0        # N per m (of integrated speed error)
+    # Heading loop on m33 = 43 874 kg·m²: ωn ≈ 0.4 rad/s, ζ ≈ 0.9 → kp = m33 ωn² ≈ 7000,
+    # kd = 2 ζ ωn m33 − N_r ≈ 27 000; the hull's open-loop instability (docs/vessel.md) needs kd.
+    heading_kp_Nm_rad: 7000.0      # N·m per rad
+    heading_kd_Nm_s_rad: 27000.0   # N·m per rad/s
+    heading_ki_Nm_rad_s: 100.0     # N·m per rad·s; trims the steady yaw moment of the wind
+    turn_slowdown_deg: 45.0    # deg; speed demand falls as cos(error) beyond this heading error
+  failsafe:                # ground-station heartbeat loss (ArduPilot FS_GCS_*)
+    gcs_enabled: true      # on: a 9.8 t boat must not keep going under manual/guided control blind
+    gcs_timeout_s: 5.0     # s without a GCS HEARTBEAT (ArduPilot's FS_GCS_TIMEOUT default)
+    gcs_action: 0          # 0 = HOLD, 1 = RTL; AUTO continues its mission (FS_GCS_ENABLE=2 style)
+  telemetry:               # default stream rates, Hz (0 = off); SET_MESSAGE_INTERVAL overrides
+    sys_status_hz: 1.0     # Hz; health bits change slowly
+    gps_raw_int_hz: 2.0    # Hz; a 5 Hz receiver is typical, 2 Hz keeps a 57 600 Bd radio light
+    global_position_int_hz: 5.0   # Hz; map icon update rate QGC animates smoothly
+    local_position_ned_hz: 5.0    # Hz
+    attitude_hz: 10.0      # Hz; heading indicator
+    vfr_hud_hz: 4.0        # Hz; speed/heading instruments
+    nav_controller_output_hz: 2.0 # Hz; bearing/xtrack to the current target
+    servo_output_raw_hz: 2.0      # Hz; thrusts and rudder angles
+    mission_current_hz: 1.0       # Hz; ArduPilot streams it at 1 Hz as well
+    home_position_hz: 0.1         # Hz; QGC also requests it, a slow stream catches late joiners
+  signing:                 # MAVLink 2 signing policy (docs/mavlink.md)
+    loopback_exempt: false # unsigned commands from 127.0.0.1 are refused too (the issue's default)
+    accept_setup_signing: true  # SETUP_SIGNING sets the key; once signing is on it must be signed

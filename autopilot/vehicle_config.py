@@ -1,0 +1,101 @@
+"""The ``vehicle:`` config section: MAVLink identity, home/origin, navigation, failsafes,
+telemetry rates and the signing policy.
+
+Same rules as every section of :mod:`autopilot.config`: every key required, unknown keys
+rejected, numbers range-checked. The ``Field`` bounds here are also the ranges the parameter
+protocol enforces on PARAM_SET (:mod:`autopilot.vehicle.param_table` reads them), so a value a
+ground station may set is exactly a value the YAML may hold.
+"""
+
+from __future__ import annotations
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+
+class _Section(BaseModel):
+    # Same base as autopilot.config._Section (not imported to keep this module importable by
+    # autopilot.config without a cycle).
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+def _rate(**kw):
+    return Field(ge=0.0, le=50.0, allow_inf_nan=False, **kw)
+
+
+class HomeConfig(_Section):
+    """Default home, which is also the origin of the local NED frame (x north, y east)."""
+
+    latitude_deg: float = Field(ge=-89.0, le=89.0, allow_inf_nan=False)
+    longitude_deg: float = Field(ge=-180.0, le=180.0, allow_inf_nan=False)
+    altitude_m: float = Field(ge=-500.0, le=9000.0, allow_inf_nan=False)  # AMSL
+
+
+class NavigationConfig(_Section):
+    """Waypoint navigation (autopilot/waypoint_nav.py): LOS guidance and speed/heading PIDs."""
+
+    cruise_speed_m_s: float = Field(gt=0.0, le=6.0, allow_inf_nan=False)
+    max_speed_m_s: float = Field(gt=0.0, le=8.0, allow_inf_nan=False)  # cap for DO_CHANGE_SPEED
+    acceptance_radius_m: float = Field(ge=0.5, le=500.0, allow_inf_nan=False)
+    loiter_radius_m: float = Field(ge=0.5, le=500.0, allow_inf_nan=False)
+    los_lookahead_m: float = Field(ge=1.0, le=500.0, allow_inf_nan=False)
+    speed_kp_N_s_m: float = Field(ge=0.0, le=1e5, allow_inf_nan=False)
+    speed_ki_N_m: float = Field(ge=0.0, le=1e5, allow_inf_nan=False)
+    heading_kp_Nm_rad: float = Field(ge=0.0, le=1e6, allow_inf_nan=False)
+    heading_kd_Nm_s_rad: float = Field(ge=0.0, le=1e6, allow_inf_nan=False)
+    heading_ki_Nm_rad_s: float = Field(ge=0.0, le=1e5, allow_inf_nan=False)
+    # Speed demand scales down when |heading error| exceeds this, so the boat turns on the spot
+    # rather than drawing a wide arc at full speed.
+    turn_slowdown_deg: float = Field(gt=0.0, le=180.0, allow_inf_nan=False)
+
+    @model_validator(mode="after")
+    def _speeds(self) -> NavigationConfig:
+        if self.cruise_speed_m_s > self.max_speed_m_s:
+            raise ValueError(
+                f"cruise_speed_m_s ({self.cruise_speed_m_s}) must not exceed max_speed_m_s "
+                f"({self.max_speed_m_s})"
+            )
+        return self
+
+
+class FailsafeConfig(_Section):
+    """Ground-station heartbeat loss (ArduPilot's FS_GCS_ENABLE / FS_TIMEOUT / FS_ACTION)."""
+
+    gcs_enabled: bool
+    gcs_timeout_s: float = Field(ge=1.0, le=120.0, allow_inf_nan=False)
+    gcs_action: int = Field(ge=0, le=1)  # 0 = HOLD, 1 = RTL
+
+
+class TelemetryConfig(_Section):
+    """Default stream rates in Hz (0 = off); SET_MESSAGE_INTERVAL changes them at run time."""
+
+    sys_status_hz: float = _rate()
+    gps_raw_int_hz: float = _rate()
+    global_position_int_hz: float = _rate()
+    local_position_ned_hz: float = _rate()
+    attitude_hz: float = _rate()
+    vfr_hud_hz: float = _rate()
+    nav_controller_output_hz: float = _rate()
+    servo_output_raw_hz: float = _rate()
+    mission_current_hz: float = _rate()
+    home_position_hz: float = _rate()
+
+
+class SigningConfig(_Section):
+    """MAVLink 2 signing policy (docs/mavlink.md, "Signing")."""
+
+    # Accept unsigned commands from 127.0.0.1/::1 while signing is on (a GCS on the same host).
+    loopback_exempt: bool
+    # Honour SETUP_SIGNING. With signing on, it must itself be signed with the current key.
+    accept_setup_signing: bool
+
+
+class VehicleConfig(_Section):
+    system_id: int = Field(ge=1, le=254)
+    component_id: int = Field(ge=1, le=254)
+    # Largest mission (items, home excluded) accepted by upload; beyond it: MAV_MISSION_NO_SPACE.
+    mission_capacity: int = Field(ge=1, le=10000)
+    home: HomeConfig
+    navigation: NavigationConfig
+    failsafe: FailsafeConfig
+    telemetry: TelemetryConfig
+    signing: SigningConfig
