@@ -1,0 +1,339 @@
+"""Incremental LTV MPC of Section 3.1 (Eqs. 23–38), solved with OSQP.
+
+Model. State X = [x_e, y_e, ψ_e, u, v, r], input U = [τ_u, τ_r], output Y = [x_e, y_e, ψ_e].
+The error dynamics (Eqs. 19–22) are linearised once per step — about the reference
+(``linearize_about="reference"``, the paper) or about the measured state ("state", ours) — and
+Euler-discretised: A = I + T_s A_c, B = T_s B_c (Eq. 27). The incremental model (Eqs. 28–30)
+
+    ΔX_{k+1} = A ΔX_k + B ΔU_k + Δc_k,     Y_{k+1} = Y_k + C ΔX_{k+1}
+
+carries the last interval's model residual inside ΔX_k, so a constant disturbance is absorbed
+without an observer. Δc_k is the known change of the reference-driven drift along the horizon
+(u_d(t), r_d(t) vary) plus, when given, the change of an external disturbance estimate.
+
+Prediction. Y = Ψ ξ_k + Θ ΔU (Eq. 32) is never formed with matrix powers: the free response is
+propagated by recursion and Θ is block-Toeplitz, Θ[i, l] = C Σ_{m=0}^{i−l−1} A^m B, built from
+the recursion G_n = G_{n−1} + A^n B. Beyond N_c the input is held (ΔU = 0).
+
+QP (Eq. 38). Variables z = [w_0 … w_{N_c−1}, ζ] with ΔU_l = S w_l; S is the per-step rate
+limit when ``scale_variables`` (ours: every variable is O(1), which OSQP needs), identity
+otherwise (as printed: newtons). Constraints: rate bounds on ΔU_l (hard), magnitude bounds on
+U(k−1) + Σ ΔU softened by L ζ with L = U_max − U_min (ζ = 1 lifts them entirely), 0 ≤ ζ ≤ 1.
+The sparsity pattern is fixed; each step updates P's values, q, l and u in place and warm-starts.
+
+If OSQP does not return ``solved``, the step falls back to the previous plan shifted by one
+move, clipped to this step's bounds, and says so in the status (never an exception in the loop).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import osqp
+import scipy.sparse as sp
+
+from autopilot.vessel import HullParams
+
+
+@dataclass(frozen=True, slots=True)
+class MpcSettings:
+    period_s: float
+    horizon_np: int
+    horizon_nc: int
+    q_diag: tuple[float, float, float]  # weights on x_e (m), y_e (m), ψ_e (rad)
+    r_diag: tuple[float, float]  # weights on Δτ_u (N), Δτ_r (N·m)
+    rho_zeta: float  # slack weight ρ_ζ
+    scale_variables: bool
+    linearize_about: str  # "reference" | "state"
+    eps_abs: float
+    eps_rel: float
+    max_iter: int
+    polishing: bool
+
+    def __post_init__(self) -> None:
+        if self.horizon_nc < 1 or self.horizon_np < self.horizon_nc:
+            raise ValueError(
+                f"need 1 <= horizon_nc <= horizon_np, "
+                f"got nc={self.horizon_nc}, np={self.horizon_np}"
+            )
+        if self.linearize_about not in ("reference", "state"):
+            raise ValueError(
+                f"linearize_about must be 'reference' or 'state', got {self.linearize_about!r}"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class MpcBounds:
+    """Bounds for one solve: magnitude bounds on U (N, N·m) and per-step bounds on ΔU."""
+
+    u_min: np.ndarray  # (2,)
+    u_max: np.ndarray  # (2,)
+    du_min: np.ndarray  # (2,) per step
+    du_max: np.ndarray  # (2,) per step
+
+
+@dataclass(frozen=True, slots=True)
+class MpcSolution:
+    delta_u: np.ndarray  # (2,) first move ΔU(k|k)
+    u_mpc: np.ndarray  # (2,) U(k−1) + ΔU(k|k)
+    plan: np.ndarray  # (N_c, 2) all moves
+    slack: float  # ζ
+    solved: bool  # False → fallback used
+    solver_status: str
+    iterations: int
+    qp_solve_ms: float
+    build_ms: float
+    predicted_y: np.ndarray  # (N_p, 3) predicted outputs
+
+
+def error_jacobians(
+    hull: HullParams, x: np.ndarray, u_d: float, v_d: float, r_d: float
+) -> tuple[np.ndarray, np.ndarray]:
+    """Continuous-time A_c = ∂f/∂X and B_c = g of Eqs. 19–22 at the point X = ``x``."""
+    xe, ye, pe, u, v, r = (float(s) for s in x)
+    m11, m22, m33 = hull.m11, hull.m22, hull.m33
+    cp, sp_ = math.cos(pe), math.sin(pe)
+    a = np.zeros((6, 6))
+    # ẋ_e = u − u_d cos ψ_e − v_d sin ψ_e + r y_e
+    a[0, 1] = r
+    a[0, 2] = u_d * sp_ - v_d * cp
+    a[0, 3] = 1.0
+    a[0, 5] = ye
+    # ẏ_e = v + u_d sin ψ_e − v_d cos ψ_e − r x_e
+    a[1, 0] = -r
+    a[1, 2] = u_d * cp + v_d * sp_
+    a[1, 4] = 1.0
+    a[1, 5] = -xe
+    # ψ̇_e = r − r_d
+    a[2, 5] = 1.0
+    # dynamics, Eq. 17 with the cross damping Y_r, N_v
+    a[3, 3] = -(hull.x_u_kg_s + 2.0 * hull.x_uu_kg_m * abs(u)) / m11
+    a[3, 4] = m22 * r / m11
+    a[3, 5] = m22 * v / m11
+    a[4, 3] = -m11 * r / m22
+    a[4, 4] = -(hull.y_v_kg_s + 2.0 * hull.y_vv_kg_m * abs(v)) / m22
+    a[4, 5] = -(m11 * u + hull.y_r_kg_m_s) / m22
+    a[5, 3] = (m11 - m22) * v / m33
+    a[5, 4] = ((m11 - m22) * u - hull.n_v_kg_m_s) / m33
+    a[5, 5] = -(hull.n_r_kg_m2_s + 2.0 * hull.n_rr_kg_m2 * abs(r)) / m33
+    b = np.zeros((6, 2))
+    b[3, 0] = 1.0 / m11
+    b[5, 1] = 1.0 / m33
+    return a, b
+
+
+def reference_drift(psi_e: float, u_d: np.ndarray, v_d: np.ndarray, r_d: np.ndarray) -> np.ndarray:
+    """The reference-driven part of Ẋ (Eq. 19) along the horizon: (len, 6)."""
+    cp, sp_ = math.cos(psi_e), math.sin(psi_e)
+    out = np.zeros((u_d.size, 6))
+    out[:, 0] = -u_d * cp - v_d * sp_
+    out[:, 1] = u_d * sp_ - v_d * cp
+    out[:, 2] = -r_d
+    return out
+
+
+class IncrementalMpc:
+    """The RMPC of Section 3.1 with a persistent OSQP problem (set up once, updated in place)."""
+
+    def __init__(
+        self,
+        hull: HullParams,
+        settings: MpcSettings,
+        slack_span: np.ndarray,
+        du_scale: np.ndarray,
+    ) -> None:
+        """``slack_span`` is L of Eq. 37: how far ζ = 1 moves each magnitude bound (N, N·m);
+        ``du_scale`` the physical per-step rate limits, the unit of the scaled variables."""
+        self.hull = hull
+        self._l_vec = np.asarray(slack_span, dtype=float)
+        if self._l_vec.shape != (2,) or not np.all(self._l_vec > 0):
+            raise ValueError(f"slack_span must be two positive numbers, got {slack_span!r}")
+        self.s = settings
+        nc, npred = settings.horizon_nc, settings.horizon_np
+        self._nc, self._np = nc, npred
+        self._nz = 2 * nc + 1
+        self._qbar = np.tile(np.asarray(settings.q_diag, dtype=float), npred)  # (3Np,)
+        self._r = np.asarray(settings.r_diag, dtype=float)
+        self._scale = (
+            np.asarray(du_scale, dtype=float) if settings.scale_variables else np.ones(2)
+        )
+        if self._scale.shape != (2,) or not np.all(self._scale > 0):
+            raise ValueError(f"du_scale must be two positive numbers, got {du_scale!r}")
+        self._prev_plan: np.ndarray | None = None
+        self.last_model: tuple[np.ndarray, np.ndarray] | None = None  # (A, B) of the last solve
+        self._prob: osqp.OSQP | None = None
+        self._p_idx: np.ndarray | None = None
+        self._obj_scale = 1.0
+
+    # ------------------------------------------------------------------ model
+    def _prediction(
+        self, a: np.ndarray, b: np.ndarray, dx0: np.ndarray, y0: np.ndarray, dc: np.ndarray
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Free response Y_free (N_p, 3) and Θ (3 N_p, 2 N_c), by recursion."""
+        npred, nc = self._np, self._nc
+        # free response: ΔX_i = A ΔX_{i−1} + Δc_{i−1}; Y_i = Y_{i−1} + C ΔX_i
+        dxs = np.empty((npred, 6))
+        dx = dx0
+        for i in range(npred):
+            dx = a @ dx + dc[i]
+            dxs[i] = dx
+        y_free = y0 + np.cumsum(dxs[:, :3], axis=0)
+        # G_n = Σ_{m=0}^{n} A^m B ;  C G_n are the Toeplitz blocks
+        amb = b
+        g = np.empty((npred, 6, 2))
+        acc = np.zeros((6, 2))
+        for n in range(npred):
+            acc = acc + amb
+            g[n] = acc
+            amb = a @ amb
+        cg = g[:, :3, :]  # (Np, 3, 2)
+        theta = np.zeros((npred, 3, nc, 2))
+        for j in range(nc):
+            theta[j:, :, j, :] = cg[: npred - j]
+        return y_free, theta.reshape(3 * npred, 2 * nc)
+
+    # ------------------------------------------------------------------ QP
+    def _setup(self, p_full: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
+        nc, nz = self._nc, self._nz
+        # rate rows: w_l (one per variable)
+        rate = np.hstack([np.eye(2 * nc), np.zeros((2 * nc, 1))])
+        # cumulative magnitude rows: Σ_{l≤j} S w_l − L ζ ≤ …   and   Σ S w_l + L ζ ≥ …
+        cum = np.zeros((2 * nc, 2 * nc))
+        for j in range(nc):
+            for l_ in range(j + 1):
+                cum[2 * j : 2 * j + 2, 2 * l_ : 2 * l_ + 2] = np.diag(self._scale)
+        ell = np.tile(self._l_vec, nc)[:, None]
+        upper = np.hstack([cum, -ell])
+        lower = np.hstack([cum, ell])
+        zeta = np.zeros((1, nz))
+        zeta[0, -1] = 1.0
+        rows = np.vstack([rate, upper, lower, zeta])
+        self._a_mat = sp.csc_matrix(rows)
+        p_triu = sp.triu(sp.csc_matrix(np.ones((nz, nz))), format="csc")
+        self._p_rows, self._p_cols = p_triu.nonzero()
+        # CSC order of the upper-triangular dense pattern
+        p_triu.data = p_full[self._p_rows, self._p_cols]
+        self._p_order = np.lexsort((self._p_rows, self._p_cols))
+        self._prob = osqp.OSQP()
+        self._prob.setup(
+            P=p_triu,
+            q=q,
+            A=self._a_mat,
+            l=lo,
+            u=hi,
+            verbose=False,
+            eps_abs=self.s.eps_abs,
+            eps_rel=self.s.eps_rel,
+            max_iter=self.s.max_iter,
+            polishing=self.s.polishing,
+            warm_starting=True,
+        )
+
+    def solve(
+        self,
+        x: np.ndarray,
+        dx: np.ndarray,
+        u_prev: np.ndarray,
+        ref_window: np.ndarray,
+        bounds: MpcBounds,
+        d_accel_rate: np.ndarray | None = None,
+    ) -> MpcSolution:
+        """One receding-horizon solve.
+
+        Parameters
+        ----------
+        x : (6,) current X = [x_e, y_e, ψ_e, u, v, r].
+        dx : (6,) ΔX_k = X_k − X_{k−1} (possibly wave-filtered by the caller).
+        u_prev : (2,) U(k−1), the input applied over the last interval (N, N·m).
+        ref_window : (8, N_p + 1) reference samples at t_k … t_{k+N_p} (Trajectory.sample_many).
+        bounds : magnitude and per-step rate bounds for this solve.
+        d_accel_rate : optional (N_p, 6) change per step of a disturbance acceleration along
+            the horizon (an observer's predicted trend), added to Δc.
+        """
+        t0 = time.perf_counter()
+        s = self.s
+        ts = s.period_s
+        u_d, v_d, r_d = ref_window[3], ref_window[4], ref_window[5]
+        if s.linearize_about == "reference":
+            x_lin = np.array([0.0, 0.0, 0.0, u_d[0], v_d[0], r_d[0]])
+        else:
+            x_lin = x
+        ac, bc = error_jacobians(self.hull, x_lin, float(u_d[0]), float(v_d[0]), float(r_d[0]))
+        a = np.eye(6) + ts * ac
+        b = ts * bc
+        drift = reference_drift(float(x[2]), u_d, v_d, r_d)
+        dc = ts * np.diff(drift, axis=0)  # (Np, 6)
+        if d_accel_rate is not None:
+            dc = dc + ts * d_accel_rate
+        self.last_model = (a, b)
+        y_free, theta = self._prediction(a, b, dx, x[:3], dc)
+
+        first = self._prob is None
+        scale = self._scale
+        sfull = np.tile(scale, self._nc)
+        theta_s = theta * sfull[None, :]
+        h = theta_s.T @ (theta_s * self._qbar[:, None])
+        h[np.diag_indices_from(h)] += np.tile(self._r, self._nc) * sfull**2
+        g = theta_s.T @ (self._qbar * y_free.ravel())
+        nz = self._nz
+        p_full = np.zeros((nz, nz))
+        p_full[:-1, :-1] = h
+        p_full[-1, -1] = s.rho_zeta
+        q = np.zeros(nz)
+        q[:-1] = g
+        # objective normalisation (does not change the minimiser)
+        if first:
+            self._obj_scale = 1.0 / max(float(np.max(np.abs(np.diag(h)))), 1e-12)
+        p_full *= self._obj_scale
+        q *= self._obj_scale
+
+        nc = self._nc
+        du_lo = np.tile(bounds.du_min / scale, nc)
+        du_hi = np.tile(bounds.du_max / scale, nc)
+        mag_hi = np.tile(bounds.u_max - u_prev, nc)
+        mag_lo = np.tile(bounds.u_min - u_prev, nc)
+        inf = np.full(2 * nc, np.inf)
+        lo = np.concatenate([du_lo, -inf, mag_lo, [0.0]])
+        hi = np.concatenate([du_hi, mag_hi, inf, [1.0]])
+        if first:
+            self._setup(p_full, q, lo, hi)
+            build_ms = (time.perf_counter() - t0) * 1e3
+        else:
+            build_ms = (time.perf_counter() - t0) * 1e3
+            self._prob.update(
+                Px=p_full[self._p_rows, self._p_cols][self._p_order], q=q, l=lo, u=hi
+            )
+        res = self._prob.solve(raise_error=False)
+        status = str(res.info.status)
+        solved = status == "solved" and res.x is not None and np.all(np.isfinite(res.x))
+        if solved:
+            w = res.x[:-1].reshape(nc, 2)
+            plan = w * scale
+            slack = float(min(max(res.x[-1], 0.0), 1.0))
+        else:
+            if self._prev_plan is not None:
+                plan = np.vstack([self._prev_plan[1:], np.zeros((1, 2))])
+            else:
+                plan = np.zeros((nc, 2))
+            plan = np.clip(plan, bounds.du_min, bounds.du_max)
+            first_u = np.clip(u_prev + plan[0], bounds.u_min, bounds.u_max)
+            plan[0] = np.clip(first_u - u_prev, bounds.du_min, bounds.du_max)
+            slack = 0.0
+        self._prev_plan = plan
+        du0 = plan[0].copy()
+        pred = y_free + (theta @ plan.ravel()).reshape(self._np, 3)
+        return MpcSolution(
+            delta_u=du0,
+            u_mpc=u_prev + du0,
+            plan=plan,
+            slack=slack,
+            solved=bool(solved),
+            solver_status=status,
+            iterations=int(res.info.iter),
+            qp_solve_ms=float(res.info.solve_time) * 1e3,
+            build_ms=build_ms,
+            predicted_y=pred,
+        )

@@ -1,0 +1,164 @@
+"""RBF-neural-network adaptive sliding-mode disturbance observer (Section 3.2, Eqs. 39–48).
+
+Per channel i ∈ {u, r} (surge speed, yaw rate), in acceleration units:
+
+    x̂̇_i = f_i(X) + g_i τ_i + Ŵ_iᵀ h(X_in) + k_s,i tanh(β_i x̃_i) + k_i x̃_i,   x̃_i = x_i − x̂_i
+    Ŵ̇_i = Γ_i (x̃_i h(X_in) − σ_i Ŵ_i),                                      d̂_i = Ŵ_iᵀ h(X_in)
+    h_j(X_in) = exp(−‖X_in − c_j‖² / (2 b_i²))
+
+f_u = (m22 v r − X_u u − X_|u|u |u|u)/m11, g_u = 1/m11; f_r = ((m11 − m22) u v − N_r r −
+N_|r|r |r|r − N_v v)/m33, g_r = 1/m33 (the nominal model of Eq. 21).
+
+Discretisation (ours; the paper gives the continuous law only): at sample k the estimate is
+first propagated over the last interval with the state and input of k−1 (explicit Euler, in
+``substeps`` sub-steps), then the error x̃_k against the new measurement updates the weights,
+then d̂_k is evaluated at X_k — Step 1 of Section 3.3 ("based on the current state and the
+control input at the previous time step").
+
+``input_scale`` divides (u, v, r) before the basis functions. As printed it is 1 (raw inputs
+against centres over ±5); ours normalises by the operating range so the basis functions are
+active (Notes: raw inputs give h ≈ 0.02–0.03 and the network barely adapts).
+
+An optional first-order low-pass on d̂ (``lowpass_time_constant_s``) gives the slowly varying
+estimate d̂_slow used for compensation (ours): first-order wave forces are filtered out.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.vessel import HullParams
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverSettings:
+    period_s: float
+    substeps: int
+    centres: tuple[float, ...]  # 1-D grid of centre values; node j sits at (c_j, c_j, c_j)
+    width_u: float  # b for the surge network
+    width_r: float  # b for the yaw network
+    input_scale: tuple[float, float, float]  # divides (u, v, r) before h
+    k_u: float
+    k_r: float
+    k_s1: float
+    k_s2: float
+    beta1: float
+    beta2: float
+    gamma_u: float
+    gamma_r: float
+    sigma_u: float
+    sigma_r: float
+    lowpass_time_constant_s: float  # 0 = no filter
+
+    def __post_init__(self) -> None:
+        if self.substeps < 1 or self.period_s <= 0:
+            raise ValueError("observer needs period_s > 0 and substeps >= 1")
+        dt = self.period_s / self.substeps
+        if max(self.k_u, self.k_r) * dt >= 2.0:
+            raise ValueError(
+                f"observer gain × sub-step = {max(self.k_u, self.k_r) * dt:.2f} >= 2 makes the "
+                "explicit update unstable; raise substeps"
+            )
+
+
+@dataclass(frozen=True, slots=True)
+class ObserverOutput:
+    t_s: float
+    d_hat_u_m_s2: float  # raw d̂_u (surge acceleration)
+    d_hat_r_rad_s2: float  # raw d̂_r (yaw acceleration)
+    d_slow_u_m_s2: float  # low-passed d̂_u (= raw when no filter)
+    d_slow_r_rad_s2: float
+    u_tilde_m_s: float  # ũ = u − û
+    r_tilde_rad_s: float  # r̃ = r − r̂
+    w_norm_u: float  # ‖Ŵ_u‖
+    w_norm_r: float
+
+
+class RbfDisturbanceObserver:
+    """Surge and yaw RBFNN observers with private state; ``step`` once per control period."""
+
+    def __init__(self, hull: HullParams, settings: ObserverSettings) -> None:
+        self.hull = hull
+        self.s = settings
+        c = np.asarray(settings.centres, dtype=float)
+        self._centres = np.repeat(c[:, None], 3, axis=1)  # (m, 3)
+        m = c.size
+        self._w_u = np.zeros(m)
+        self._w_r = np.zeros(m)
+        self._u_hat: float | None = None
+        self._r_hat = 0.0
+        self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (X_{k−1}, U_{k−1})
+        self._d_slow = np.zeros(2)
+        self._inv_scale = 1.0 / np.asarray(settings.input_scale, dtype=float)
+
+    @property
+    def weights(self) -> tuple[np.ndarray, np.ndarray]:
+        return self._w_u.copy(), self._w_r.copy()
+
+    def basis(self, u: float, v: float, r: float, width: float) -> np.ndarray:
+        """h(X_in) for one network."""
+        z = np.array([u, v, r]) * self._inv_scale
+        d2 = np.sum((self._centres - z) ** 2, axis=1)
+        return np.exp(-d2 / (2.0 * width * width))
+
+    def _f(self, u: float, v: float, r: float) -> tuple[float, float]:
+        p = self.hull
+        fu = (p.m22 * v * r - p.x_u_kg_s * u - p.x_uu_kg_m * abs(u) * u) / p.m11
+        fr = (
+            (p.m11 - p.m22) * u * v - p.n_r_kg_m2_s * r - p.n_rr_kg_m2 * abs(r) * r
+            - p.n_v_kg_m_s * v
+        ) / p.m33
+        return fu, fr
+
+    def step(self, t_s: float, nu: np.ndarray, tau_prev: np.ndarray) -> ObserverOutput:
+        """Advance to sample ``t_s`` with the measured ν = [u, v, r] and U(k−1) = [τ_u, τ_r]."""
+        s, p = self.s, self.hull
+        u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
+        if self._u_hat is None:
+            self._u_hat, self._r_hat = u, r
+        elif self._prev is not None:
+            (up, vp, rp), tau = self._prev
+            dt = s.period_s / s.substeps
+            hu = self.basis(up, vp, rp, s.width_u)
+            hr = self.basis(up, vp, rp, s.width_r)
+            du = float(self._w_u @ hu)
+            dr = float(self._w_r @ hr)
+            fu, fr = self._f(up, vp, rp)
+            uh, rh = self._u_hat, self._r_hat
+            # the measured state is known only at the samples: hold it over the sub-steps and
+            # let the error feedback act on the running estimate
+            for _ in range(s.substeps):
+                eu, er = up - uh, rp - rh
+                uh += dt * (fu + tau[0] / p.m11 + du + s.k_s1 * math.tanh(s.beta1 * eu)
+                            + s.k_u * eu)
+                rh += dt * (fr + tau[1] / p.m33 + dr + s.k_s2 * math.tanh(s.beta2 * er)
+                            + s.k_r * er)
+            self._u_hat, self._r_hat = uh, rh
+        u_t = u - self._u_hat
+        r_t = r - self._r_hat
+        hu = self.basis(u, v, r, s.width_u)
+        hr = self.basis(u, v, r, s.width_r)
+        ts = s.period_s
+        self._w_u += ts * s.gamma_u * (u_t * hu - s.sigma_u * self._w_u)
+        self._w_r += ts * s.gamma_r * (r_t * hr - s.sigma_r * self._w_r)
+        d = np.array([float(self._w_u @ hu), float(self._w_r @ hr)])
+        if s.lowpass_time_constant_s > 0.0:
+            a = ts / (s.lowpass_time_constant_s + ts)
+            self._d_slow += a * (d - self._d_slow)
+        else:
+            self._d_slow = d
+        self._prev = (np.array([u, v, r]), np.asarray(tau_prev, dtype=float).copy())
+        return ObserverOutput(
+            t_s=float(t_s),
+            d_hat_u_m_s2=float(d[0]),
+            d_hat_r_rad_s2=float(d[1]),
+            d_slow_u_m_s2=float(self._d_slow[0]),
+            d_slow_r_rad_s2=float(self._d_slow[1]),
+            u_tilde_m_s=float(u_t),
+            r_tilde_rad_s=float(r_t),
+            w_norm_u=float(np.linalg.norm(self._w_u)),
+            w_norm_r=float(np.linalg.norm(self._w_r)),
+        )

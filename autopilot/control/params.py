@@ -1,0 +1,175 @@
+"""Controller parameter sets (``config/controller.yaml``): as printed and ours, validated.
+
+Like the vessel config, every key is required, unknown keys are errors naming file and key,
+and values are range-checked. :func:`build_controller` turns a set into a controller.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+from autopilot.config import ConfigError, format_validation_error, load_yaml_mapping
+from autopilot.control.base import InputLimits
+from autopilot.control.mpc import MpcSettings
+from autopilot.control.observer import ObserverSettings
+from autopilot.control.rdo_mpc import CompositeSettings, RdoMpcController
+from autopilot.vessel import HullParams
+
+DEFAULT_CONTROLLER_CONFIG = Path(__file__).resolve().parents[2] / "config" / "controller.yaml"
+
+
+class _S(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+_F = dict(allow_inf_nan=False)
+
+
+class MpcParams(_S):
+    period_s: float = Field(gt=0.0, le=1.0, **_F)
+    horizon_np: int = Field(ge=1, le=200)
+    horizon_nc: int = Field(ge=1, le=50)
+    q_x_e: float = Field(ge=0.0, le=1e9, **_F)
+    q_y_e: float = Field(ge=0.0, le=1e9, **_F)
+    q_psi_e: float = Field(ge=0.0, le=1e9, **_F)
+    r_tau_u: float = Field(gt=0.0, le=1e9, **_F)
+    r_tau_r: float = Field(gt=0.0, le=1e9, **_F)
+    rho_zeta: float = Field(ge=0.0, le=1e12, **_F)
+    scale_variables: bool
+    linearize_about: Literal["reference", "state"]
+    osqp_eps_abs: float = Field(gt=0.0, le=1.0, **_F)
+    osqp_eps_rel: float = Field(ge=0.0, le=1.0, **_F)
+    osqp_max_iter: int = Field(ge=10, le=100000)
+    osqp_polishing: bool
+
+
+class ObserverParams(_S):
+    enabled: bool
+    substeps: int = Field(ge=1, le=100)
+    centres: list[float] = Field(min_length=1, max_length=50)
+    width_u: float = Field(gt=0.0, le=100.0, **_F)
+    width_r: float = Field(gt=0.0, le=100.0, **_F)
+    input_scale_u_m_s: float = Field(gt=0.0, le=100.0, **_F)
+    input_scale_v_m_s: float = Field(gt=0.0, le=100.0, **_F)
+    input_scale_r_rad_s: float = Field(gt=0.0, le=100.0, **_F)
+    k_u: float = Field(gt=0.0, le=100.0, **_F)
+    k_r: float = Field(gt=0.0, le=100.0, **_F)
+    k_s1: float = Field(ge=0.0, le=100.0, **_F)
+    k_s2: float = Field(ge=0.0, le=100.0, **_F)
+    beta1: float = Field(gt=0.0, le=1000.0, **_F)
+    beta2: float = Field(gt=0.0, le=1000.0, **_F)
+    gamma_u: float = Field(ge=0.0, le=1000.0, **_F)
+    gamma_r: float = Field(ge=0.0, le=1000.0, **_F)
+    sigma_u: float = Field(ge=0.0, le=10.0, **_F)
+    sigma_r: float = Field(ge=0.0, le=10.0, **_F)
+    lowpass_time_constant_s: float = Field(ge=0.0, le=1000.0, **_F)
+
+
+class CompositeParams(_S):
+    compensation: bool
+    reconstruction: Literal["none", "symmetric", "shifted"]
+    u_safe_N: float = Field(ge=0.0, le=1e5, **_F)
+    u_safe_Nm: float = Field(ge=0.0, le=1e6, **_F)
+    comp_rate_fraction: float = Field(ge=0.0, le=1.0, **_F)
+    comp_max_fraction: float = Field(ge=0.0, le=1.0, **_F)
+    rate_aware: bool
+    project_total: bool
+    residual_filter_time_constant_s: float = Field(ge=0.0, le=100.0, **_F)
+
+
+class ControllerSet(_S):
+    mpc: MpcParams
+    observer: ObserverParams
+    composite: CompositeParams
+
+
+class ControllerConfig(_S):
+    as_printed: ControllerSet
+    ours: ControllerSet
+
+
+def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
+    path = Path(path) if path is not None else DEFAULT_CONTROLLER_CONFIG
+    data = load_yaml_mapping(path)
+    try:
+        return ControllerConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(path, exc)) from None
+
+
+def mpc_settings(p: MpcParams, rho_zeta: float | None = None) -> MpcSettings:
+    return MpcSettings(
+        period_s=p.period_s,
+        horizon_np=p.horizon_np,
+        horizon_nc=p.horizon_nc,
+        q_diag=(p.q_x_e, p.q_y_e, p.q_psi_e),
+        r_diag=(p.r_tau_u, p.r_tau_r),
+        rho_zeta=p.rho_zeta if rho_zeta is None else rho_zeta,
+        scale_variables=p.scale_variables,
+        linearize_about=p.linearize_about,
+        eps_abs=p.osqp_eps_abs,
+        eps_rel=p.osqp_eps_rel,
+        max_iter=p.osqp_max_iter,
+        polishing=p.osqp_polishing,
+    )
+
+
+def observer_settings(p: ObserverParams, period_s: float, k_override: float | None = None):
+    return ObserverSettings(
+        period_s=period_s,
+        substeps=p.substeps,
+        centres=tuple(p.centres),
+        width_u=p.width_u,
+        width_r=p.width_r,
+        input_scale=(p.input_scale_u_m_s, p.input_scale_v_m_s, p.input_scale_r_rad_s),
+        k_u=p.k_u if k_override is None else k_override,
+        k_r=p.k_r if k_override is None else k_override,
+        k_s1=p.k_s1,
+        k_s2=p.k_s2,
+        beta1=p.beta1,
+        beta2=p.beta2,
+        gamma_u=p.gamma_u,
+        gamma_r=p.gamma_r,
+        sigma_u=p.sigma_u,
+        sigma_r=p.sigma_r,
+        lowpass_time_constant_s=p.lowpass_time_constant_s,
+    )
+
+
+MPC_FAMILY = ("rdo-mpc", "mpc", "mpc-wf")
+
+
+def build_mpc_family(
+    name: str,
+    cset: ControllerSet,
+    hull: HullParams,
+    limits: InputLimits,
+    *,
+    rho_zeta: float | None = None,
+    observer_k: float | None = None,
+) -> RdoMpcController:
+    """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
+    the wave filter; ``mpc-wf`` is ``mpc`` with the set's wave filter."""
+    if name not in MPC_FAMILY:
+        raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
+    c = cset.composite
+    obs = None
+    if name == "rdo-mpc" and cset.observer.enabled:
+        obs = observer_settings(cset.observer, cset.mpc.period_s, observer_k)
+    full = name == "rdo-mpc"
+    comp = CompositeSettings(
+        compensation=full and c.compensation,
+        reconstruction=c.reconstruction if full else "none",
+        u_safe=(c.u_safe_N, c.u_safe_Nm),
+        comp_rate_fraction=c.comp_rate_fraction,
+        comp_max_fraction=c.comp_max_fraction,
+        rate_aware=full and c.rate_aware,
+        project_total=c.project_total,
+        residual_filter_time_constant_s=(
+            c.residual_filter_time_constant_s if name in ("rdo-mpc", "mpc-wf") else 0.0
+        ),
+    )
+    return RdoMpcController(name, hull, limits, mpc_settings(cset.mpc, rho_zeta), comp, obs)

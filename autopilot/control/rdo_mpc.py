@@ -1,0 +1,237 @@
+"""RDO-MPC (Section 3.3): observer → compensation → constraint reconstruction → MPC → total.
+
+One class covers the paper's controller and its baselines, by configuration:
+
+* ``rdo-mpc``  observer on, compensation on, reconstruction on (as printed or ours);
+* ``mpc``      the same incremental MPC without observer, compensation or reconstruction
+               (the paper's MPC baseline);
+* ``mpc-wf``   plain MPC whose model residual is low-pass filtered (the wave filter of ours),
+               no observer — so the observer's own share of any gain is visible.
+
+Per step k (Steps 1–4 of Section 3.3):
+
+1. X_k from the state and the reference; ΔX_k = X_k − X_{k−1}. With a wave filter, ΔX_k is
+   replaced by the model's prediction plus the low-passed residual: the motion the model
+   explains is used at once, the unexplained (wave-frequency) part only through a filter.
+2. The observer updates d̂ with X_k and U_total(k−1); U_comp = −g⁺ d̂ = [−m11 d̂_u, −m33 d̂_r].
+   Ours rate-limits U_comp to a fraction of the rate budget and caps its magnitude.
+3. Reconstruction: the paper's symmetric rule τ_max_eff = τ_lim − |τ_comp| − U_safe (both
+   sides), or the exact shifted bounds U_min − U_comp ≤ U_mpc ≤ U_max − U_comp; ours also
+   shrinks the MPC's rate bounds by the compensation's own step, so the total meets both.
+4. The QP gives U_mpc; U_total = U_mpc + U_comp. Ours projects U_total onto the physical
+   magnitude and rate limits (the compensation yields first), so the thrusters never see an
+   infeasible demand; as printed, U_total is passed on unchanged and violations are counted.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.control.base import ControlOutput, InputLimits, tracking_error
+from autopilot.control.mpc import IncrementalMpc, MpcBounds, MpcSettings
+from autopilot.control.observer import ObserverSettings, RbfDisturbanceObserver
+from autopilot.gnc import wrap_pi
+from autopilot.messages import VesselState, WrenchDemand
+from autopilot.trajectory import Trajectory
+from autopilot.vessel import HullParams
+
+
+@dataclass(frozen=True, slots=True)
+class CompositeSettings:
+    compensation: bool
+    reconstruction: str  # "none" | "symmetric" | "shifted"
+    u_safe: tuple[float, float]  # U_safe (N, N·m)
+    comp_rate_fraction: float  # 0 = unlimited (as printed); else share of the per-step rate
+    comp_max_fraction: float  # cap |U_comp| at this share of the magnitude limit; 0 = no cap
+    rate_aware: bool  # shrink the MPC's rate bounds by the compensation's step
+    project_total: bool  # project U_total onto the physical limits
+    residual_filter_time_constant_s: float  # wave filter on the model residual; 0 = off
+
+    def __post_init__(self) -> None:
+        if self.reconstruction not in ("none", "symmetric", "shifted"):
+            raise ValueError(
+                "reconstruction must be 'none', 'symmetric' or 'shifted', "
+                f"got {self.reconstruction!r}"
+            )
+
+
+class RdoMpcController:
+    """The composite controller. ``step`` is called once per ``period_s``."""
+
+    def __init__(
+        self,
+        name: str,
+        hull: HullParams,
+        limits: InputLimits,
+        mpc: MpcSettings,
+        composite: CompositeSettings,
+        observer: ObserverSettings | None,
+    ) -> None:
+        self.name = name
+        self.period_s = mpc.period_s
+        self.hull = hull
+        self.limits = limits
+        self.cs = composite
+        ts = mpc.period_s
+        self._u_min = np.array([limits.tau_u_min_N, -limits.tau_r_max_Nm])
+        self._u_max = np.array([limits.tau_u_max_N, limits.tau_r_max_Nm])
+        self._du = np.array([limits.tau_u_rate_N_s * ts, limits.tau_r_rate_Nm_s * ts])
+        self._mpc = IncrementalMpc(hull, mpc, self._u_max - self._u_min, self._du)
+        self._obs = RbfDisturbanceObserver(hull, observer) if observer is not None else None
+        self._x_prev: np.ndarray | None = None
+        self._dx_used = np.zeros(6)
+        self._resid_lp = np.zeros(6)
+        self._u_comp = np.zeros(2)
+        self._u_total_prev = np.zeros(2)
+        self._u_mpc_prev = np.zeros(2)
+        self._last_model: tuple[np.ndarray, np.ndarray] | None = None
+
+    @property
+    def observer(self) -> RbfDisturbanceObserver | None:
+        return self._obs
+
+    def _comp_bounds(self, u_comp: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        cs = self.cs
+        safe = np.asarray(cs.u_safe)
+        if cs.reconstruction == "none":
+            return self._u_min.copy(), self._u_max.copy()
+        if cs.reconstruction == "symmetric":
+            lo = self._u_min + np.abs(u_comp) + safe
+            hi = self._u_max - np.abs(u_comp) - safe
+        else:
+            lo = self._u_min - u_comp + safe
+            hi = self._u_max - u_comp - safe
+        return lo, np.maximum(hi, lo)
+
+    def step(
+        self,
+        t_s: float,
+        state: VesselState,
+        reference: Trajectory,
+        applied_prev: WrenchDemand | None,
+    ) -> ControlOutput:
+        t0 = time.perf_counter()
+        ts = self.period_s
+        npred = self._mpc.s.horizon_np
+        window = reference.sample_many(t_s + ts * np.arange(npred + 1))
+        ref_now = reference.sample(t_s)
+        xe, ye, pe = tracking_error(state, ref_now)
+        x = np.array([xe, ye, pe, state.u_m_s, state.v_m_s, state.r_rad_s])
+        u_total_prev = (
+            np.array([applied_prev.tau_u_N, applied_prev.tau_r_Nm])
+            if applied_prev is not None
+            else self._u_total_prev
+        )
+        # what the MPC itself contributed last period (the plant saw u_total_prev)
+        u_mpc_prev = u_total_prev - self._u_comp
+
+        # 1. ΔX_k, optionally with the residual wave filter
+        if self._x_prev is None:
+            dx_meas = np.zeros(6)
+        else:
+            dx_meas = x - self._x_prev
+            dx_meas[2] = float(wrap_pi(dx_meas[2]))
+        tc = self.cs.residual_filter_time_constant_s
+        if tc > 0.0 and self._last_model is not None:
+            a, b = self._last_model
+            dx_pred = a @ self._dx_used + b @ (u_mpc_prev - self._u_mpc_prev)
+            resid = dx_meas - dx_pred
+            alpha = ts / (tc + ts)
+            self._resid_lp += alpha * (resid - self._resid_lp)
+            dx_used = dx_pred + self._resid_lp
+        else:
+            dx_used = dx_meas
+        t_obs = time.perf_counter()
+
+        # 2. observer and compensation
+        status: dict[str, float | int | bool | str] = {}
+        u_comp = np.zeros(2)
+        if self._obs is not None:
+            o = self._obs.step(t_s, x[3:], u_total_prev)
+            status.update(
+                d_hat_u_m_s2=o.d_hat_u_m_s2,
+                d_hat_r_rad_s2=o.d_hat_r_rad_s2,
+                d_slow_u_m_s2=o.d_slow_u_m_s2,
+                d_slow_r_rad_s2=o.d_slow_r_rad_s2,
+                u_tilde_m_s=o.u_tilde_m_s,
+                r_tilde_rad_s=o.r_tilde_rad_s,
+                w_norm_u=o.w_norm_u,
+                w_norm_r=o.w_norm_r,
+            )
+            if self.cs.compensation:
+                target = np.array(
+                    [-self.hull.m11 * o.d_slow_u_m_s2, -self.hull.m33 * o.d_slow_r_rad_s2]
+                )
+                if self.cs.comp_max_fraction > 0.0:
+                    cap = self.cs.comp_max_fraction * np.minimum(-self._u_min, self._u_max)
+                    target = np.clip(target, -cap, cap)
+                if self.cs.comp_rate_fraction > 0.0:
+                    step = self.cs.comp_rate_fraction * self._du
+                    target = np.clip(target, self._u_comp - step, self._u_comp + step)
+                u_comp = target
+        obs_ms = (time.perf_counter() - t_obs) * 1e3
+        du_comp = u_comp - self._u_comp
+
+        # 3. reconstruction
+        lo, hi = self._comp_bounds(u_comp)
+        if self.cs.rate_aware:
+            du_max = np.maximum(self._du - np.maximum(du_comp, 0.0), 0.0)
+            du_min = -np.maximum(self._du + np.minimum(du_comp, 0.0), 0.0)
+        else:
+            du_max, du_min = self._du.copy(), -self._du
+        bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max)
+
+        # 4. MPC and the total
+        sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds)
+        u_total = sol.u_mpc + u_comp
+        projected = False
+        if self.cs.project_total:
+            lo_t = np.maximum(self._u_min, u_total_prev - self._du)
+            hi_t = np.minimum(self._u_max, u_total_prev + self._du)
+            clipped = np.clip(u_total, lo_t, np.maximum(lo_t, hi_t))
+            if np.any(np.abs(clipped - u_total) > 1e-9):
+                projected = True
+                # the compensation yields: charge the difference to it
+                u_comp = u_comp + (clipped - u_total)
+                u_total = clipped
+
+        self._x_prev = x
+        self._dx_used = dx_used
+        self._u_comp = u_comp
+        self._u_total_prev = u_total
+        self._u_mpc_prev = u_mpc_prev
+        self._last_model = self._mpc.last_model
+        status.update(
+            qp_solve_ms=sol.qp_solve_ms,
+            build_ms=sol.build_ms,
+            observer_ms=obs_ms,
+            step_ms=(time.perf_counter() - t0) * 1e3,
+            qp_iterations=sol.iterations,
+            qp_solved=sol.solved,
+            qp_status=sol.solver_status,
+            slack=sol.slack,
+            tau_comp_u_N=float(u_comp[0]),
+            tau_comp_r_Nm=float(u_comp[1]),
+            tau_mpc_u_N=float(sol.u_mpc[0]),
+            tau_mpc_r_Nm=float(sol.u_mpc[1]),
+            bound_u_min_N=float(lo[0]),
+            bound_u_max_N=float(hi[0]),
+            bound_r_min_Nm=float(lo[1]),
+            bound_r_max_Nm=float(hi[1]),
+            total_projected=projected,
+            active_mag_u=bool(abs(sol.u_mpc[0] - hi[0]) < 1.0 or abs(sol.u_mpc[0] - lo[0]) < 1.0),
+            active_mag_r=bool(abs(sol.u_mpc[1] - hi[1]) < 1.0 or abs(sol.u_mpc[1] - lo[1]) < 1.0),
+            active_rate_u=bool(abs(abs(sol.delta_u[0]) - self._du[0]) < 1.0),
+            active_rate_r=bool(abs(abs(sol.delta_u[1]) - self._du[1]) < 1.0),
+            x_e_m=xe,
+            y_e_m=ye,
+            psi_e_rad=pe,
+        )
+        return ControlOutput(
+            demand=WrenchDemand(t_s=t_s, tau_u_N=float(u_total[0]), tau_r_Nm=float(u_total[1])),
+            status=status,
+        )
+

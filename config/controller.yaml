@@ -1,0 +1,114 @@
+# Controller parameter sets for the MPC family (autopilot/control/params.py).
+#
+# as_printed: the paper's values (Table 3, Section 3.2), with only the interpretation choices the
+#   text forces. ours: the product's RDO-MPC; each change from as_printed says why and is measured
+#   in docs/controller.md (ablation). Every key is required; unknown keys are errors.
+
+as_printed:
+  mpc:
+    period_s: 0.1          # Table 3, T_s
+    horizon_np: 30         # Table 3
+    horizon_nc: 5          # Table 3
+    q_x_e: 1000.0          # Table 3, Q = diag(1e3, 1e3, 5e3)
+    q_y_e: 1000.0
+    q_psi_e: 5000.0
+    r_tau_u: 0.1           # Table 3, R = diag(0.1, 0.1) on ΔU in N and N·m
+    r_tau_r: 0.1
+    # ρ_ζ is not given in Table 3; Section 4.3 sweeps {0, 1, 10, 100} and calls the weight
+    # "large". We take the largest swept value.
+    rho_zeta: 100.0
+    scale_variables: false          # the paper's QP is in newtons
+    linearize_about: reference      # Section 2.4: linearised about the reference trajectory
+    osqp_eps_abs: 1.0e-3            # OSQP defaults: the paper names no solver settings
+    osqp_eps_rel: 1.0e-3
+    osqp_max_iter: 4000
+    osqp_polishing: false
+  observer:
+    enabled: true
+    substeps: 1            # explicit Euler at T_s (the paper gives the continuous law only)
+    # 9 hidden nodes; centres printed as "[-5, 5] x [-5, 5]" for a 3-D input (u, v, r): we put
+    # node j at (c_j, c_j, c_j) with c_j evenly spaced over [-5, 5] (Notes, observer).
+    centres: [-5.0, -3.75, -2.5, -1.25, 0.0, 1.25, 2.5, 3.75, 5.0]
+    width_u: 1.5           # "widths 1.5 and 1": 1.5 for the surge network, 1 for yaw
+    width_r: 1.0
+    input_scale_u_m_s: 1.0 # raw inputs, as printed
+    input_scale_v_m_s: 1.0
+    input_scale_r_rad_s: 1.0
+    k_u: 5.0               # Section 4 (4 in Test 3, set by the scenario)
+    k_r: 5.0
+    k_s1: 0.01
+    k_s2: 0.01
+    beta1: 0.1
+    beta2: 0.1
+    gamma_u: 0.5           # Γ_u printed as diag(0.5, …) (3×3 for 9 nodes): 0.5 on all 9
+    gamma_r: 0.2
+    sigma_u: 1.0e-4
+    sigma_r: 2.5e-5
+    lowpass_time_constant_s: 0.0   # no filter in the paper
+  composite:
+    compensation: true
+    reconstruction: symmetric      # Eq. 54: τ_lim − |τ_comp| − U_safe
+    # U_safe is not given ("a safety threshold to prevent numerical errors"): 1 % of the limit.
+    u_safe_N: 100.0
+    u_safe_Nm: 466.0
+    comp_rate_fraction: 0.0        # the paper does not rate-limit the compensation
+    comp_max_fraction: 0.0
+    rate_aware: false              # Section 3.3 reconstructs magnitude bounds only
+    project_total: false           # U_total = U_mpc + U_comp is applied as is (Eq. 58)
+    residual_filter_time_constant_s: 0.0
+
+ours:
+  mpc:
+    period_s: 0.1
+    # Longer horizon: the sway–yaw mode is open-loop unstable (+1.45 s^-1 at 5 m/s); a 3 s
+    # horizon with Q/R as printed drifts (Notes, probe). 6 s sees the turn through.
+    horizon_np: 60
+    horizon_nc: 5
+    q_x_e: 1000.0
+    q_y_e: 1000.0
+    q_psi_e: 5000.0
+    # With ΔU in newtons, R = 0.1 is a heavy brake against Q = 1e3 on metres; a lighter R lets
+    # the controller use the rate budget (the hard rate limits still bound it).
+    r_tau_u: 1.0e-3
+    r_tau_r: 1.0e-3
+    rho_zeta: 100.0
+    scale_variables: true           # ΔU in units of the per-step rate limit: O(1) variables
+    linearize_about: state          # the linearisation point is where the boat is
+    osqp_eps_abs: 1.0e-5
+    osqp_eps_rel: 1.0e-5
+    osqp_max_iter: 200
+    osqp_polishing: false           # polish prints to stdout from C on every no-active-set solve; tight eps instead
+  observer:
+    enabled: true
+    substeps: 5
+    centres: [-1.0, -0.75, -0.5, -0.25, 0.0, 0.25, 0.5, 0.75, 1.0]
+    width_u: 0.5
+    width_r: 0.5
+    # Normalised inputs: the operating range maps onto the centres (Notes: raw inputs leave
+    # h ≈ 0.02 and the network never adapts).
+    input_scale_u_m_s: 8.0
+    input_scale_v_m_s: 2.0
+    input_scale_r_rad_s: 0.5
+    k_u: 5.0
+    k_r: 5.0
+    k_s1: 0.01
+    k_s2: 0.01
+    beta1: 0.1
+    beta2: 0.1
+    gamma_u: 2.0
+    gamma_r: 0.5
+    sigma_u: 1.0e-4
+    sigma_r: 2.5e-5
+    # The observer cannot and should not chase first-order wave forces (Notes): compensate only
+    # the slowly varying part. 5 s is well below the ~0.4–6 rad/s wave band's periods' inverse.
+    lowpass_time_constant_s: 5.0
+  composite:
+    compensation: true
+    reconstruction: shifted         # exact bounds U_min − U_comp ≤ U_mpc ≤ U_max − U_comp
+    u_safe_N: 100.0
+    u_safe_Nm: 466.0
+    comp_rate_fraction: 0.25        # compensation may use a quarter of the rate budget
+    comp_max_fraction: 0.5          # and at most half of the magnitude range
+    rate_aware: true                # MPC rate bounds shrink by the compensation's step
+    project_total: true             # the thrusters never see an infeasible total
+    residual_filter_time_constant_s: 0.0
