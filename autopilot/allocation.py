@@ -1,0 +1,916 @@
+"""Eq. 11 thrust allocation for the twin-thruster, twin-vector-rudder Explorer.
+
+Geometry (config ``thrusters:``): two thrusters at body position (x_t, ∓B_d/2) — port at
+y = −B_d/2, starboard at y = +B_d/2 — each delivering thrust T (positive forward) along its
+vector-rudder angle a (θ port, δ starboard; positive towards starboard, |a| ≤ a_max). Thruster i
+applies F_i = T_i [cos a_i, sin a_i] at (x_t, y_i); with N = x F_y − y F_x and b = B_d/2:
+
+    τ_u = T_p cos θ + T_s cos δ                                   (Eq. 11, kept exactly)
+    τ_v = T_p sin θ + T_s sin δ                                   (Eq. 11, kept exactly)
+    τ_r = b (T_p cos θ − T_s cos δ) + x_t (T_p sin θ + T_s sin δ)
+        = b (X_p − X_s) + x_t τ_v,         X_i = T_i cos a_i (the surge part of thruster i)
+
+So the rudders turn the boat only through the side force they create: with τ_v = 0 exactly the
+rudder moments of the two thrusters cancel and only differential thrust yaws the hull (at most
+b (F + R) ≈ 9.8 kN·m). Any larger moment costs a side force τ_v = (τ_r − b D) / x_t, D = X_p − X_s,
+which is how every rudder-steered boat turns. docs/allocation.md derives this and gives numbers.
+
+Per thruster the reachable (X, Y) = T (cos a, sin a) is a "bow tie": X ∈ [−R, F] and
+|Y| ≤ g(X) = min(|X| tan a_max, sqrt(L² − X²)), L = F forward, R reverse. Only the sum of the
+two side forces matters for (τ_u, τ_r), so for a demand the free variable is the split of τ_u
+into X_p, X_s: t ↦ (X_p, X_s) = (X_p,hi − t, X_s,hi + t) walks from the largest differential D.
+The greatest yaw reachable at that split is h(t) = b D(t) + |x_t| (g(X_p) + g(X_s)), concave
+between the kinks of g, so the allocation solves h(t) = τ_r piece by piece, in closed form where
+at most one thruster is on its thrust-magnitude arc.
+
+Priority (lexicographic, documented in docs/allocation.md):
+1. yaw τ_r as close to the demand as the thrusters allow (over all τ_u if need be);
+2. then surge τ_u as close to the demand as possible at that yaw;
+3. then the least side force |τ_v|: differential thrust with rudders centred (τ_v = 0 exactly)
+   while that suffices, else the largest differential plus the least rudder side force;
+4. given the previous command and the period, the thrust-rate and rudder-slew limits: if the
+   ideal command of 1–3 is out of reach this period, the rudders move towards their ideal
+   angle at full slew and the thrusts are re-solved for those angles (yaw first, then surge,
+   inside the rate box). Limits are never exceeded; what binds is reported.
+
+Everything here is pure maths on floats (no clock, no randomness); :class:`Allocator` only
+caches a table of the maximum yaw per τ_u, built once from the geometry.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from autopilot.config import ExplorerConfig, ThrusterConfig
+from autopilot.messages import ActuatorCommand
+
+# Names that may appear in AllocationResult.active_limits.
+LIMIT_NAMES: frozenset[str] = frozenset(
+    {
+        "thrust_port_max",  # port thrust at +max_forward_thrust_N
+        "thrust_port_min",  # port thrust at −max_reverse_thrust_N
+        "thrust_stbd_max",
+        "thrust_stbd_min",
+        "rudder_port_angle",  # |θ| at rudder_max_angle_deg
+        "rudder_stbd_angle",  # |δ| at rudder_max_angle_deg
+        "thrust_port_rate",  # port thrust moved by thrust_rate_limit_N_s · dt_s this period
+        "thrust_stbd_rate",
+        "rudder_port_rate",  # port rudder slewed by rudder_max_rate_deg_s · dt_s this period
+        "rudder_stbd_rate",
+        "yaw_saturated",  # achieved τ_r differs from the demand by more than SATURATION_TOL
+        "surge_saturated",  # achieved τ_u differs from the demand by more than SATURATION_TOL
+    }
+)
+
+# An achieved force/moment within this of the demand counts as realised (N and N·m). The
+# solver itself is exact to ~1e-6; the tests hold round trips to 1 N / 1 N·m.
+SATURATION_TOL = 1e-3
+_ACTIVE_REL = 1e-9  # relative tolerance for "command sits on a bound"
+_EPS = 1e-9
+
+
+# --------------------------------------------------------------------------- geometry
+@dataclass(frozen=True, slots=True)
+class ThrusterGeometry:
+    """The Eq. 11 geometry and per-thruster limits, SI units and radians.
+
+    ``x_position_m`` is the longitudinal position of both thrusters relative to the CG (aft < 0);
+    the port thruster sits at y = −spacing_m/2, the starboard one at +spacing_m/2.
+    """
+
+    spacing_m: float  # B_d
+    x_position_m: float  # x_t
+    max_forward_thrust_N: float  # F
+    max_reverse_thrust_N: float  # R (magnitude)
+    thrust_rate_limit_N_s: float
+    rudder_max_angle_rad: float  # a_max
+    rudder_max_rate_rad_s: float
+    half_spacing_m: float = field(init=False)
+
+    def __post_init__(self) -> None:
+        checks = (
+            ("spacing_m", self.spacing_m, 0.0, math.inf),
+            ("x_position_m", self.x_position_m, -math.inf, math.inf),
+            ("max_forward_thrust_N", self.max_forward_thrust_N, 0.0, math.inf),
+            ("max_reverse_thrust_N", self.max_reverse_thrust_N, 0.0, math.inf),
+            ("thrust_rate_limit_N_s", self.thrust_rate_limit_N_s, 0.0, math.inf),
+            ("rudder_max_angle_rad", self.rudder_max_angle_rad, 0.0, math.pi / 2),
+            ("rudder_max_rate_rad_s", self.rudder_max_rate_rad_s, 0.0, math.inf),
+        )
+        for name, value, lo, hi in checks:
+            v = float(value)
+            if not math.isfinite(v) or v < lo or v > hi or (lo == 0.0 and v <= 0.0):
+                raise ValueError(
+                    f"ThrusterGeometry.{name} = {value!r}: must be finite and in "
+                    f"{'(' if lo == 0.0 else '['}{lo}, {hi}{')' if hi == math.pi / 2 else ']'}"
+                )
+        if self.rudder_max_angle_rad >= math.pi / 2:
+            raise ValueError(
+                f"ThrusterGeometry.rudder_max_angle_rad = {self.rudder_max_angle_rad!r}: "
+                "must be in (0, π/2)"
+            )
+        object.__setattr__(self, "half_spacing_m", 0.5 * float(self.spacing_m))
+
+    @classmethod
+    def from_config(cls, thrusters: ThrusterConfig) -> ThrusterGeometry:
+        """Build from the validated ``thrusters:`` section (degrees → radians here)."""
+        return cls(
+            spacing_m=thrusters.spacing_m,
+            x_position_m=thrusters.x_position_m,
+            max_forward_thrust_N=thrusters.max_forward_thrust_N,
+            max_reverse_thrust_N=thrusters.max_reverse_thrust_N,
+            thrust_rate_limit_N_s=thrusters.thrust_rate_limit_N_s,
+            rudder_max_angle_rad=thrusters.rudder_max_angle_rad,
+            rudder_max_rate_rad_s=thrusters.rudder_max_rate_rad_s,
+        )
+
+
+def thruster_wrench(
+    geom: ThrusterGeometry, t_port_N: float, t_stbd_N: float, theta_rad: float, delta_rad: float
+) -> tuple[float, float, float]:
+    """Body wrench (τ_u [N], τ_v [N], τ_r [N·m]) of the two thrust vectors (Eq. 11 geometry).
+
+    No checks and no limits: this is the physics, called by the plant at every RK4 step with
+    the *actual* thrusts and rudder angles.
+    """
+    xp = t_port_N * math.cos(theta_rad)
+    xs = t_stbd_N * math.cos(delta_rad)
+    tau_v = t_port_N * math.sin(theta_rad) + t_stbd_N * math.sin(delta_rad)
+    return xp + xs, tau_v, geom.half_spacing_m * (xp - xs) + geom.x_position_m * tau_v
+
+
+# --------------------------------------------------------------------------- result
+@dataclass(frozen=True, slots=True)
+class AllocationResult:
+    """What the allocation commanded and what that command really gives (a status record)."""
+
+    command: ActuatorCommand  # setpoints for the drives and rudders
+    tau_u_N: float  # achieved surge force of `command` (thruster_wrench), body
+    tau_v_N: float  # achieved side force, body, positive to starboard (the rudder cost)
+    tau_r_Nm: float  # achieved yaw moment, body, positive clockwise from above
+    tau_u_demand_N: float  # the demand, for logging
+    tau_r_demand_Nm: float
+    active_limits: frozenset[str]  # subset of LIMIT_NAMES
+    saturated: bool  # yaw or surge demand not realised (within SATURATION_TOL)
+
+
+# --------------------------------------------------------------------------- input checks
+def _finite(name: str, value: object) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
+        raise ValueError(f"{name} = {value!r}: must be a finite real number")
+    v = float(value)
+    if not math.isfinite(v):
+        raise ValueError(f"{name} = {value!r}: must be a finite real number, not NaN or ±inf")
+    return v
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+# --------------------------------------------------------------------------- allocator
+class Allocator:
+    """Yaw-first, then surge, then least-side-force allocation with magnitude and rate limits.
+
+    Parameters
+    ----------
+    geom
+        The thruster geometry and limits.
+    table_points
+        Resolution of the cached max-yaw-per-τ_u table used only when a yaw demand is not
+        reachable at the demanded τ_u (to find the nearest τ_u where it is).
+    """
+
+    def __init__(self, geom: ThrusterGeometry, table_points: int = 1201) -> None:
+        if not isinstance(geom, ThrusterGeometry):
+            raise ValueError(f"geom must be a ThrusterGeometry, got {type(geom).__name__}")
+        if not isinstance(table_points, int) or table_points < 11:
+            raise ValueError(f"table_points = {table_points!r}: must be an integer >= 11")
+        self.geom = geom
+        F, R = geom.max_forward_thrust_N, geom.max_reverse_thrust_N
+        a = geom.rudder_max_angle_rad
+        self._F, self._R = F, R
+        self._tan, self._cos = math.tan(a), math.cos(a)
+        self._amax = a
+        self._b = geom.half_spacing_m
+        self._xt = geom.x_position_m
+        self._k = abs(geom.x_position_m)
+        self._kinks = (-R * self._cos, 0.0, F * self._cos)
+        self.tau_u_min_N = -2.0 * R
+        self.tau_u_max_N = 2.0 * F
+        # Table of the exact max yaw per τ_u (it has several local maxima: see the docs).
+        self._utab = np.linspace(self.tau_u_min_N, self.tau_u_max_N, table_points)
+        self._du = float(self._utab[1] - self._utab[0])
+        self._rtab = np.array([self.max_yaw_Nm(float(u)) for u in self._utab])
+        i = int(np.argmax(self._rtab))
+        self._u_peak, self._r_peak = self._refine_peak(i)
+
+    # ------------------------------------------------------------------ per-thruster helpers
+    def _g(self, x: float) -> float:
+        """Largest side force |Y| a thruster can add at surge part X (the bow-tie edge)."""
+        if x >= 0.0:
+            if x <= self._F * self._cos:
+                return x * self._tan
+            d = self._F * self._F - x * x
+        else:
+            if x >= -self._R * self._cos:
+                return -x * self._tan
+            d = self._R * self._R - x * x
+        return math.sqrt(d) if d > 0.0 else 0.0
+
+    def _mode(self, x: float) -> tuple[int, float]:
+        """(0, σ) if g(X) = σ tan(a_max) X near X, (1, L) if g is on the |T| = L arc."""
+        if x >= 0.0:
+            return (0, 1.0) if x < self._F * self._cos else (1, self._F)
+        return (0, -1.0) if x > -self._R * self._cos else (1, self._R)
+
+    def _split(self, tau_u: float) -> tuple[float, float, float]:
+        """Largest-differential split X_p,hi, X_s,hi of τ_u and the walk length t_max."""
+        p = min(self._F, tau_u + self._R)
+        q = tau_u - p
+        return p, q, max(0.0, p - q)
+
+    def _h(self, p: float, q: float, t: float) -> float:
+        return self._b * (p - q - 2.0 * t) + self._k * (self._g(p - t) + self._g(q + t))
+
+    def _pieces(self, p: float, q: float, tmax: float) -> list[float]:
+        bps = [0.0]
+        for v in self._kinks:
+            t1 = p - v
+            if 0.0 < t1 < tmax:
+                bps.append(t1)
+            t2 = v - q
+            if 0.0 < t2 < tmax:
+                bps.append(t2)
+        bps.sort()
+        bps.append(tmax)
+        return bps
+
+    def _piece_max(self, p: float, q: float, t0: float, t1: float) -> float:
+        """argmax of the concave h on [t0, t1] (closed form unless both thrusters on arcs)."""
+        tm = 0.5 * (t0 + t1)
+        mp, cp = self._mode(p - tm)
+        ms, cs = self._mode(q + tm)
+        b, k, tn = self._b, self._k, self._tan
+        if k == 0.0:
+            return t0  # h = b D decreasing in t
+        if mp == 0 and ms == 0:
+            slope = -2.0 * b - k * cp * tn + k * cs * tn
+            return t1 if slope > 0.0 else t0
+        if mp + ms == 1:
+            if mp == 1:  # port on its arc: w = X_p = p − t, dh/dw = α1 − k w / sqrt(L² − w²)
+                a1 = 2.0 * b - k * cs * tn
+                m = a1 / k
+                w = cp * m / math.sqrt(1.0 + m * m)
+                t = p - w
+            else:  # starboard on its arc: w = X_s = q + t
+                a1 = -2.0 * b + k * cp * (-tn)
+                m = a1 / k
+                w = cs * m / math.sqrt(1.0 + m * m)
+                t = w - q
+            return _clip(t, t0, t1)
+        # both on arcs: h' decreasing, bisect its sign (h' = ±inf at an arc end)
+        lo, hi = t0, t1
+        for _ in range(60):
+            mid = 0.5 * (lo + hi)
+            xp, xs = p - mid, q + mid
+            dp = cp * cp - xp * xp
+            ds = cs * cs - xs * xs
+            fp = xp / math.sqrt(dp) if dp > 0.0 else math.copysign(1e300, xp)
+            fs = -xs / math.sqrt(ds) if ds > 0.0 else math.copysign(1e300, -xs)
+            if -2.0 * b + k * (fp + fs) > 0.0:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo < 1e-9:
+                break
+        return 0.5 * (lo + hi)
+
+    def _piece_root(self, p: float, q: float, t0: float, t1: float, c: float) -> float:
+        """First t in [t0, t1] with h(t) = c, given h(t0) < c <= h(t1) and h rising there."""
+        tm = 0.5 * (t0 + t1)
+        mp, cp = self._mode(p - tm)
+        ms, cs = self._mode(q + tm)
+        b, k, tn = self._b, self._k, self._tan
+        if k == 0.0 or (mp == 0 and ms == 0):
+            h0 = self._h(p, q, t0)
+            h1 = self._h(p, q, t1)
+            return t1 if h1 <= h0 else _clip(t0 + (c - h0) * (t1 - t0) / (h1 - h0), t0, t1)
+        if mp + ms == 1:
+            if mp == 1:
+                # h = A0 + a1 w + k sqrt(L² − w²), w = p − t
+                a1 = 2.0 * b - k * cs * tn
+                a0 = b * (p - q) - 2.0 * b * p + k * cs * tn * (q + p)
+                lsq = cp * cp
+            else:
+                a1 = -2.0 * b - k * cp * tn
+                a0 = b * (p - q) + 2.0 * b * q + k * cp * tn * (p + q)
+                lsq = cs * cs
+            cc = c - a0
+            kk = k * k + a1 * a1
+            disc = kk * lsq - cc * cc
+            best, err = None, math.inf
+            if disc >= 0.0:
+                sq = k * math.sqrt(disc)
+                for w in ((cc * a1 - sq) / kk, (cc * a1 + sq) / kk):
+                    t = p - w if mp == 1 else w - q
+                    if t0 - 1e-6 <= t <= t1 + 1e-6:
+                        t = _clip(t, t0, t1)
+                        e = abs(self._h(p, q, t) - c)
+                        if e < err:
+                            best, err = t, e
+            if best is not None and err < 1e-5:
+                return best
+        # both on arcs (or a numerically awkward one-arc case): bisection on the rising part
+        lo, hi = t0, t1
+        for _ in range(80):
+            mid = 0.5 * (lo + hi)
+            if self._h(p, q, mid) < c:
+                lo = mid
+            else:
+                hi = mid
+            if hi - lo < 1e-10:
+                break
+        return hi
+
+    # ------------------------------------------------------------------ core solves (c >= 0)
+    def max_yaw_Nm(self, tau_u_N: float) -> float:
+        """Largest |τ_r| the thrusters can give at surge force ``tau_u_N`` (rudders allowed).
+
+        Returns −inf outside the surge range [−2 R, 2 F].
+        """
+        return self._max_at(_finite("tau_u_N", tau_u_N))[0]
+
+    def _max_at(self, u: float) -> tuple[float, float]:
+        if u < self.tau_u_min_N - 1e-9 or u > self.tau_u_max_N + 1e-9:
+            return -math.inf, 0.0
+        u = _clip(u, self.tau_u_min_N, self.tau_u_max_N)
+        p, q, tmax = self._split(u)
+        edges = self._pieces(p, q, tmax)
+        best_h, best_t = -math.inf, 0.0
+        for i in range(len(edges) - 1):
+            t = self._piece_max(p, q, edges[i], edges[i + 1])
+            h = self._h(p, q, t)
+            if h > best_h:
+                best_h, best_t = h, t
+        return best_h, best_t
+
+    def _refine_peak(self, i: int) -> tuple[float, float]:
+        """Golden-section search for the global max yaw around table index i."""
+        lo = float(self._utab[max(i - 1, 0)])
+        hi = float(self._utab[min(i + 1, len(self._utab) - 1)])
+        gr = (math.sqrt(5.0) - 1.0) / 2.0
+        a, b_ = lo, hi
+        for _ in range(80):
+            c1 = b_ - gr * (b_ - a)
+            c2 = a + gr * (b_ - a)
+            if self._max_at(c1)[0] >= self._max_at(c2)[0]:
+                b_ = c2
+            else:
+                a = c1
+        best_u, best_r = float(self._utab[i]), float(self._rtab[i])
+        um = 0.5 * (a + b_)
+        rm = self._max_at(um)[0]
+        if rm > best_r:
+            best_u, best_r = um, rm
+        return best_u, best_r
+
+    def _solve_at(self, u: float, c: float) -> tuple[float, float, float] | None:
+        """(X_p, X_s, τ_v) giving τ_u = u, τ_r = c >= 0 with the least |τ_v|, or None."""
+        p, q, tmax = self._split(u)
+        b = self._b
+        dhi = p - q
+        if c <= b * dhi:
+            d = c / b
+            return 0.5 * (u + d), 0.5 * (u - d), 0.0
+        if self._k == 0.0:
+            return None
+        edges = self._pieces(p, q, tmax)
+        t_hit = None
+        if self._h(p, q, 0.0) >= c:
+            t_hit = 0.0
+        else:
+            for i in range(len(edges) - 1):
+                t0, t1 = edges[i], edges[i + 1]
+                if self._h(p, q, t1) >= c:  # h concave on the piece: one crossing
+                    t_hit = self._piece_root(p, q, t0, t1, c)
+                    break
+                tm = self._piece_max(p, q, t0, t1)
+                if tm > t0 and tm < t1 and self._h(p, q, tm) >= c:
+                    t_hit = self._piece_root(p, q, t0, tm, c)
+                    break
+        if t_hit is None:
+            return None
+        xp, xs = p - t_hit, q + t_hit
+        return xp, xs, (c - b * (xp - xs)) / self._xt
+
+    def _solve_max(self, u: float) -> tuple[float, float, float]:
+        """(X_p, X_s, τ_v) of the largest yaw at τ_u = u."""
+        r, t = self._max_at(u)
+        p, q, _ = self._split(u)
+        xp, xs = p - t, q + t
+        return xp, xs, (r - self._b * (xp - xs)) / self._xt if self._k else 0.0
+
+    def _nearest_feasible_u(self, u: float, c: float) -> float | None:
+        """τ_u nearest u at which a yaw of c is reachable (table bracket + Illinois method).
+
+        The max-yaw curve has several humps, so the reachable τ_u form up to three intervals;
+        the table (spacing ``_du``) finds the nearest one, the root finder its exact end.
+        """
+        feas = np.flatnonzero(self._rtab >= c)
+        if feas.size == 0:
+            return None
+        pos = (u - self.tau_u_min_N) / self._du
+        brackets = []  # (lower bound on distance, good grid u, bad u)
+        left = feas[feas <= pos]
+        right = feas[feas >= pos]
+        if left.size:
+            j = int(left[-1])
+            good = float(self._utab[j])
+            bad = u if u - good <= self._du else good + self._du
+            brackets.append((u - bad, good, bad))
+        if right.size:
+            j = int(right[0])
+            good = float(self._utab[j])
+            bad = u if good - u <= self._du else good - self._du
+            brackets.append((bad - u, good, bad))
+        brackets.sort()
+        best = None
+        for dmin, good, bad in brackets:
+            if best is not None and dmin >= abs(best - u):
+                break
+            x = self._root_u(good, bad, c)
+            if best is None or abs(x - u) < abs(best - u):
+                best = x
+        return best
+
+    def _root_u(self, good: float, bad: float, c: float) -> float:
+        """Illinois regula falsi on Rmax(τ_u) − c; returns a τ_u with Rmax >= c (the 'good' end)."""
+        fg = self._max_at(good)[0] - c
+        fb = self._max_at(bad)[0] - c
+        if fb >= 0.0:
+            return bad
+        side = 0
+        fg_true = fg
+        for _ in range(40):
+            if abs(good - bad) < 1e-6 or fg_true < 1e-6:
+                break
+            x = good - fg * (bad - good) / (fb - fg)
+            fx = self._max_at(x)[0] - c
+            if fx >= 0.0:
+                good, fg, fg_true = x, fx, fx
+                if side == 1:
+                    fb *= 0.5
+                side = 1
+            else:
+                bad, fb = x, fx
+                if side == -1:
+                    fg *= 0.5
+                side = -1
+        return good
+
+    def _ideal(self, u_d: float, r_d: float) -> tuple[float, float, float, float, float]:
+        """Rate-free solution: (X_p, Y_p, X_s, Y_s, τ_v) under the yaw > surge > |τ_v| priority."""
+        c = abs(r_d)
+        u = _clip(u_d, self.tau_u_min_N, self.tau_u_max_N)
+        sol = self._solve_at(u, c)
+        if sol is None:
+            if c >= self._r_peak:
+                sol = self._solve_max(self._u_peak)
+            else:
+                un = self._nearest_feasible_u(u, c)
+                if un is not None:
+                    sol = self._solve_at(un, c)
+                if sol is None:  # c between the table max and the refined peak
+                    sol = self._solve_at(self._u_peak, c) or self._solve_max(self._u_peak)
+        xp, xs, tv = sol
+        gp, gs = self._g(xp), self._g(xs)
+        gsum = gp + gs
+        if tv == 0.0 or gsum <= 0.0:
+            yp = ys = 0.0
+        else:
+            # share the side force in proportion to what each thruster can give
+            yp, ys = tv * gp / gsum, tv * gs / gsum
+        if r_d < 0.0:  # mirror port <-> starboard
+            # (+ 0.0 turns −0.0 into 0.0 so centred rudders print as 0)
+            xp, yp, xs, ys = xs, 0.0 - ys, xp, 0.0 - yp
+            tv = 0.0 - tv
+        return xp, yp, xs, ys, tv
+
+    def _thrust_angle(self, x: float, y: float, a_keep: float) -> tuple[float, float]:
+        if x == 0.0 and y == 0.0:
+            return 0.0, a_keep
+        if x >= 0.0:
+            t, a = math.hypot(x, y), math.atan2(y, x)
+            return min(t, self._F), _clip(a, -self._amax, self._amax)
+        t, a = -math.hypot(x, y), math.atan2(-y, -x)
+        return max(t, -self._R), _clip(a, -self._amax, self._amax)
+
+    # ------------------------------------------------------------------ public entry
+    def allocate(
+        self,
+        t_s: float,
+        tau_u_N: float,
+        tau_r_Nm: float,
+        prev: ActuatorCommand | None = None,
+        dt_s: float | None = None,
+    ) -> AllocationResult:
+        """Thrusts and rudder angles for a demanded (τ_u, τ_r) with τ_v = 0 wanted.
+
+        Parameters
+        ----------
+        t_s
+            Time stamp for the command [s], any finite value.
+        tau_u_N, tau_r_Nm
+            Demanded surge force [N] and yaw moment [N·m], finite (any size: outside the
+            attainable set the closest attainable wrench under the priority is returned).
+        prev
+            The previous command (within the thruster limits), or None for no rate limits.
+        dt_s
+            Period since ``prev`` [s], finite and > 0; required when ``prev`` is given.
+
+        Raises
+        ------
+        ValueError
+            Non-finite numbers, dt_s <= 0, a missing dt_s, or a ``prev`` outside the limits.
+        """
+        t_s = _finite("t_s", t_s)
+        u_d = _finite("tau_u_N", tau_u_N)
+        r_d = _finite("tau_r_Nm", tau_r_Nm)
+        if dt_s is not None:
+            dt = _finite("dt_s", dt_s)
+            if dt <= 0.0:
+                raise ValueError(f"dt_s = {dt_s!r}: must be finite and > 0 s")
+        elif prev is not None:
+            raise ValueError("dt_s = None: a period > 0 s is required when prev is given")
+        if prev is not None:
+            self._check_prev(prev)
+
+        xp, yp, xs, ys, _ = self._ideal(u_d, r_d)
+        keep_p = prev.rudder_port_rad if prev is not None else 0.0
+        keep_s = prev.rudder_stbd_rad if prev is not None else 0.0
+        tp, th = self._thrust_angle(xp, yp, keep_p)
+        ts, de = self._thrust_angle(xs, ys, keep_s)
+
+        rate = None
+        if prev is not None:
+            g = self.geom
+            dT = g.thrust_rate_limit_N_s * dt
+            da = g.rudder_max_rate_rad_s * dt
+            F, R, am = self._F, self._R, self._amax
+            box = (
+                max(-R, prev.thrust_port_N - dT), min(F, prev.thrust_port_N + dT),
+                max(-R, prev.thrust_stbd_N - dT), min(F, prev.thrust_stbd_N + dT),
+                max(-am, prev.rudder_port_rad - da), min(am, prev.rudder_port_rad + da),
+                max(-am, prev.rudder_stbd_rad - da), min(am, prev.rudder_stbd_rad + da),
+            )
+            rate = (prev, dT, da)
+            inside = (
+                box[0] <= tp <= box[1] and box[2] <= ts <= box[3]
+                and box[4] <= th <= box[5] and box[6] <= de <= box[7]
+            )
+            if not inside:
+                th = _clip(th, box[4], box[5])
+                de = _clip(de, box[6], box[7])
+                tp, ts = self._thrusts_for_angles(
+                    th, de, u_d, r_d, box[0], box[1], box[2], box[3], tp, ts
+                )
+        return self._result(t_s, u_d, r_d, tp, ts, th, de, rate)
+
+    def _check_prev(self, prev: ActuatorCommand) -> None:
+        if not isinstance(prev, ActuatorCommand):
+            raise ValueError(f"prev must be an ActuatorCommand or None, got {type(prev).__name__}")
+        tol_t = 1e-6 * (self._F + self._R)
+        tol_a = 1e-9
+        for name, v, lo, hi, tol, unit in (
+            ("thrust_port_N", prev.thrust_port_N, -self._R, self._F, tol_t, "N"),
+            ("thrust_stbd_N", prev.thrust_stbd_N, -self._R, self._F, tol_t, "N"),
+            ("rudder_port_rad", prev.rudder_port_rad, -self._amax, self._amax, tol_a, "rad"),
+            ("rudder_stbd_rad", prev.rudder_stbd_rad, -self._amax, self._amax, tol_a, "rad"),
+        ):
+            x = _finite(f"prev.{name}", v)
+            if x < lo - tol or x > hi + tol:
+                raise ValueError(
+                    f"prev.{name} = {v!r}: must lie within the thruster limits "
+                    f"[{lo:.6g}, {hi:.6g}] {unit}"
+                )
+
+    def _thrusts_for_angles(
+        self, th: float, de: float, u_d: float, r_d: float,
+        lo1: float, hi1: float, lo2: float, hi2: float, pref1: float, pref2: float,
+    ) -> tuple[float, float]:
+        """Thrusts in a box for fixed rudder angles: yaw first, then surge, then near pref."""
+        b, xt = self._b, self._xt
+        c1, s1, c2, s2 = math.cos(th), math.sin(th), math.cos(de), math.sin(de)
+        m1, m2 = b * c1 + xt * s1, -b * c2 + xt * s2
+        return _lex_box(m1, m2, r_d, c1, c2, u_d, lo1, hi1, lo2, hi2, pref1, pref2)
+
+    def _result(
+        self, t_s: float, u_d: float, r_d: float, tp: float, ts: float, th: float, de: float,
+        rate: tuple[ActuatorCommand, float, float] | None,
+    ) -> AllocationResult:
+        F, R, am = self._F, self._R, self._amax
+        # Never exceed a limit, whatever rounding did above.
+        tp, ts = _clip(tp, -R, F), _clip(ts, -R, F)
+        th, de = _clip(th, -am, am), _clip(de, -am, am)
+        if rate is not None:
+            prev, dT, da = rate
+            tp = _clip(tp, prev.thrust_port_N - dT, prev.thrust_port_N + dT)
+            ts = _clip(ts, prev.thrust_stbd_N - dT, prev.thrust_stbd_N + dT)
+            th = _clip(th, prev.rudder_port_rad - da, prev.rudder_port_rad + da)
+            de = _clip(de, prev.rudder_stbd_rad - da, prev.rudder_stbd_rad + da)
+        tu, tv, tr = thruster_wrench(self.geom, tp, ts, th, de)
+        act = set()
+        tol_t = _ACTIVE_REL * (F + R) * 1e3
+        for side, t in (("port", tp), ("stbd", ts)):
+            if t >= F - tol_t:
+                act.add(f"thrust_{side}_max")
+            if t <= -R + tol_t:
+                act.add(f"thrust_{side}_min")
+        for side, a in (("port", th), ("stbd", de)):
+            if abs(a) >= am - 1e-9:
+                act.add(f"rudder_{side}_angle")
+        if rate is not None:
+            prev, dT, da = rate
+            for side, t, t0 in (("port", tp, prev.thrust_port_N), ("stbd", ts, prev.thrust_stbd_N)):
+                if abs(abs(t - t0) - dT) <= tol_t and -R + tol_t < t < F - tol_t:
+                    act.add(f"thrust_{side}_rate")
+            for side, a, a0 in (
+                ("port", th, prev.rudder_port_rad), ("stbd", de, prev.rudder_stbd_rad)
+            ):
+                if abs(abs(a - a0) - da) <= 1e-9 and abs(a) < am - 1e-9:
+                    act.add(f"rudder_{side}_rate")
+        if abs(tr - r_d) > SATURATION_TOL:
+            act.add("yaw_saturated")
+        if abs(tu - u_d) > SATURATION_TOL:
+            act.add("surge_saturated")
+        cmd = ActuatorCommand(
+            t_s=t_s, thrust_port_N=tp, thrust_stbd_N=ts, rudder_port_rad=th, rudder_stbd_rad=de
+        )
+        return AllocationResult(
+            command=cmd, tau_u_N=tu, tau_v_N=tv, tau_r_Nm=tr, tau_u_demand_N=u_d,
+            tau_r_demand_Nm=r_d, active_limits=frozenset(act),
+            saturated="yaw_saturated" in act or "surge_saturated" in act,
+        )
+
+
+def _lex_box(
+    a1: float, a2: float, y: float, c1: float, c2: float, u: float,
+    lo1: float, hi1: float, lo2: float, hi2: float, p1: float, p2: float,
+) -> tuple[float, float]:
+    """min |a·T − y|, then |c·T − u|, then |T − p| over the box T ∈ [lo1, hi1] × [lo2, hi2]."""
+    if abs(a1) + abs(a2) <= _EPS:
+        if abs(c1) + abs(c2) <= _EPS:
+            return _clip(p1, lo1, hi1), _clip(p2, lo2, hi2)
+        return _lex_box(c1, c2, u, 0.0, 0.0, 0.0, lo1, hi1, lo2, hi2, p1, p2)
+    ylo = min(a1 * lo1, a1 * hi1) + min(a2 * lo2, a2 * hi2)
+    yhi = max(a1 * lo1, a1 * hi1) + max(a2 * lo2, a2 * hi2)
+    ys = _clip(y, ylo, yhi)
+    swap = abs(a1) > abs(a2)
+    if swap:  # parametrise by the coordinate with the smaller coefficient
+        a1, a2, c1, c2 = a2, a1, c2, c1
+        lo1, hi1, lo2, hi2, p1, p2 = lo2, hi2, lo1, hi1, p2, p1
+    # T2 = (ys − a1 T1) / a2, |a2| > 0; feasible T1 interval:
+    if a1 == 0.0:
+        t1lo, t1hi = lo1, hi1
+    else:
+        e1, e2 = (ys - a2 * lo2) / a1, (ys - a2 * hi2) / a1
+        t1lo, t1hi = max(lo1, min(e1, e2)), min(hi1, max(e1, e2))
+        if t1lo > t1hi:  # empty only by rounding
+            t1lo = t1hi = _clip(0.5 * (t1lo + t1hi), lo1, hi1)
+    sig = c1 - c2 * a1 / a2
+    kap = c2 * ys / a2
+    if abs(sig) > _EPS:
+        t1 = _clip((u - kap) / sig, t1lo, t1hi)
+    else:
+        t1 = _clip(p1, t1lo, t1hi)
+    t2 = _clip((ys - a1 * t1) / a2, lo2, hi2)
+    return (t2, t1) if swap else (t1, t2)
+
+
+# --------------------------------------------------------------------------- attainable sets
+def differential_polygon(geom: ThrusterGeometry) -> np.ndarray:
+    """Attainable (τ_u, τ_r) with τ_v = 0 (differential thrust): a parallelogram, CCW.
+
+    With τ_v = 0 the rudders cannot add yaw and only shorten X_i, so rudders centred lose
+    nothing: τ_u = T_p + T_s, τ_r = b (T_p − T_s), T_i ∈ [−R, F]. Rows are [τ_u_N, τ_r_Nm].
+    """
+    F, R, b = geom.max_forward_thrust_N, geom.max_reverse_thrust_N, geom.half_spacing_m
+    return np.array(
+        [[-2.0 * R, 0.0], [F - R, -b * (F + R)], [2.0 * F, 0.0], [F - R, b * (F + R)]]
+    )
+
+
+@dataclass(frozen=True)
+class AttainableBoundary:
+    """Upper edge of the attainable (τ_u, τ_r) set with rudders; the lower edge is its mirror."""
+
+    tau_u_N: np.ndarray  # samples of τ_u over [−2R, 2F]
+    tau_r_max_Nm: np.ndarray  # largest τ_r at each τ_u (the set is symmetric: −τ_r likewise)
+    tau_v_N: np.ndarray  # side force at that largest yaw (mirror point: −tau_v_N)
+
+    def polygon(self) -> np.ndarray:
+        """Closed boundary as (2n, 2) rows [τ_u, τ_r], upper edge then lower edge reversed."""
+        up = np.column_stack([self.tau_u_N, self.tau_r_max_Nm])
+        lo = np.column_stack([self.tau_u_N[::-1], -self.tau_r_max_Nm[::-1]])
+        return np.vstack([up, lo])
+
+
+def rudder_boundary(alloc: Allocator, n: int = 461) -> AttainableBoundary:
+    """Sample the attainable set with rudders (τ_v free) at ``n`` τ_u values."""
+    if not isinstance(n, int) or n < 2:
+        raise ValueError(f"n = {n!r}: must be an integer >= 2")
+    us = np.linspace(alloc.tau_u_min_N, alloc.tau_u_max_N, n)
+    rs, vs = np.empty(n), np.empty(n)
+    for i, u in enumerate(us):
+        xp, xs, tv = alloc._solve_max(float(u))
+        rs[i] = alloc._b * (xp - xs) + alloc._xt * tv
+        vs[i] = tv
+    return AttainableBoundary(tau_u_N=us, tau_r_max_Nm=rs, tau_v_N=vs)
+
+
+def min_side_force_N(alloc: Allocator, tau_u_N: float, tau_r_Nm: float) -> float:
+    """Least |τ_v| at which (τ_u, τ_r) is attainable; +inf if it is not attainable."""
+    u, r = _finite("tau_u_N", tau_u_N), _finite("tau_r_Nm", tau_r_Nm)
+    if u < alloc.tau_u_min_N or u > alloc.tau_u_max_N:
+        return math.inf
+    sol = alloc._solve_at(u, abs(r))
+    return math.inf if sol is None else abs(sol[2])
+
+
+# --------------------------------------------------------------------------- controller limits
+@dataclass(frozen=True)
+class ControllerLimits:
+    """Limits on U = [τ_u, τ_r] for a controller: Table 2 ∩ what the thrusters can give.
+
+    ``A @ [τ_u, τ_r] <= b`` is a convex polygon inside that intersection (rows normalised to
+    unit length, so b is a distance in the mixed N / N·m plane); the box
+    [tau_u_min_N, tau_u_max_N] × [−tau_r_max_Nm, tau_r_max_Nm] lies inside the polygon.
+    """
+
+    mode: str  # "rudder" (τ_v free, the default) or "differential" (τ_v = 0)
+    tau_u_min_N: float
+    tau_u_max_N: float
+    tau_r_max_Nm: float
+    A: np.ndarray  # (m, 2)
+    b: np.ndarray  # (m,)
+    vertices: np.ndarray  # (k, 2) polygon vertices [τ_u, τ_r], CCW
+
+    def contains(self, tau_u_N: float, tau_r_Nm: float, tol: float = 1e-6) -> bool:
+        """True if (τ_u, τ_r) satisfies every polygon row within ``tol``."""
+        x = np.array([tau_u_N, tau_r_Nm])
+        return bool(np.all(self.A @ x <= self.b + tol))
+
+
+def _rows_from_upper(us: np.ndarray, cs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Half-plane rows of the symmetric polygon |τ_r| <= c(τ_u), c concave piecewise linear."""
+    # drop collinear vertices
+    keep = [0]
+    for i in range(1, len(us) - 1):
+        s1 = (cs[i] - cs[keep[-1]]) / (us[i] - us[keep[-1]])
+        s2 = (cs[i + 1] - cs[i]) / (us[i + 1] - us[i])
+        if abs(s1 - s2) > 1e-9 * max(1.0, abs(s1)):
+            keep.append(i)
+    keep.append(len(us) - 1)
+    us, cs = us[keep], cs[keep]
+    rows, rhs = [], []
+    for i in range(len(us) - 1):
+        s = (cs[i + 1] - cs[i]) / (us[i + 1] - us[i])
+        for sign in (1.0, -1.0):  # sign·τ_r <= c_i + s (τ_u − u_i)
+            a = np.array([-s, sign])
+            rows.append(a)
+            rhs.append(cs[i] - s * us[i])
+    rows.append(np.array([-1.0, 0.0]))
+    rhs.append(-us[0])
+    rows.append(np.array([1.0, 0.0]))
+    rhs.append(us[-1])
+    A, b = np.array(rows), np.array(rhs)
+    nrm = np.linalg.norm(A, axis=1)
+    verts = np.vstack([np.column_stack([us, -cs]), np.column_stack([us[::-1], cs[::-1]])])
+    # remove duplicated end vertices where c = 0
+    _, idx = np.unique(np.round(verts, 6), axis=0, return_index=True)
+    verts = verts[np.sort(idx)]
+    return A / nrm[:, None], b / nrm, verts
+
+
+def _largest_box(us: np.ndarray, cs: np.ndarray) -> tuple[float, float, float]:
+    """Largest-area box [u1, u2] × [−r, r] under the concave piecewise-linear c(τ_u)."""
+    best = (0.0, float(us[0]), float(us[-1]))
+    for r in np.linspace(0.0, float(cs.max()), 2001)[1:]:
+        # {u : c(u) >= r} is an interval for concave c: find its ends on each segment
+        lo = hi = None
+        for i in range(len(us) - 1):
+            c0, c1, u0, u1 = cs[i], cs[i + 1], us[i], us[i + 1]
+            if max(c0, c1) < r:
+                continue
+            ua = u0 if c0 >= r else u0 + (r - c0) / (c1 - c0) * (u1 - u0)
+            ub = u1 if c1 >= r else u0 + (r - c0) / (c1 - c0) * (u1 - u0)
+            lo = ua if lo is None else min(lo, ua)
+            hi = ub if hi is None else max(hi, ub)
+        if lo is not None and 2.0 * r * (hi - lo) > 2.0 * best[0] * (best[2] - best[1]):
+            best = (float(r), float(lo), float(hi))
+    return best
+
+
+def controller_limits(
+    cfg: ExplorerConfig, mode: str = "rudder", alloc: Allocator | None = None
+) -> ControllerLimits:
+    """The limits a controller on U = [τ_u, τ_r] should use: Table 2 ∩ attainable set.
+
+    Parameters
+    ----------
+    cfg
+        The loaded configuration (``thrusters:`` and ``limits:`` are used).
+    mode
+        ``"rudder"`` (default): the attainable set with rudders (τ_v free; the allocation then
+        applies the least side force, see :func:`min_side_force_N`). ``"differential"``: τ_v = 0,
+        the parallelogram of :func:`differential_polygon`.
+    alloc
+        An :class:`Allocator` of the same geometry, to reuse its table (optional).
+
+    Returns
+    -------
+    ControllerLimits
+        The polygon (largest-area symmetric convex polygon with vertices on a 500 N τ_u grid
+        inside the intersection; exact for "differential") and the largest-area box inside it,
+        rounded inwards to 10 N / 10 N·m.
+    """
+    if mode not in ("rudder", "differential"):
+        raise ValueError(f"mode = {mode!r}: must be 'rudder' or 'differential'")
+    geom = ThrusterGeometry.from_config(cfg.thrusters)
+    lim = cfg.limits
+    F, R, bb = geom.max_forward_thrust_N, geom.max_reverse_thrust_N, geom.half_spacing_m
+    u_lo = max(lim.tau_u_min_N, -2.0 * R)
+    u_hi = min(lim.tau_u_max_N, 2.0 * F)
+    r_t2 = lim.tau_r_max_Nm
+    if mode == "differential":
+        # c(u) = min(b·D_hi(u), Table 2): concave, exact with its kinks as vertices
+        kinks = [u_lo, u_hi, F - R]
+        # and where b·D_hi(u) crosses r_t2
+        for u in (r_t2 / bb - 2.0 * R, 2.0 * F - r_t2 / bb):
+            if u_lo < u < u_hi:
+                kinks.append(u)
+        us = np.array(sorted(set(k for k in kinks if u_lo <= k <= u_hi)))
+        cs = np.array([min(r_t2, bb * min(u + 2.0 * R, 2.0 * F - u)) for u in us])
+    else:
+        if alloc is None:
+            alloc = Allocator(geom)
+        us, cs = _concave_inner(alloc, u_lo, u_hi, r_t2)
+    A, b, verts = _rows_from_upper(us, cs)
+    r, b1, b2 = _largest_box(us, cs)
+    r = math.floor(r / 10.0) * 10.0
+    b1 = math.ceil(b1 / 10.0) * 10.0
+    b2 = math.floor(b2 / 10.0) * 10.0
+    return ControllerLimits(
+        mode=mode, tau_u_min_N=b1, tau_u_max_N=b2, tau_r_max_Nm=r, A=A, b=b, vertices=verts
+    )
+
+
+def _concave_inner(
+    alloc: Allocator, u_lo: float, u_hi: float, r_cap: float, step_N: float = 500.0
+) -> tuple[np.ndarray, np.ndarray]:
+    """Largest-area concave piecewise-linear c(τ_u) <= min(max yaw, r_cap), by an LP.
+
+    The attainable set with rudders is not convex (the max yaw dips where a thruster passes
+    through zero thrust and can give no side force), so the polygon is the largest-area convex
+    symmetric subset with vertices every ``step_N``; the constraint c <= max yaw is imposed on a
+    10 N grid plus the exact local minima of the max-yaw curve.
+    """
+    from scipy.optimize import linprog, minimize_scalar
+
+    n = max(2, round((u_hi - u_lo) / step_N) + 1)
+    us = np.linspace(u_lo, u_hi, n)
+    fine = np.linspace(u_lo, u_hi, max(2, round((u_hi - u_lo) / 10.0) + 1))
+    rf = np.array([alloc._max_at(float(u))[0] for u in fine])
+    extra = []
+    for i in range(1, len(fine) - 1):
+        if rf[i] <= rf[i - 1] and rf[i] <= rf[i + 1]:
+            res = minimize_scalar(
+                lambda x: alloc._max_at(float(x))[0], bounds=(fine[i - 1], fine[i + 1]),
+                method="bounded", options={"xatol": 1e-6},
+            )
+            extra.append((float(res.x), float(res.fun)))
+    pts_u = np.concatenate([fine, [e[0] for e in extra]])
+    pts_r = np.minimum(np.concatenate([rf, [e[1] for e in extra]]), r_cap)
+    pts_r = np.maximum(pts_r, 0.0)
+    # rows: c interpolated at each check point <= its cap
+    j = np.clip(np.searchsorted(us, pts_u, side="right") - 1, 0, n - 2)
+    lam = (pts_u - us[j]) / (us[j + 1] - us[j])
+    A_ub = np.zeros((len(pts_u) + n - 2, n))
+    A_ub[np.arange(len(pts_u)), j] = 1.0 - lam
+    A_ub[np.arange(len(pts_u)), j + 1] += lam
+    b_ub = list(pts_r)
+    for i in range(1, n - 1):  # concavity on the uniform grid: c_{i−1} − 2 c_i + c_{i+1} <= 0
+        row = len(pts_u) + i - 1
+        A_ub[row, i - 1], A_ub[row, i], A_ub[row, i + 1] = 1.0, -2.0, 1.0
+        b_ub.append(0.0)
+    w = np.full(n, 1.0)
+    w[0] = w[-1] = 0.5
+    res = linprog(-w, A_ub=A_ub, b_ub=np.array(b_ub), bounds=[(0.0, r_cap)] * n, method="highs")
+    if res.status != 0:
+        raise RuntimeError(f"controller_limits: LP for the inner polygon failed: {res.message}")
+    cs = np.maximum(res.x - 1e-6 * r_cap, 0.0)  # a hair inside, against LP round-off
+    return us, cs
