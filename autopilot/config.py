@@ -150,11 +150,12 @@ class WaveConfig(_Section):
     n_components: int = Field(ge=1, le=2000)
     omega_min_rad_s: float = _pos(le=10.0)
     omega_max_rad_s: float = _pos(le=20.0)
-    # Force per unit wave amplitude per DOF, scaled so the response is physical for this hull.
-    force_coeff_x_N_m: float = _nonneg(le=1e7)
-    force_coeff_y_N_m: float = _nonneg(le=1e7)
-    force_coeff_n_Nm_m: float = _nonneg(le=1e8)
-    # Slowly varying second-order drift, as a fraction of the first-order amplitude spectrum.
+    # First-order force = this scale × the Froude–Krylov force on a box of the hull's
+    # L × B × draft (sitl/environment.py), per DOF; dimensionless.
+    first_order_scale_x: float = _nonneg(le=10.0)
+    first_order_scale_y: float = _nonneg(le=10.0)
+    first_order_scale_n: float = _nonneg(le=10.0)
+    # Slowly varying second-order drift (Newman): F_d = D |Σ a_i e^{iθ_i}|², mean D H_s²/8.
     mean_drift_coeff_x_N_m2: float = _nonneg(le=1e6)
     mean_drift_coeff_y_N_m2: float = _nonneg(le=1e6)
     mean_drift_coeff_n_Nm_m2: float = _nonneg(le=1e7)

@@ -67,53 +67,67 @@ limits:                    # Table 2
   tau_u_rate_N_s: 3000.0
   tau_r_rate_Nm_s: 5000.0
 
-environment:               # Eqs. 12–15; coefficients are ours (the paper gives none)
-  water_density_kg_m3: 1025.0
-  air_density_kg_m3: 1.225
+environment:               # Eqs. 12–15; coefficients are ours (the paper gives none). docs/vessel.md
+  water_density_kg_m3: 1025.0   # sea water
+  air_density_kg_m3: 1.225      # ISA sea level
   gravity_m_s2: 9.81
-  current:                 # Eq. 13: ½ ρ_w V_c² C A (cos γ, sin γ, sin 2γ), γ = current angle rel. to bow
+  # Eq. 13 on the relative flow w (water velocity seen from the hull), less its still-water part
+  # (the hull's D(ν)ν already charges that): X = ½ρ_w C_X A_f |w|² cos γ, Y = ½ρ_w C_Y A_l |w|²
+  # sin γ, N = −½ρ_w C_N A_l L |w|² sin 2γ (turns the hull broadside, like the Munk moment).
+  # The paper prints ρ_a for the current too; water density is meant.
+  current:
     enabled: true
-    speed_m_s: 0.5         # "constrained waters" (Notes, "Disturbances")
-    direction_deg: 45.0    # direction the current flows towards, clockwise from north
-    speed_variation_m_s: 0.05
-    direction_variation_deg: 5.0
-    variation_time_constant_s: 300.0
-    coeff_x: 0.6           # blunt-ended hull, frontal
-    coeff_y: 0.9           # flat-plate-like lateral drag of a shallow-draft hull
-    coeff_n: 0.1           # yaw moment coefficient (moment arm in units of L)
-    frontal_area_m2: 2.0   # beam × draft = 3.2 × 0.64
-    lateral_area_m2: 6.2   # length × draft = 9.65 × 0.64
-  wind:                    # Eq. 14: ½ ρ_a V_w² C A (cos γ, sin γ, sin 2γ)
+    speed_m_s: 0.5         # m/s; "constrained waters" (Notes, "Disturbances"), about 1 knot
+    direction_deg: 45.0    # deg; direction the current flows towards, clockwise from north
+    speed_variation_m_s: 0.05      # m/s; std of the slow Gauss–Markov speed drift (10 %)
+    direction_variation_deg: 5.0   # deg; std of the slow direction drift (tidal veering)
+    variation_time_constant_s: 300.0  # s; slow against any manoeuvre (quasi-constant, Sec. 2.1)
+    # Coefficients tied to the hull's own hydrodynamics, so the current acts on the relative
+    # velocity as the hull's damping would: ½ρ_w C_X A_f = 94.6 kg/m ≈ X_|u|u = 95,
+    # ½ρ_w C_Y A_l = 3800 kg/m = Y_|v|v, ½ρ_w C_N A_l L = 5200 kg ≈ (m22 − m11)/2 = 5241 (Munk).
+    coeff_x: 0.09          # -; surge (mostly skin friction on a slender hull)
+    coeff_y: 1.2           # -; cross-flow drag of a shallow-draft hull (flat plate ≈ 1.2–2)
+    coeff_n: 0.17          # -; yaw, moment arm C_N·L
+    frontal_area_m2: 2.05  # m²; beam × draft = 3.2 × 0.64
+    lateral_area_m2: 6.18  # m²; length × draft = 9.65 × 0.64
+  # Eq. 14, same form on the relative wind (ρ_a); coefficients in Isherwood's (1972) range for a
+  # small craft with a cabin. At 8 m/s on the beam: Y ≈ 0.5 kN; ahead: X ≈ 0.13 kN.
+  wind:
     enabled: true
-    mean_speed_m_s: 8.0    # "constrained waters" (Notes, "Disturbances")
-    direction_deg: 120.0   # direction the wind comes from, clockwise from north
-    gust_std_m_s: 1.5      # seeded first-order Gauss–Markov gusts
-    gust_time_constant_s: 10.0
-    coeff_x: 0.7           # Isherwood-range values for a small craft with a cabin
-    coeff_y: 0.9
-    coeff_n: 0.1
-    frontal_area_m2: 4.8   # beam × 1.5 m freeboard + cabin
-    lateral_area_m2: 14.5  # length × 1.5 m
-  waves:                   # Eq. 15: JONSWAP spectrum, force patterns (cos β, sin β, sin 2β)
+    mean_speed_m_s: 8.0    # m/s; "constrained waters" (Notes, "Disturbances"), Beaufort 4–5
+    direction_deg: 120.0   # deg; direction the wind comes from, clockwise from north
+    gust_std_m_s: 1.5      # m/s; std of seeded first-order Gauss–Markov gusts (turbulence ~19 %)
+    gust_time_constant_s: 10.0  # s; gust correlation time
+    coeff_x: 0.7           # -
+    coeff_y: 0.9           # -
+    coeff_n: 0.1           # -
+    frontal_area_m2: 4.8   # m²; beam × 1.5 m freeboard + cabin
+    lateral_area_m2: 14.5  # m²; length × 1.5 m
+  # Eq. 15: JONSWAP spectrum; first-order forces from Froude–Krylov transfer functions of the
+  # L × B × draft box, second-order drift by Newman's approximation (sitl/environment.py).
+  waves:
     enabled: true
-    significant_height_m: 0.5   # "constrained waters"
-    peak_period_s: 3.0          # short fetch-limited sea
-    gamma: 3.3                  # standard JONSWAP peak enhancement
-    direction_deg: 150.0        # direction the waves come from, clockwise from north
-    n_components: 60
-    omega_min_rad_s: 0.8
-    omega_max_rad_s: 6.0
-    # First-order (wave-frequency) force per metre of component amplitude. Chosen so that, at
-    # H_s = 0.5 m, the RMS forces are of the order found in the Notes' probe (~0.2 kN surge,
-    # ~0.5 kN sway, ~1 kN·m yaw): a 9.65 m hull in short waves feels only part of the
-    # Froude–Krylov pressure because the wavelength (~14 m) is close to its length.
-    force_coeff_x_N_m: 2000.0
-    force_coeff_y_N_m: 4500.0
-    force_coeff_n_Nm_m: 9000.0
-    # Second-order mean drift per m² of component amplitude (slowly varying part).
+    significant_height_m: 0.5   # m; H_s, "constrained waters"
+    peak_period_s: 3.0          # s; short fetch-limited sea (λ_p ≈ 14 m, steepness 1/28)
+    gamma: 3.3                  # -; standard JONSWAP peak enhancement
+    direction_deg: 150.0        # deg; direction the waves come from, clockwise from north
+    n_components: 60            # -; one per frequency bin, frequency jittered inside its bin
+    omega_min_rad_s: 0.8        # rad/s; band holds 98.8 % of H_s²/16 at T_p = 3 s
+    omega_max_rad_s: 6.0        # rad/s
+    # Scale on the box's Froude–Krylov force, per DOF = C_b (1 + A_ii/M_ii): the hull displaces
+    # C_b = ∇/(L B T) = 9.56/(9.65·3.2·0.64) = 0.48 of the box, and diffraction adds the added
+    # mass to the displaced mass in the long-wave limit (G. I. Taylor): surge (1 + 490/9800),
+    # sway (1 + 10972/9800), yaw (1 + 7300/36574). Resulting RMS at H_s 0.5 m: docs/vessel.md.
+    first_order_scale_x: 0.51
+    first_order_scale_y: 1.03
+    first_order_scale_n: 0.58
+    # Drift coefficient D per DOF, N/m² (N·m/m² for yaw) of wave amplitude squared; mean drift
+    # = D H_s²/8. Beam seas: ½ρ g L R² with reflection R² ≈ 0.09 (λ ≈ 4.4 B, kd ≈ 0.3: most of the
+    # wave passes under the hull) → 4400; head seas: ½ρ g B R² with R² ≈ 0.05 (fine bow) → 800;
+    # yaw: the beam-sea drift with a 0.1 L lever → 4200.
     mean_drift_coeff_x_N_m2: 800.0
-    mean_drift_coeff_y_N_m2: 2000.0
-    mean_drift_coeff_n_Nm_m2: 2000.0
+    mean_drift_coeff_y_N_m2: 4400.0
+    mean_drift_coeff_n_Nm_m2: 4200.0
 
 simulation:
   integration_step_s: 0.01     # RK4 step of the plant, independent of the controller period

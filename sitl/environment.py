@@ -1,0 +1,429 @@
+"""Environmental loads on the Explorer: current, wind and JONSWAP waves (Eqs. 12–15).
+
+    τ_env = τ_current + τ_wind + τ_wave                                   (Eq. 12)
+
+Sign and angle conventions (NED, body axes as in :mod:`autopilot.vessel`):
+
+* Current and wind (Eqs. 13–14) act through the *relative* flow w = V_flow,body − [u, v], the
+  velocity of the water (air) seen from the hull; γ = atan2(w_y, w_x) is the angle of that flow
+  to the bow ("flowing towards"). With K = ½ ρ C A the paper's patterns become
+
+      X = K_x |w|² cos γ = K_x |w| w_x
+      Y = K_y |w|² sin γ = K_y |w| w_y
+      N = −K_n L |w|² sin 2γ = −2 K_n L w_x w_y
+
+  The yaw moment turns the hull broadside to the relative flow, the direction of the Munk
+  moment and of Fossen's (2011, §8.1) wind moment; the paper lost its signs, so C_N is stored
+  positive and the sign is here. The hull's own damping D(ν)ν already charges the still-water
+  drag of moving at ν, so the environment applies only the *change* the flow makes:
+  τ_flow = F(w) − F(−[u, v]). A hull at rest feels exactly Eq. 13/14; with the flow switched off
+  the term is zero whatever the hull does, and the hull never pays its drag twice.
+
+* Waves (Eq. 15): a JONSWAP spectrum (H_s, T_p, γ) is split into N equal frequency bins with one
+  component per bin at a seeded random frequency inside the bin (so the record never repeats)
+  and a seeded random phase; each amplitude carries the exact energy of its bin. Component i
+  has phase θ_i = ω_i t − k_i s + φ_i, with k_i = ω_i²/g (deep water) and s the position along
+  the propagation direction, so the encounter frequency follows from the hull's motion.
+  β is the propagation direction relative to the bow.
+
+  First-order (wave-frequency) forces use the Froude–Krylov force transfer functions of a box
+  of the hull's L × B × draft (surge for head seas, sway for beam seas, yaw at 45°), times a
+  per-DOF scale from the config, in the patterns cos β, sin β, sin 2β:
+
+      X1 = −cos β Σ c_x(ω_i) a_i sin θ_i,  Y1 = −sin β Σ c_y(ω_i) a_i sin θ_i,
+      N1 = sin 2β Σ c_n(ω_i) a_i cos θ_i
+
+  The slowly varying second-order drift uses Newman's approximation with a frequency-independent
+  drift coefficient D per DOF: F_d = D |Σ a_i e^{iθ_i}|² (pattern cos β, sin β, sin 2β), whose
+  mean is D Σ a_i² = D H_s²/8.
+
+* The slow part of τ_env — what an observer can and should estimate — is current + wind (mean and
+  gusts) + wave drift; the first-order wave part is reported separately.
+
+Randomness: one :class:`numpy.random.SeedSequence` per environment, spawned into independent
+streams for waves, current and wind, so switching one component off does not change the
+realisation of the others. The slow processes (current speed/direction, wind gusts) are exact
+first-order Gauss–Markov processes stepped at the plant's internal step, started from their
+stationary distribution.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from autopilot.config import EnvironmentConfig, VesselConfig
+
+# JONSWAP peak-width parameters (Hasselmann et al. 1973).
+_SIGMA_LOW = 0.07
+_SIGMA_HIGH = 0.09
+# Normals are drawn in blocks: one call per block keeps the per-step cost to a list index.
+_NORMAL_BLOCK = 4096
+
+
+def jonswap_spectrum(
+    omega_rad_s: np.ndarray, hs_m: float, tp_s: float, gamma: float
+) -> np.ndarray:
+    """JONSWAP wave spectrum S(ω) in m²·s/rad, normalised so that ∫₀^∞ S dω = H_s²/16.
+
+    S(ω) ∝ ω⁻⁵ exp(−1.25 (ω_p/ω)⁴) γ^exp(−(ω−ω_p)²/(2σ²ω_p²)), σ = 0.07 below the peak and
+    0.09 above it. The shape is normalised numerically (the Pierson–Moskowitz α of the textbook
+    formula is replaced by the exact constant for the given H_s), so the spectrum has the
+    requested significant wave height for any γ.
+
+    Parameters
+    ----------
+    omega_rad_s : array of angular frequencies (> 0).
+    hs_m : significant wave height H_s (≥ 0).
+    tp_s : peak period T_p (> 0).
+    gamma : peak-enhancement factor (≥ 1; 3.3 is the JONSWAP mean, 1 gives Pierson–Moskowitz).
+    """
+    if not (math.isfinite(hs_m) and hs_m >= 0.0):
+        raise ValueError(f"hs_m must be a finite number >= 0, got {hs_m!r}")
+    if not (math.isfinite(tp_s) and tp_s > 0.0):
+        raise ValueError(f"tp_s must be a finite number > 0, got {tp_s!r}")
+    if not (math.isfinite(gamma) and gamma >= 1.0):
+        raise ValueError(f"gamma must be a finite number >= 1, got {gamma!r}")
+    w = np.asarray(omega_rad_s, dtype=float)
+    if np.any(~np.isfinite(w)) or np.any(w <= 0.0):
+        raise ValueError("omega_rad_s must hold finite frequencies > 0")
+    wp = 2.0 * math.pi / tp_s
+    return _jonswap_shape(w, wp, gamma) * (hs_m * hs_m / 16.0) / _jonswap_shape_area(wp, gamma)
+
+
+def _jonswap_shape(w: np.ndarray, wp: float, gamma: float) -> np.ndarray:
+    sigma = np.where(w <= wp, _SIGMA_LOW, _SIGMA_HIGH)
+    peak = np.exp(-((w - wp) ** 2) / (2.0 * sigma**2 * wp * wp))
+    return w**-5.0 * np.exp(-1.25 * (wp / w) ** 4) * gamma**peak
+
+
+def _jonswap_shape_area(wp: float, gamma: float) -> float:
+    # The shape is negligible below 0.3 ω_p (exp(−1.25/0.3⁴) ≈ e⁻¹⁵⁴) and its ω⁻⁵ tail above
+    # 40 ω_p holds < 1e-6 of the area; a dense grid integrates it to ~1e-9.
+    w = np.linspace(0.3 * wp, 40.0 * wp, 400_001)
+    return float(np.trapezoid(_jonswap_shape(w, wp, gamma), w))
+
+
+def froude_krylov_box(
+    omega_rad_s: np.ndarray, length_m: float, beam_m: float, draft_m: float,
+    rho_kg_m3: float, g_m_s2: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Froude–Krylov force amplitudes per metre of wave amplitude on a box, deep water.
+
+    Returns (c_x in N/m for head/following seas, c_y in N/m for beam seas, c_n in N·m/m for
+    waves at 45° to the bow; c_n keeps its sign). The undisturbed pressure ρ g a e^{kz} is
+    integrated over the box's ends (surge) and sides (sway, yaw):
+
+        c_x = 2 ρ g B (1 − e^{−kd}) sin(kL/2) / k
+        c_y = 2 ρ g L (1 − e^{−kd}) sin(kB/2) / k
+        c_n = 4 ρ g (1 − e^{−kd}) sin(kB sinβ/2) / k · [sin(κL/2)/κ² − (L/2) cos(κL/2)/κ],
+              κ = k cos β, β = 45°
+
+    The sin(kL/2)/k factors are the cancellation of pressure along a hull not short against the
+    wavelength; diffraction is left to the per-DOF scale in the config.
+    """
+    k = np.asarray(omega_rad_s, dtype=float) ** 2 / g_m_s2
+    depth = 1.0 - np.exp(-k * draft_m)
+    c_x = 2.0 * rho_kg_m3 * g_m_s2 * beam_m * depth * np.abs(np.sin(k * length_m / 2.0)) / k
+    c_y = 2.0 * rho_kg_m3 * g_m_s2 * length_m * depth * np.abs(np.sin(k * beam_m / 2.0)) / k
+    b = math.pi / 4.0
+    kap = k * math.cos(b)
+    lever = np.sin(kap * length_m / 2.0) / kap**2 - (length_m / 2.0) * np.cos(
+        kap * length_m / 2.0
+    ) / kap
+    c_n = 4.0 * rho_kg_m3 * g_m_s2 * depth / k * np.sin(k * beam_m * math.sin(b) / 2.0) * lever
+    return c_x, c_y, c_n
+
+
+def relative_flow_load(
+    k_x: float, k_y: float, k_nl: float, flow_n: float, flow_e: float,
+    cpsi: float, spsi: float, u: float, v: float,
+) -> tuple[float, float, float]:
+    """Eq. 13/14 load of a flow (current or wind) on a moving hull, less its still-water part.
+
+    F(w) = (k_x |w| w_x, k_y |w| w_y, −2 k_nl w_x w_y) with w the flow velocity relative to the
+    hull in body axes (k = ½ ρ C A, k_nl = ½ ρ C_N A L); returns F(w) − F(−[u, v]), which is
+    zero for a still flow. ``flow_n``, ``flow_e`` is the flow velocity in NED, (cos ψ, sin ψ)
+    the heading, (u, v) the hull's body velocity.
+    """
+    wx = flow_n * cpsi + flow_e * spsi - u
+    wy = -flow_n * spsi + flow_e * cpsi - v
+    w = math.sqrt(wx * wx + wy * wy)
+    w0 = math.sqrt(u * u + v * v)
+    return (k_x * (w * wx + w0 * u), k_y * (w * wy + w0 * v), -2.0 * k_nl * (wx * wy - u * v))
+
+
+@dataclass(frozen=True, slots=True)
+class EnvironmentToggles:
+    """Switch environment components on or off (ANDed with each section's ``enabled``)."""
+
+    current: bool = True
+    wind: bool = True
+    waves: bool = True
+
+    @classmethod
+    def none(cls) -> EnvironmentToggles:
+        """Calm water: every component off."""
+        return cls(current=False, wind=False, waves=False)
+
+
+@dataclass(frozen=True, slots=True)
+class EnvForces:
+    """Environmental loads at one instant, body axes, each (X_N, Y_N, N_Nm)."""
+
+    t_s: float
+    current_N: tuple[float, float, float]
+    wind_N: tuple[float, float, float]
+    wave_first_order_N: tuple[float, float, float]
+    wave_drift_N: tuple[float, float, float]
+
+    @property
+    def total_N(self) -> np.ndarray:
+        """τ_env = current + wind + waves (first order + drift)."""
+        return (np.array(self.current_N) + self.wind_N + np.array(self.wave_first_order_N)
+                + self.wave_drift_N)
+
+    @property
+    def slow_N(self) -> np.ndarray:
+        """Slowly varying part: current + wind (mean + gust) + wave drift."""
+        return np.array(self.current_N) + self.wind_N + np.array(self.wave_drift_N)
+
+
+class _GaussMarkov:
+    """x_{k+1} = a x_k + σ √(1 − a²) w_k, the exact discretisation of a first-order
+    Gauss–Markov process with stationary standard deviation σ and time constant T."""
+
+    __slots__ = ("_a", "_b", "_i", "_normals", "_rng", "value")
+
+    def __init__(self, rng: np.random.Generator, sigma: float, time_constant_s: float,
+                 step_s: float) -> None:
+        self._rng = rng
+        self._a = math.exp(-step_s / time_constant_s)
+        self._b = sigma * math.sqrt(1.0 - self._a * self._a)
+        self.value = sigma * float(rng.standard_normal())
+        self._normals: list[float] = []
+        self._i = 0
+
+    def step(self) -> float:
+        if self._i >= len(self._normals):
+            self._normals = self._rng.standard_normal(_NORMAL_BLOCK).tolist()
+            self._i = 0
+        self.value = self._a * self.value + self._b * self._normals[self._i]
+        self._i += 1
+        return self.value
+
+
+class Environment:
+    """Current, wind and waves acting on one hull, seeded and deterministic.
+
+    The plant calls :meth:`advance` once per internal step (it steps the slow random processes)
+    and then :meth:`wave_forces` and :meth:`flow_forces` inside that step. :meth:`sample` gives
+    the separate components at one instant for tests and plots.
+
+    Parameters
+    ----------
+    cfg : the ``environment`` config section.
+    vessel : the ``vessel`` config section (L, B, draft for the force models).
+    seed : seed of every random part (wave phases and frequencies, current drift, gusts).
+    step_s : the step at which :meth:`advance` is called (the plant's internal step).
+    toggles : components to switch off in addition to the config's ``enabled`` flags.
+    """
+
+    def __init__(
+        self,
+        cfg: EnvironmentConfig,
+        vessel: VesselConfig,
+        *,
+        seed: int,
+        step_s: float,
+        toggles: EnvironmentToggles | None = None,
+    ) -> None:
+        if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+            raise ValueError(f"seed must be an integer >= 0, got {seed!r}")
+        if not (isinstance(step_s, float | int) and math.isfinite(step_s) and step_s > 0.0):
+            raise ValueError(f"step_s must be a finite number > 0, got {step_s!r}")
+        toggles = toggles if toggles is not None else EnvironmentToggles()
+        self.cfg = cfg
+        self.seed = int(seed)
+        self.step_s = float(step_s)
+        self.current_on = bool(cfg.current.enabled and toggles.current)
+        self.wind_on = bool(cfg.wind.enabled and toggles.wind)
+        self.waves_on = bool(cfg.waves.enabled and toggles.waves)
+        self._hold_steps = max(1, round(0.1 / self.step_s))
+        self._hold_count = 0
+        #: period at which the slow processes are updated (a whole number of steps)
+        self.slow_period_s = self._hold_steps * self.step_s
+        rng_waves, rng_current, rng_wind = (
+            np.random.default_rng(s) for s in np.random.SeedSequence(self.seed).spawn(3)
+        )
+        length = vessel.length_m
+        self._length = length
+
+        # --- current (Eq. 13): K = ½ ρ_w C A; the yaw term carries L.
+        c = cfg.current
+        rho_w = cfg.water_density_kg_m3
+        self._kc_x = 0.5 * rho_w * c.coeff_x * c.frontal_area_m2
+        self._kc_y = 0.5 * rho_w * c.coeff_y * c.lateral_area_m2
+        self._kc_n = 0.5 * rho_w * c.coeff_n * c.lateral_area_m2 * length
+        self._cur_speed0 = c.speed_m_s
+        self._cur_dir0 = math.radians(c.direction_deg)  # flowing towards
+        self._cur_dspeed = _GaussMarkov(rng_current, c.speed_variation_m_s,
+                                        c.variation_time_constant_s, self.slow_period_s)
+        self._cur_ddir = _GaussMarkov(rng_current, math.radians(c.direction_variation_deg),
+                                      c.variation_time_constant_s, self.slow_period_s)
+
+        # --- wind (Eq. 14), air flowing towards direction_deg + 180°.
+        wd = cfg.wind
+        rho_a = cfg.air_density_kg_m3
+        self._kw_x = 0.5 * rho_a * wd.coeff_x * wd.frontal_area_m2
+        self._kw_y = 0.5 * rho_a * wd.coeff_y * wd.lateral_area_m2
+        self._kw_n = 0.5 * rho_a * wd.coeff_n * wd.lateral_area_m2 * length
+        self._wind_mean = wd.mean_speed_m_s
+        self._wind_to = math.radians(wd.direction_deg) + math.pi
+        self._gust = _GaussMarkov(rng_wind, wd.gust_std_m_s, wd.gust_time_constant_s,
+                                  self.slow_period_s)
+
+        # --- waves (Eq. 15)
+        wv = cfg.waves
+        g = cfg.gravity_m_s2
+        n = wv.n_components
+        edges = np.linspace(wv.omega_min_rad_s, wv.omega_max_rad_s, n + 1)
+        jitter = rng_waves.uniform(0.0, 1.0, n)
+        phase = rng_waves.uniform(0.0, 2.0 * math.pi, n)
+        self.wave_omega_rad_s = edges[:-1] + jitter * np.diff(edges)
+        self.wave_phase_rad = phase
+        # Exact energy of each bin (fine quadrature), so Σ a²/2 is the band's share of H_s²/16.
+        fine = np.linspace(wv.omega_min_rad_s, wv.omega_max_rad_s, 200 * n + 1)
+        s_fine = jonswap_spectrum(fine, wv.significant_height_m, wv.peak_period_s, wv.gamma)
+        cum = np.concatenate(([0.0], np.cumsum(0.5 * (s_fine[1:] + s_fine[:-1]) * np.diff(fine))))
+        bin_energy = np.diff(cum[:: 200])
+        self.wave_amplitude_m = np.sqrt(2.0 * bin_energy)
+        self.wave_number_rad_m = self.wave_omega_rad_s**2 / g
+        c_x, c_y, c_n = froude_krylov_box(self.wave_omega_rad_s, length, vessel.beam_m,
+                                          vessel.draft_m, rho_w, g)
+        a = self.wave_amplitude_m
+        # Rows of the one complex mat-vec per step: Re(W z) and Im(W z), z = e^{iθ}.
+        self._wave_w = np.vstack(
+            [c_x * wv.first_order_scale_x * a, c_y * wv.first_order_scale_y * a,
+             c_n * wv.first_order_scale_n * a, a]
+        )
+        # θ = [φ, ω, −k] · [1, t, s] as one (N×3)·3 product.
+        self._wave_theta = np.column_stack(
+            [self.wave_phase_rad, self.wave_omega_rad_s, -self.wave_number_rad_m]
+        )
+        self._wave_chi = math.radians(wv.direction_deg) + math.pi  # propagation direction
+        self._wave_cchi = math.cos(self._wave_chi)
+        self._wave_schi = math.sin(self._wave_chi)
+        self._drift = (wv.mean_drift_coeff_x_N_m2, wv.mean_drift_coeff_y_N_m2,
+                       wv.mean_drift_coeff_n_Nm_m2)
+        self._update_flow()
+
+    # ------------------------------------------------------------------ slow processes
+    def advance(self) -> None:
+        """Advance the slow random processes by one ``step_s``.
+
+        The Gauss–Markov processes are updated every ``slow_period_s`` (0.1 s for the default
+        0.01 s step, held in between): their time constants are ≥ 10 s, and updating them at
+        every internal step would cost more than the rest of the step's environment.
+        """
+        self._hold_count += 1
+        if self._hold_count < self._hold_steps:
+            return
+        self._hold_count = 0
+        if self.current_on:
+            self._cur_dspeed.step()
+            self._cur_ddir.step()
+        if self.wind_on:
+            self._gust.step()
+        self._update_flow()
+
+    def _update_flow(self) -> None:
+        if self.current_on:
+            sp = max(0.0, self._cur_speed0 + self._cur_dspeed.value)
+            d = self._cur_dir0 + self._cur_ddir.value
+            self.current_speed_m_s = sp
+            self.current_direction_rad = d
+            self._cur_n, self._cur_e = sp * math.cos(d), sp * math.sin(d)
+        else:
+            self.current_speed_m_s = 0.0
+            self.current_direction_rad = self._cur_dir0
+            self._cur_n = self._cur_e = 0.0
+        if self.wind_on:
+            sp = max(0.0, self._wind_mean + self._gust.value)
+            self.wind_speed_m_s = sp
+            self._wind_n = sp * math.cos(self._wind_to)
+            self._wind_e = sp * math.sin(self._wind_to)
+        else:
+            self.wind_speed_m_s = 0.0
+            self._wind_n = self._wind_e = 0.0
+
+    @property
+    def current_velocity_ned_m_s(self) -> tuple[float, float]:
+        """Current velocity (north, east) now."""
+        return (self._cur_n, self._cur_e)
+
+    @property
+    def wind_velocity_ned_m_s(self) -> tuple[float, float]:
+        """Air velocity (north, east) now — the direction the wind blows towards."""
+        return (self._wind_n, self._wind_e)
+
+    # ------------------------------------------------------------------ forces
+    def flow_forces(self, cpsi: float, spsi: float, u: float, v: float
+                    ) -> tuple[float, float, float]:
+        """Current + wind load (X_N, Y_N, N_Nm) on a hull with heading (cos ψ, sin ψ) moving at
+        body velocity (u, v). Scalar maths: this runs at every RK4 stage."""
+        x = y = nn = 0.0
+        if self.current_on:
+            x, y, nn = relative_flow_load(self._kc_x, self._kc_y, self._kc_n, self._cur_n,
+                                          self._cur_e, cpsi, spsi, u, v)
+        if self.wind_on:
+            wx, wy, wn = relative_flow_load(self._kw_x, self._kw_y, self._kw_n, self._wind_n,
+                                            self._wind_e, cpsi, spsi, u, v)
+            x += wx
+            y += wy
+            nn += wn
+        return x, y, nn
+
+    def wave_forces(self, t_s: float, x_m: float, y_m: float, psi_rad: float
+                    ) -> tuple[float, float, float, float, float, float]:
+        """First-order and drift wave loads at time ``t_s`` for a hull at (x, y, ψ).
+
+        Returns (X1, Y1, N1, Xd, Yd, Nd): wave-frequency part, then slowly varying drift part.
+        One vectorised evaluation of the N-component sum.
+        """
+        if not self.waves_on:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        s = x_m * self._wave_cchi + y_m * self._wave_schi
+        z = np.exp(1j * (self._wave_theta @ np.array((1.0, t_s, s))))
+        fx, fy, fn, env = (self._wave_w @ z).tolist()
+        beta = self._wave_chi - psi_rad
+        cb, sb = math.cos(beta), math.sin(beta)
+        s2b = 2.0 * sb * cb
+        env2 = env.real * env.real + env.imag * env.imag  # |Σ a e^{iθ}|², Newman
+        dx, dy, dn = self._drift
+        return (-cb * fx.imag, -sb * fy.imag, s2b * fn.real,
+                dx * cb * env2, dy * sb * env2, dn * s2b * env2)
+
+    def sample(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> EnvForces:
+        """Every component separately for a hull at pose ``eta`` and velocity ``nu`` now."""
+        x, y, psi = (float(q) for q in eta)
+        u, v = float(nu[0]), float(nu[1])
+        c, sn = math.cos(psi), math.sin(psi)
+        zero = (0.0, 0.0, 0.0)
+        cur = relative_flow_load(self._kc_x, self._kc_y, self._kc_n, self._cur_n, self._cur_e,
+                                 c, sn, u, v) if self.current_on else zero
+        wind = relative_flow_load(self._kw_x, self._kw_y, self._kw_n, self._wind_n,
+                                  self._wind_e, c, sn, u, v) if self.wind_on else zero
+        w = self.wave_forces(t_s, x, y, psi)
+        return EnvForces(t_s=float(t_s), current_N=cur, wind_N=wind,
+                         wave_first_order_N=w[:3], wave_drift_N=w[3:])
+
+    def wave_elevation_m(self, t_s: float, x_m: float = 0.0, y_m: float = 0.0) -> float:
+        """Wave elevation ζ = Σ a_i cos θ_i at a fixed point (0 when waves are off)."""
+        if not self.waves_on:
+            return 0.0
+        s = x_m * self._wave_cchi + y_m * self._wave_schi
+        theta = self._wave_theta @ np.array((1.0, t_s, s))
+        return float(self.wave_amplitude_m @ np.cos(theta))
