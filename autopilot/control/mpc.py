@@ -155,6 +155,8 @@ class IncrementalMpc:
         nc, npred = settings.horizon_nc, settings.horizon_np
         self._nc, self._np = nc, npred
         self._nz = 2 * nc + 1
+        self._blk = max(1, int(np.ceil(np.sqrt(npred + 1))))
+        self._nblk = int(np.ceil((npred + 1) / self._blk))
         self._qbar = np.tile(np.asarray(settings.q_diag, dtype=float), npred)  # (3Np,)
         self._r = np.asarray(settings.r_diag, dtype=float)
         self._scale = (
@@ -174,21 +176,30 @@ class IncrementalMpc:
     ) -> tuple[np.ndarray, np.ndarray]:
         """Free response Y_free (N_p, 3) and Θ (3 N_p, 2 N_c), by recursion."""
         npred, nc = self._np, self._nc
-        # free response: ΔX_i = A ΔX_{i−1} + Δc_{i−1}; Y_i = Y_{i−1} + C ΔX_i
-        dxs = np.empty((npred, 6))
-        dx = dx0
-        for i in range(npred):
-            dx = a @ dx + dc[i]
-            dxs[i] = dx
+        # Powers A^0 … A^{N_p} by blocks, with two batched products instead of N_p small ones:
+        # A^{bj+i} = (A^b)^j A^i. Column 0 of M is ΔX_k, columns 1–2 are B.
+        blk = self._blk
+        pw = np.empty((blk, 6, 6))
+        pw[0] = np.eye(6)
+        for i in range(1, blk):
+            pw[i] = a @ pw[i - 1]
+        ab = a @ pw[blk - 1]
+        nb = self._nblk
+        big = np.empty((nb, 6, 6))
+        big[0] = np.eye(6)
+        for j in range(1, nb):
+            big[j] = ab @ big[j - 1]
+        m = np.empty((6, 3))
+        m[:, 0] = dx0
+        m[:, 1:] = b
+        pm = pw @ m  # (blk, 6, 3)
+        cols = np.matmul(big[:, None], pm[None, :]).reshape(nb * blk, 6, 3)[: npred + 1]
+        # free ΔX_i = A^i ΔX_k + Σ_{j<i} A^{i−1−j} Δc_j; the known reference change Δc is small
+        # (T_s times the change of u_d, r_d per step) and is propagated without A (A ≈ I for
+        # this correction) — second order in T_s, and it saves N_p products.
+        dxs = cols[1:, :, 0] + np.cumsum(dc, axis=0)
         y_free = y0 + np.cumsum(dxs[:, :3], axis=0)
-        # G_n = Σ_{m=0}^{n} A^m B ;  C G_n are the Toeplitz blocks
-        amb = b
-        g = np.empty((npred, 6, 2))
-        acc = np.zeros((6, 2))
-        for n in range(npred):
-            acc = acc + amb
-            g[n] = acc
-            amb = a @ amb
+        g = np.cumsum(cols[:npred, :, 1:], axis=0)  # G_n = Σ_{m≤n} A^m B, (Np, 6, 2)
         cg = g[:, :3, :]  # (Np, 3, 2)
         theta = np.zeros((npred, 3, nc, 2))
         for j in range(nc):
@@ -212,11 +223,13 @@ class IncrementalMpc:
         zeta[0, -1] = 1.0
         rows = np.vstack([rate, upper, lower, zeta])
         self._a_mat = sp.csc_matrix(rows)
-        p_triu = sp.triu(sp.csc_matrix(np.ones((nz, nz))), format="csc")
-        self._p_rows, self._p_cols = p_triu.nonzero()
-        # CSC order of the upper-triangular dense pattern
-        p_triu.data = p_full[self._p_rows, self._p_cols]
-        self._p_order = np.lexsort((self._p_rows, self._p_cols))
+        # dense upper triangle in CSC order (column-major, rows ascending), zeros kept explicit
+        cols_, rows_ = np.nonzero(np.tril(np.ones((nz, nz))))  # transposed lower = upper, CSC
+        self._p_rows, self._p_cols = rows_, cols_
+        self._p_order = np.arange(rows_.size)
+        p_triu = sp.csc_matrix((p_full[rows_, cols_], (rows_, cols_)), shape=(nz, nz))
+        if p_triu.nnz != rows_.size:
+            raise AssertionError("P pattern lost entries")
         self._prob = osqp.OSQP()
         self._prob.setup(
             P=p_triu,
@@ -298,21 +311,29 @@ class IncrementalMpc:
         inf = np.full(2 * nc, np.inf)
         lo = np.concatenate([du_lo, -inf, mag_lo, [0.0]])
         hi = np.concatenate([du_hi, mag_hi, inf, [1.0]])
-        if first:
-            self._setup(p_full, q, lo, hi)
+        try:
+            if first:
+                self._setup(p_full, q, lo, hi)
+                build_ms = (time.perf_counter() - t0) * 1e3
+            else:
+                build_ms = (time.perf_counter() - t0) * 1e3
+                self._prob.update(
+                    Px=p_full[self._p_rows, self._p_cols][self._p_order], q=q, l=lo, u=hi
+                )
+            res = self._prob.solve(raise_error=False)
+            status = str(res.info.status)
+            x_sol, iters, solve_s = res.x, int(res.info.iter), float(res.info.solve_time)
+        except (osqp.OSQPException, ValueError) as exc:
+            # e.g. a numerically indefinite Hessian at setup: never raise in the loop; set the
+            # problem up again next step
+            self._prob = None
             build_ms = (time.perf_counter() - t0) * 1e3
-        else:
-            build_ms = (time.perf_counter() - t0) * 1e3
-            self._prob.update(
-                Px=p_full[self._p_rows, self._p_cols][self._p_order], q=q, l=lo, u=hi
-            )
-        res = self._prob.solve(raise_error=False)
-        status = str(res.info.status)
-        solved = status == "solved" and res.x is not None and np.all(np.isfinite(res.x))
+            status, x_sol, iters, solve_s = f"osqp error: {exc}", None, 0, 0.0
+        solved = status == "solved" and x_sol is not None and np.all(np.isfinite(x_sol))
         if solved:
-            w = res.x[:-1].reshape(nc, 2)
+            w = x_sol[:-1].reshape(nc, 2)
             plan = w * scale
-            slack = float(min(max(res.x[-1], 0.0), 1.0))
+            slack = float(min(max(x_sol[-1], 0.0), 1.0))
         else:
             if self._prev_plan is not None:
                 plan = np.vstack([self._prev_plan[1:], np.zeros((1, 2))])
@@ -332,8 +353,8 @@ class IncrementalMpc:
             slack=slack,
             solved=bool(solved),
             solver_status=status,
-            iterations=int(res.info.iter),
-            qp_solve_ms=float(res.info.solve_time) * 1e3,
+            iterations=iters,
+            qp_solve_ms=solve_s * 1e3,
             build_ms=build_ms,
             predicted_y=pred,
         )

@@ -35,7 +35,7 @@ from autopilot.control.mpc import IncrementalMpc, MpcBounds, MpcSettings
 from autopilot.control.observer import ObserverSettings, RbfDisturbanceObserver
 from autopilot.gnc import wrap_pi
 from autopilot.messages import VesselState, WrenchDemand
-from autopilot.trajectory import Trajectory
+from autopilot.trajectory import ReferencePoint, Trajectory
 from autopilot.vessel import HullParams
 
 
@@ -117,7 +117,7 @@ class RdoMpcController:
         ts = self.period_s
         npred = self._mpc.s.horizon_np
         window = reference.sample_many(t_s + ts * np.arange(npred + 1))
-        ref_now = reference.sample(t_s)
+        ref_now = ReferencePoint(t_s, *(float(v) for v in window[:, 0]))
         xe, ye, pe = tracking_error(state, ref_now)
         x = np.array([xe, ye, pe, state.u_m_s, state.v_m_s, state.r_rad_s])
         u_total_prev = (
