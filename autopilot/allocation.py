@@ -545,7 +545,7 @@ class Allocator:
             if dt <= 0.0:
                 raise ValueError(f"dt_s = {dt_s!r}: must be finite and > 0 s")
         elif prev is not None:
-            raise ValueError("dt_s = None: a period > 0 s is required when prev is given")
+            raise ValueError("dt_s = None: must be a period > 0 s when prev is given")
         if prev is not None:
             self._check_prev(prev)
 
@@ -796,22 +796,52 @@ def _rows_from_upper(us: np.ndarray, cs: np.ndarray) -> tuple[np.ndarray, np.nda
     return A / nrm[:, None], b / nrm, verts
 
 
-def _largest_box(us: np.ndarray, cs: np.ndarray) -> tuple[float, float, float]:
-    """Largest-area box [u1, u2] × [−r, r] under the concave piecewise-linear c(τ_u)."""
-    best = (0.0, float(us[0]), float(us[-1]))
-    for r in np.linspace(0.0, float(cs.max()), 2001)[1:]:
-        # {u : c(u) >= r} is an interval for concave c: find its ends on each segment
-        lo = hi = None
-        for i in range(len(us) - 1):
-            c0, c1, u0, u1 = cs[i], cs[i + 1], us[i], us[i + 1]
-            if max(c0, c1) < r:
-                continue
-            ua = u0 if c0 >= r else u0 + (r - c0) / (c1 - c0) * (u1 - u0)
-            ub = u1 if c1 >= r else u0 + (r - c0) / (c1 - c0) * (u1 - u0)
-            lo = ua if lo is None else min(lo, ua)
-            hi = ub if hi is None else max(hi, ub)
-        if lo is not None and 2.0 * r * (hi - lo) > 2.0 * best[0] * (best[2] - best[1]):
-            best = (float(r), float(lo), float(hi))
+def _sample_cap(
+    alloc: Allocator | None, geom: ThrusterGeometry, u_lo: float, u_hi: float, r_cap: float,
+    mode: str, step_N: float = 10.0,
+) -> tuple[np.ndarray, np.ndarray]:
+    """min(max yaw, Table 2) on a ``step_N`` grid plus the exact local minima of the max yaw.
+
+    Between two samples with no local minimum in between, the curve stays above the lower of
+    the two, so a box or polygon that clears every sample clears the curve.
+    """
+    from scipy.optimize import minimize_scalar
+
+    us = np.linspace(u_lo, u_hi, max(2, round((u_hi - u_lo) / step_N) + 1))
+    F, R, bb = geom.max_forward_thrust_N, geom.max_reverse_thrust_N, geom.half_spacing_m
+
+    def rmax(u: float) -> float:
+        if mode == "differential":
+            return bb * min(u + 2.0 * R, 2.0 * F - u)
+        return alloc._max_at(u)[0]
+
+    rs = np.array([rmax(float(u)) for u in us])
+    extra_u, extra_r = [], []
+    for i in range(1, len(us) - 1):
+        if rs[i] <= rs[i - 1] and rs[i] <= rs[i + 1]:
+            res = minimize_scalar(
+                lambda x: rmax(float(x)), bounds=(us[i - 1], us[i + 1]), method="bounded",
+                options={"xatol": 1e-6},
+            )
+            extra_u.append(float(res.x))
+            extra_r.append(min(float(res.fun), float(rs[i])))
+    pu = np.concatenate([us, extra_u])
+    pr = np.concatenate([rs, extra_r])
+    order = np.argsort(pu, kind="stable")
+    return pu[order], np.clip(pr[order], 0.0, r_cap)
+
+
+def _largest_box(pu: np.ndarray, pr: np.ndarray, levels: int = 2000) -> tuple[float, float, float]:
+    """Largest-area box [u1, u2] × [−r, r] with every sample in [u1, u2] at or above r."""
+    best = (0.0, float(pu[0]), float(pu[-1]))
+    for r in np.linspace(0.0, float(pr.max()), levels + 1)[1:]:
+        ok = np.concatenate([[False], pr >= r, [False]])
+        d = np.diff(ok.astype(np.int8))
+        starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1) - 1
+        widths = pu[ends] - pu[starts]
+        j = int(np.argmax(widths))
+        if r * widths[j] > best[0] * (best[2] - best[1]):
+            best = (float(r), float(pu[starts[j]]), float(pu[ends[j]]))
     return best
 
 
@@ -834,83 +864,65 @@ def controller_limits(
     Returns
     -------
     ControllerLimits
-        The polygon (largest-area symmetric convex polygon with vertices on a 500 N τ_u grid
-        inside the intersection; exact for "differential") and the largest-area box inside it,
-        rounded inwards to 10 N / 10 N·m.
+        The box is the largest-area axis-aligned box inside Table 2 ∩ the attainable set,
+        rounded inwards to 10 N / 10 N·m. The polygon is the largest-area convex polygon,
+        symmetric in τ_r, with vertices on a 500 N τ_u grid, that lies inside the same
+        intersection and contains the box (the rudder set is not convex; see the docs).
     """
     if mode not in ("rudder", "differential"):
         raise ValueError(f"mode = {mode!r}: must be 'rudder' or 'differential'")
     geom = ThrusterGeometry.from_config(cfg.thrusters)
     lim = cfg.limits
-    F, R, bb = geom.max_forward_thrust_N, geom.max_reverse_thrust_N, geom.half_spacing_m
-    u_lo = max(lim.tau_u_min_N, -2.0 * R)
-    u_hi = min(lim.tau_u_max_N, 2.0 * F)
-    r_t2 = lim.tau_r_max_Nm
-    if mode == "differential":
-        # c(u) = min(b·D_hi(u), Table 2): concave, exact with its kinks as vertices
-        kinks = [u_lo, u_hi, F - R]
-        # and where b·D_hi(u) crosses r_t2
-        for u in (r_t2 / bb - 2.0 * R, 2.0 * F - r_t2 / bb):
-            if u_lo < u < u_hi:
-                kinks.append(u)
-        us = np.array(sorted(set(k for k in kinks if u_lo <= k <= u_hi)))
-        cs = np.array([min(r_t2, bb * min(u + 2.0 * R, 2.0 * F - u)) for u in us])
-    else:
-        if alloc is None:
-            alloc = Allocator(geom)
-        us, cs = _concave_inner(alloc, u_lo, u_hi, r_t2)
-    A, b, verts = _rows_from_upper(us, cs)
-    r, b1, b2 = _largest_box(us, cs)
+    if mode == "rudder" and alloc is None:
+        alloc = Allocator(geom)
+    u_lo = max(lim.tau_u_min_N, -2.0 * geom.max_reverse_thrust_N)
+    u_hi = min(lim.tau_u_max_N, 2.0 * geom.max_forward_thrust_N)
+    pu, pr = _sample_cap(alloc, geom, u_lo, u_hi, lim.tau_r_max_Nm, mode)
+    r, b1, b2 = _largest_box(pu, pr)
     r = math.floor(r / 10.0) * 10.0
     b1 = math.ceil(b1 / 10.0) * 10.0
     b2 = math.floor(b2 / 10.0) * 10.0
+    us, cs = _concave_inner(pu, pr, u_lo, u_hi, lim.tau_r_max_Nm, (r, b1, b2))
+    A, b, verts = _rows_from_upper(us, cs)
     return ControllerLimits(
         mode=mode, tau_u_min_N=b1, tau_u_max_N=b2, tau_r_max_Nm=r, A=A, b=b, vertices=verts
     )
 
 
 def _concave_inner(
-    alloc: Allocator, u_lo: float, u_hi: float, r_cap: float, step_N: float = 500.0
+    pu: np.ndarray, pr: np.ndarray, u_lo: float, u_hi: float, r_cap: float,
+    box: tuple[float, float, float], step_N: float = 500.0,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Largest-area concave piecewise-linear c(τ_u) <= min(max yaw, r_cap), by an LP.
+    """Largest-area concave piecewise-linear c(τ_u) under the samples and over the box (LP).
 
-    The attainable set with rudders is not convex (the max yaw dips where a thruster passes
-    through zero thrust and can give no side force), so the polygon is the largest-area convex
-    symmetric subset with vertices every ``step_N``; the constraint c <= max yaw is imposed on a
-    10 N grid plus the exact local minima of the max-yaw curve.
+    Vertices every ``step_N`` plus the box edges; c <= sample at every sample point,
+    c >= box height at the box edges (so, being concave, over the whole box), 0 <= c <= r_cap.
     """
-    from scipy.optimize import linprog, minimize_scalar
+    from scipy.optimize import linprog
 
+    r_box, b1, b2 = box
     n = max(2, round((u_hi - u_lo) / step_N) + 1)
-    us = np.linspace(u_lo, u_hi, n)
-    fine = np.linspace(u_lo, u_hi, max(2, round((u_hi - u_lo) / 10.0) + 1))
-    rf = np.array([alloc._max_at(float(u))[0] for u in fine])
-    extra = []
-    for i in range(1, len(fine) - 1):
-        if rf[i] <= rf[i - 1] and rf[i] <= rf[i + 1]:
-            res = minimize_scalar(
-                lambda x: alloc._max_at(float(x))[0], bounds=(fine[i - 1], fine[i + 1]),
-                method="bounded", options={"xatol": 1e-6},
-            )
-            extra.append((float(res.x), float(res.fun)))
-    pts_u = np.concatenate([fine, [e[0] for e in extra]])
-    pts_r = np.minimum(np.concatenate([rf, [e[1] for e in extra]]), r_cap)
-    pts_r = np.maximum(pts_r, 0.0)
-    # rows: c interpolated at each check point <= its cap
-    j = np.clip(np.searchsorted(us, pts_u, side="right") - 1, 0, n - 2)
-    lam = (pts_u - us[j]) / (us[j + 1] - us[j])
-    A_ub = np.zeros((len(pts_u) + n - 2, n))
-    A_ub[np.arange(len(pts_u)), j] = 1.0 - lam
-    A_ub[np.arange(len(pts_u)), j + 1] += lam
-    b_ub = list(pts_r)
-    for i in range(1, n - 1):  # concavity on the uniform grid: c_{i−1} − 2 c_i + c_{i+1} <= 0
-        row = len(pts_u) + i - 1
-        A_ub[row, i - 1], A_ub[row, i], A_ub[row, i + 1] = 1.0, -2.0, 1.0
-        b_ub.append(0.0)
-    w = np.full(n, 1.0)
-    w[0] = w[-1] = 0.5
-    res = linprog(-w, A_ub=A_ub, b_ub=np.array(b_ub), bounds=[(0.0, r_cap)] * n, method="highs")
+    us = np.unique(np.concatenate([np.linspace(u_lo, u_hi, n), [b1, b2]]))
+    n = len(us)
+    j = np.clip(np.searchsorted(us, pu, side="right") - 1, 0, n - 2)
+    lam = (pu - us[j]) / (us[j + 1] - us[j])
+    m = len(pu)
+    rows = np.zeros((m + (n - 2) + 2, n))
+    rows[np.arange(m), j] = 1.0 - lam
+    rows[np.arange(m), j + 1] += lam
+    rhs = list(pr)
+    for i in range(1, n - 1):  # concavity on a non-uniform grid: slope_{i} <= slope_{i−1}
+        h0, h1 = us[i] - us[i - 1], us[i + 1] - us[i]
+        row = m + i - 1
+        rows[row, i - 1], rows[row, i], rows[row, i + 1] = 1.0 / h0, -1.0 / h0 - 1.0 / h1, 1.0 / h1
+        rhs.append(0.0)
+    for k, ub in enumerate((b1, b2)):  # c(box edge) >= r_box
+        rows[m + n - 2 + k, int(np.flatnonzero(us == ub)[0])] = -1.0
+        rhs.append(-r_box)
+    w = np.zeros(n)  # trapezoid weights: area of the upper half
+    w[:-1] += 0.5 * np.diff(us)
+    w[1:] += 0.5 * np.diff(us)
+    res = linprog(-w, A_ub=rows, b_ub=np.array(rhs), bounds=[(0.0, r_cap)] * n, method="highs")
     if res.status != 0:
         raise RuntimeError(f"controller_limits: LP for the inner polygon failed: {res.message}")
-    cs = np.maximum(res.x - 1e-6 * r_cap, 0.0)  # a hair inside, against LP round-off
-    return us, cs
+    return us, np.maximum(res.x, 0.0)
