@@ -159,6 +159,10 @@ class AllocationResult:
 
 # --------------------------------------------------------------------------- input checks
 def _finite(name: str, value: object) -> float:
+    if type(value) is float:  # fast path: the common case in the control loop
+        if value - value == 0.0:  # false for NaN and ±inf
+            return value
+        raise ValueError(f"{name} = {value!r}: must be a finite real number, not NaN or ±inf")
     if isinstance(value, bool) or not isinstance(value, (int, float, np.floating, np.integer)):
         raise ValueError(f"{name} = {value!r}: must be a finite real number")
     v = float(value)
@@ -585,6 +589,13 @@ class Allocator:
             raise ValueError(f"prev must be an ActuatorCommand or None, got {type(prev).__name__}")
         tol_t = 1e-6 * (self._F + self._R)
         tol_a = 1e-9
+        R, F, am = self._R + tol_t, self._F + tol_t, self._amax + tol_a
+        # fast path (comparisons are False for NaN, so NaN falls through to the messages)
+        if (
+            -R <= prev.thrust_port_N <= F and -R <= prev.thrust_stbd_N <= F
+            and -am <= prev.rudder_port_rad <= am and -am <= prev.rudder_stbd_rad <= am
+        ):
+            return
         for name, v, lo, hi, tol, unit in (
             ("thrust_port_N", prev.thrust_port_N, -self._R, self._F, tol_t, "N"),
             ("thrust_stbd_N", prev.thrust_stbd_N, -self._R, self._F, tol_t, "N"),
@@ -623,37 +634,44 @@ class Allocator:
             th = _clip(th, prev.rudder_port_rad - da, prev.rudder_port_rad + da)
             de = _clip(de, prev.rudder_stbd_rad - da, prev.rudder_stbd_rad + da)
         tu, tv, tr = thruster_wrench(self.geom, tp, ts, th, de)
-        act = set()
-        tol_t = _ACTIVE_REL * (F + R) * 1e3
-        for side, t in (("port", tp), ("stbd", ts)):
-            if t >= F - tol_t:
-                act.add(f"thrust_{side}_max")
-            if t <= -R + tol_t:
-                act.add(f"thrust_{side}_min")
-        for side, a in (("port", th), ("stbd", de)):
-            if abs(a) >= am - 1e-9:
-                act.add(f"rudder_{side}_angle")
+        act = []
+        tol_t = _ACTIVE_REL * (F + R) * 1e3  # ~0.01 N: "on the bound"
+        if tp >= F - tol_t:
+            act.append("thrust_port_max")
+        elif tp <= -R + tol_t:
+            act.append("thrust_port_min")
+        if ts >= F - tol_t:
+            act.append("thrust_stbd_max")
+        elif ts <= -R + tol_t:
+            act.append("thrust_stbd_min")
+        if abs(th) >= am - 1e-9:
+            act.append("rudder_port_angle")
+        if abs(de) >= am - 1e-9:
+            act.append("rudder_stbd_angle")
         if rate is not None:
+            # a rate limit is reported only where it, not the magnitude/angle stop, binds
             prev, dT, da = rate
-            for side, t, t0 in (("port", tp, prev.thrust_port_N), ("stbd", ts, prev.thrust_stbd_N)):
-                if abs(abs(t - t0) - dT) <= tol_t and -R + tol_t < t < F - tol_t:
-                    act.add(f"thrust_{side}_rate")
-            for side, a, a0 in (
-                ("port", th, prev.rudder_port_rad), ("stbd", de, prev.rudder_stbd_rad)
-            ):
-                if abs(abs(a - a0) - da) <= 1e-9 and abs(a) < am - 1e-9:
-                    act.add(f"rudder_{side}_rate")
+            if abs(abs(tp - prev.thrust_port_N) - dT) <= tol_t and -R + tol_t < tp < F - tol_t:
+                act.append("thrust_port_rate")
+            if abs(abs(ts - prev.thrust_stbd_N) - dT) <= tol_t and -R + tol_t < ts < F - tol_t:
+                act.append("thrust_stbd_rate")
+            if abs(abs(th - prev.rudder_port_rad) - da) <= 1e-9 and abs(th) < am - 1e-9:
+                act.append("rudder_port_rate")
+            if abs(abs(de - prev.rudder_stbd_rad) - da) <= 1e-9 and abs(de) < am - 1e-9:
+                act.append("rudder_stbd_rate")
+        sat = False
         if abs(tr - r_d) > SATURATION_TOL:
-            act.add("yaw_saturated")
+            act.append("yaw_saturated")
+            sat = True
         if abs(tu - u_d) > SATURATION_TOL:
-            act.add("surge_saturated")
+            act.append("surge_saturated")
+            sat = True
         cmd = ActuatorCommand(
             t_s=t_s, thrust_port_N=tp, thrust_stbd_N=ts, rudder_port_rad=th, rudder_stbd_rad=de
         )
         return AllocationResult(
             command=cmd, tau_u_N=tu, tau_v_N=tv, tau_r_Nm=tr, tau_u_demand_N=u_d,
-            tau_r_demand_Nm=r_d, active_limits=frozenset(act),
-            saturated="yaw_saturated" in act or "surge_saturated" in act,
+            tau_r_demand_Nm=r_d, active_limits=frozenset(act), saturated=sat,
         )
 
 
@@ -846,7 +864,10 @@ def _largest_box(pu: np.ndarray, pr: np.ndarray, levels: int = 2000) -> tuple[fl
 
 
 def controller_limits(
-    cfg: ExplorerConfig, mode: str = "rudder", alloc: Allocator | None = None
+    cfg: ExplorerConfig,
+    mode: str = "rudder",
+    alloc: Allocator | None = None,
+    tau_u_range_N: tuple[float, float] | None = None,
 ) -> ControllerLimits:
     """The limits a controller on U = [τ_u, τ_r] should use: Table 2 ∩ attainable set.
 
@@ -860,6 +881,9 @@ def controller_limits(
         the parallelogram of :func:`differential_polygon`.
     alloc
         An :class:`Allocator` of the same geometry, to reuse its table (optional).
+    tau_u_range_N
+        Optional (low, high) surge range the box must span; the box then has the largest yaw
+        available over that whole range instead of the largest area.
 
     Returns
     -------
@@ -878,10 +902,28 @@ def controller_limits(
     u_lo = max(lim.tau_u_min_N, -2.0 * geom.max_reverse_thrust_N)
     u_hi = min(lim.tau_u_max_N, 2.0 * geom.max_forward_thrust_N)
     pu, pr = _sample_cap(alloc, geom, u_lo, u_hi, lim.tau_r_max_Nm, mode)
-    r, b1, b2 = _largest_box(pu, pr)
+    if tau_u_range_N is None:
+        r, b1, b2 = _largest_box(pu, pr)
+    else:
+        try:
+            b1, b2 = (_finite("tau_u_range_N", float(x)) for x in tau_u_range_N)
+        except (TypeError, ValueError):
+            raise ValueError(
+                f"tau_u_range_N = {tau_u_range_N!r}: must be two finite numbers (low, high)"
+            ) from None
+        if not u_lo <= b1 < b2 <= u_hi:
+            raise ValueError(
+                f"tau_u_range_N = {tau_u_range_N!r}: must satisfy {u_lo:.0f} <= low < high <= "
+                f"{u_hi:.0f} N (Table 2 ∩ thrusters)"
+            )
+        inside = (pu >= b1) & (pu <= b2)
+        ends = [float(alloc._max_at(x)[0]) if mode == "rudder" else float(
+            np.interp(x, pu, pr)) for x in (b1, b2)]
+        r = min(float(pr[inside].min()) if inside.any() else math.inf, *ends, lim.tau_r_max_Nm)
     r = math.floor(r / 10.0) * 10.0
-    b1 = math.ceil(b1 / 10.0) * 10.0
-    b2 = math.floor(b2 / 10.0) * 10.0
+    if tau_u_range_N is None:
+        b1 = math.ceil(b1 / 10.0) * 10.0
+        b2 = math.floor(b2 / 10.0) * 10.0
     us, cs = _concave_inner(pu, pr, u_lo, u_hi, lim.tau_r_max_Nm, (r, b1, b2))
     A, b, verts = _rows_from_upper(us, cs)
     return ControllerLimits(

@@ -11,7 +11,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.optimize import minimize
+from scipy.optimize import minimize, minimize_scalar
 
 from autopilot.allocation import (
     LIMIT_NAMES,
@@ -384,3 +384,22 @@ def test_deterministic(geom, alloc):
     prev = ActuatorCommand(0.0, 1000.0, -500.0, 0.1, -0.2)
     for args in ((0.0, 5000.0, 25000.0, None, None), (0.0, 2000.0, -8000.0, prev, 0.1)):
         assert alloc.allocate(*args) == other.allocate(*args) == alloc.allocate(*args)
+
+
+def test_controller_box_over_a_required_surge_range(cfg, alloc):
+    lim = controller_limits(cfg, "rudder", alloc, tau_u_range_N=(-2000.0, 12000.0))
+    assert (lim.tau_u_min_N, lim.tau_u_max_N) == (-2000.0, 12000.0)
+    # the yaw is the least max yaw over the range (the dip near τ_u = 5.3 kN), rounded down
+    us = np.linspace(-2000.0, 12000.0, 141)
+    j = int(np.argmin([alloc.max_yaw_Nm(float(u)) for u in us]))
+    dense = minimize_scalar(
+        lambda u: alloc.max_yaw_Nm(float(u)), bounds=(us[max(j - 1, 0)], us[min(j + 1, 140)]),
+        method="bounded", options={"xatol": 1e-6},
+    ).fun
+    assert dense - 10.0 <= lim.tau_r_max_Nm <= dense
+    for u in np.linspace(-2000.0, 12000.0, 57):
+        assert lim.contains(float(u), lim.tau_r_max_Nm)
+        assert alloc.max_yaw_Nm(float(u)) >= lim.tau_r_max_Nm
+    for bad in ((5.0, 1.0), (-20000.0, 0.0), (math.nan, 1.0), "ab"):
+        with pytest.raises(ValueError, match="tau_u_range_N"):
+            controller_limits(cfg, "rudder", alloc, tau_u_range_N=bad)
