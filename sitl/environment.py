@@ -43,8 +43,9 @@ Sign and angle conventions (NED, body axes as in :mod:`autopilot.vessel`):
 Randomness: one :class:`numpy.random.SeedSequence` per environment, spawned into independent
 streams for waves, current and wind, so switching one component off does not change the
 realisation of the others. The slow processes (current speed/direction, wind gusts) are exact
-first-order Gauss–Markov processes stepped at the plant's internal step, started from their
-stationary distribution.
+first-order Gauss–Markov processes, started from their stationary distribution and updated every
+0.1 s of the plant's internal-step grid (their time constants are ≥ 10 s). Everything is tied to
+that grid, so a run does not depend on how the caller groups its steps.
 """
 
 from __future__ import annotations
@@ -318,6 +319,25 @@ class Environment:
         self._wave_schi = math.sin(self._wave_chi)
         self._drift = (wv.mean_drift_coeff_x_N_m2, wv.mean_drift_coeff_y_N_m2,
                        wv.mean_drift_coeff_n_Nm_m2)
+        # Block evaluation for the plant (wave_forces_step): one sin over [θ, θ + π/2] gives
+        # sin θ and cos θ; one mat-mul gives the five sums and their derivatives along s.
+        om, kk = self.wave_omega_rad_s, self.wave_number_rad_m
+        self._blk_p = np.array([np.concatenate([phase, phase + 0.5 * math.pi]),
+                                np.concatenate([om, om]), np.concatenate([kk, kk])])
+        wfx, wfy, wfn = self._wave_w[0], self._wave_w[1], self._wave_w[2]
+        z = np.zeros(n)
+        rows = [  # over [sin θ | cos θ]: Fx, Fy, Fn, C, S, then d/ds of each (dθ/ds = −k)
+            (wfx, z), (wfy, z), (z, wfn), (z, a), (a, z),
+            (z, -wfx * kk), (z, -wfy * kk), (wfn * kk, z), (a * kk, z), (z, -a * kk),
+        ]
+        self._blk_w = np.array([np.concatenate(r) for r in rows]).T.copy()
+        #: internal steps per wave block (0.1 s for the default step)
+        self.wave_block_steps = max(1, round(0.1 / self.step_s))
+        self._blk_j = np.column_stack([np.ones(self.wave_block_steps),
+                                       np.arange(self.wave_block_steps, dtype=float)])
+        self._blk_start = self._blk_end = -1
+        self._blk_rows: list[list[float]] = []
+        self._blk_s: list[float] = []
         self._update_flow()
 
     # ------------------------------------------------------------------ slow processes
@@ -373,17 +393,26 @@ class Environment:
     def flow_forces(self, cpsi: float, spsi: float, u: float, v: float
                     ) -> tuple[float, float, float]:
         """Current + wind load (X_N, Y_N, N_Nm) on a hull with heading (cos ψ, sin ψ) moving at
-        body velocity (u, v). Scalar maths: this runs at every RK4 stage."""
+        body velocity (u, v): :func:`relative_flow_load` for both flows, written out in scalar
+        maths because it runs at every RK4 stage (tests check it against the function)."""
         x = y = nn = 0.0
+        w0 = math.sqrt(u * u + v * v)
         if self.current_on:
-            x, y, nn = relative_flow_load(self._kc_x, self._kc_y, self._kc_n, self._cur_n,
-                                          self._cur_e, cpsi, spsi, u, v)
+            fn, fe = self._cur_n, self._cur_e
+            wx = fn * cpsi + fe * spsi - u
+            wy = fe * cpsi - fn * spsi - v
+            w = math.sqrt(wx * wx + wy * wy)
+            x = self._kc_x * (w * wx + w0 * u)
+            y = self._kc_y * (w * wy + w0 * v)
+            nn = -2.0 * self._kc_n * (wx * wy - u * v)
         if self.wind_on:
-            wx, wy, wn = relative_flow_load(self._kw_x, self._kw_y, self._kw_n, self._wind_n,
-                                            self._wind_e, cpsi, spsi, u, v)
-            x += wx
-            y += wy
-            nn += wn
+            fn, fe = self._wind_n, self._wind_e
+            wx = fn * cpsi + fe * spsi - u
+            wy = fe * cpsi - fn * spsi - v
+            w = math.sqrt(wx * wx + wy * wy)
+            x += self._kw_x * (w * wx + w0 * u)
+            y += self._kw_y * (w * wy + w0 * v)
+            nn -= 2.0 * self._kw_n * (wx * wy - u * v)
         return x, y, nn
 
     def wave_forces(self, t_s: float, x_m: float, y_m: float, psi_rad: float
@@ -405,6 +434,50 @@ class Environment:
         dx, dy, dn = self._drift
         return (-cb * fx.imag, -sb * fy.imag, s2b * fn.real,
                 dx * cb * env2, dy * sb * env2, dn * s2b * env2)
+
+    def wave_forces_step(self, k: int, x_m: float, y_m: float, psi_rad: float,
+                         xdot_m_s: float, ydot_m_s: float
+                         ) -> tuple[float, float, float, float, float, float]:
+        """Wave loads for internal step ``k`` (held over its RK4 stages): the loads at the
+        step's midpoint time (k + ½) step_s and the hull's midpoint position estimate
+        (x, y) + ½ step_s (ẋ, ẏ), from the step-start pose and NED velocity.
+
+        Same result as :meth:`wave_forces` at that time and place, computed in blocks: at the
+        first step of each block (``wave_block_steps`` steps, aligned to the step grid so the
+        result does not depend on how the caller groups steps) the sums are evaluated for the
+        whole block at positions extrapolated along a straight track, together with their
+        derivatives along the propagation direction; each step then corrects to first order for
+        the actual position. The neglected term is ½ (k δs)², δs the distance between the hull
+        and the straight track within 0.1 s (a few mm: < 1e-4 of the load).
+        """
+        if not self.waves_on:
+            return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+        h = self.step_s
+        sdot = xdot_m_s * self._wave_cchi + ydot_m_s * self._wave_schi
+        s_mid = x_m * self._wave_cchi + y_m * self._wave_schi + 0.5 * h * sdot
+        if not (self._blk_start <= k < self._blk_end):
+            b = self.wave_block_steps
+            end = k - k % b + b
+            m = end - k
+            # θ_j = θ(t_k, s_k) + j (ω h − k ṡ h) along the straight track: two mat-muls.
+            ends = np.array(((1.0, (k + 0.5) * h, -s_mid), (0.0, h, -sdot * h)))
+            theta = self._blk_j[:m] @ (ends @ self._blk_p)
+            np.sin(theta, out=theta)
+            self._blk_rows = (theta @ self._blk_w).tolist()
+            self._blk_s = [s_mid + sdot * h * j for j in range(m)]
+            self._blk_start, self._blk_end = k, end
+        j = k - self._blk_start
+        row = self._blk_rows[j]
+        ds = s_mid - self._blk_s[j]
+        beta = self._wave_chi - psi_rad
+        cb, sb = math.cos(beta), math.sin(beta)
+        s2b = 2.0 * sb * cb
+        cc = row[3] + ds * row[8]
+        ss = row[4] + ds * row[9]
+        env2 = cc * cc + ss * ss
+        dx, dy, dn = self._drift
+        return (-cb * (row[0] + ds * row[5]), -sb * (row[1] + ds * row[6]),
+                s2b * (row[2] + ds * row[7]), dx * cb * env2, dy * sb * env2, dn * s2b * env2)
 
     def sample(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> EnvForces:
         """Every component separately for a hull at pose ``eta`` and velocity ``nu`` now."""

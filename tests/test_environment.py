@@ -229,3 +229,31 @@ def test_environment_rejects_bad_arguments(cfg, kw, phrase):
     args = {"seed": 1, "step_s": 0.01} | kw
     with pytest.raises(ValueError, match=phrase):
         Environment(cfg.environment, cfg.vessel, **args)
+
+
+def test_block_wave_evaluation_matches_direct_evaluation(cfg):
+    # The plant's blocked, position-corrected wave loads equal the direct sum at the step's
+    # midpoint time and position, along a curving, accelerating track.
+    env = _env(cfg, toggles=EnvironmentToggles(current=False, wind=False))
+    h = env.step_s
+    scale = np.array([1.0, 1.0, 1.0, 0.0, 0.0, 0.0])
+    worst = 0.0
+    for k in range(0, 400):
+        t = k * h
+        x, y = 3.0 * t + 0.4 * t * t, 0.5 * t - 0.3 * t * t  # m
+        xd, yd = 3.0 + 0.8 * t, 0.5 - 0.6 * t
+        psi = 0.2 + 0.05 * t
+        got = np.array(env.wave_forces_step(k, x, y, psi, xd, yd))
+        ref = np.array(env.wave_forces((k + 0.5) * h, x + 0.5 * h * xd, y + 0.5 * h * yd, psi))
+        worst = max(worst, float(np.max(np.abs(got - ref) * scale)))
+        np.testing.assert_allclose(got[3:], ref[3:], rtol=1e-3, atol=1e-2)
+    assert worst < 2.0  # N against first-order loads of several kN
+
+
+def test_flow_forces_is_the_sum_of_the_flow_loads(cfg):
+    env = _env(cfg, toggles=EnvironmentToggles(waves=False))
+    for _ in range(5):
+        env.advance()
+    s = env.sample(0.0, np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.3, 0.0]))
+    got = env.flow_forces(math.cos(0.7), math.sin(0.7), 2.0, 0.3)
+    np.testing.assert_allclose(got, np.array(s.current_N) + np.array(s.wind_N), rtol=1e-12)
