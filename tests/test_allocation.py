@@ -403,3 +403,20 @@ def test_controller_box_over_a_required_surge_range(cfg, alloc):
     for bad in ((5.0, 1.0), (-20000.0, 0.0), (math.nan, 1.0), "ab"):
         with pytest.raises(ValueError, match="tau_u_range_N"):
             controller_limits(cfg, "rudder", alloc, tau_u_range_N=bad)
+
+
+@pytest.mark.parametrize(
+    ("x_t", "fwd", "rev", "a_max_deg"),
+    [(3.0, 6500.0, 5000.0, 35.0), (-4.4, 5000.0, 6000.0, 20.0), (0.0, 6500.0, 5000.0, 35.0),
+     (-1.0, 3000.0, 1000.0, 60.0)],
+)
+def test_round_trip_for_other_geometries(x_t, fwd, rev, a_max_deg):
+    """Nothing is tuned to the Explorer numbers: thrusters ahead of the CG, at it, stronger
+    reverse than forward, wide rudders."""
+    g = ThrusterGeometry(1.2, x_t, fwd, rev, 3000.0, math.radians(a_max_deg), math.radians(20))
+    al = Allocator(g, table_points=301)
+    rng = np.random.default_rng(25)
+    for i in range(300):
+        tu, _, tr = _wrench(g, _random_command(rng, g))
+        res = al.allocate(0.0, tu, tr, None, None)
+        assert abs(res.tau_u_N - tu) <= 1.0 and abs(res.tau_r_Nm - tr) <= 1.0, (x_t, i, res)
