@@ -1,0 +1,52 @@
+"""``usv-sim``: command-line front end of the simulated Explorer.
+
+    usv-sim [--config FILE] <subcommand> ...
+
+Subcommands live in the modules listed in :data:`SUBCOMMAND_MODULES`; each module has a
+``register(subparsers)`` function that adds its parsers and sets ``handler=fn`` with
+``fn(args, cfg) -> int``. To add a subcommand, write such a function and add the module's name
+here. The config is loaded (and validated) once, before any handler runs: a bad ``--config``
+makes every subcommand exit with status 2 and the :class:`ConfigError` message on stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
+
+#: Modules that contribute subcommands, in the order they appear in ``--help``.
+SUBCOMMAND_MODULES: list[str] = ["sitl.maneuvers", "sitl.schedule"]
+
+EXIT_CONFIG_ERROR = 2
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The full ``usv-sim`` parser with every registered subcommand."""
+    ap = argparse.ArgumentParser(
+        prog="usv-sim",
+        description="Simulated Explorer USV: manoeuvres, open-loop schedules and more.",
+    )
+    ap.add_argument("--config", default=None, metavar="FILE",
+                    help=f"vessel/simulation config (default {DEFAULT_CONFIG_PATH})")
+    sub = ap.add_subparsers(dest="command", required=True, metavar="<subcommand>")
+    for name in SUBCOMMAND_MODULES:
+        importlib.import_module(name).register(sub)
+    return ap
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``usv-sim`` console script."""
+    args = build_parser().parse_args(argv)
+    try:
+        cfg = load_config(args.config)
+        return int(args.handler(args, cfg) or 0)
+    except ConfigError as exc:
+        print(f"usv-sim: error: {exc}", file=sys.stderr)
+        return EXIT_CONFIG_ERROR
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
