@@ -500,3 +500,47 @@ class Environment:
         s = x_m * self._wave_cchi + y_m * self._wave_schi
         theta = self._wave_theta @ np.array((1.0, t_s, s))
         return float(self.wave_amplitude_m @ np.cos(theta))
+
+
+def force_statistics(cfg: EnvironmentConfig, vessel: VesselConfig, *, seed: int = 1,
+                     duration_s: float = 1800.0, dt_s: float = 0.05,
+                     speed_m_s: float = 0.0) -> list[dict]:
+    """RMS and mean of each load component for a hull held on a straight course at
+    ``speed_m_s``, for headings relative to the waves of 180° (head), 135°, 90° (beam), 45°
+    and 0° (following). Returns one row per heading (N, N, N·m)."""
+    rows = []
+    wave_from = math.radians(cfg.waves.direction_deg)
+    for rel_deg in (180.0, 135.0, 90.0, 45.0, 0.0):
+        # "relative 180°" = bow into the waves: heading = direction the waves come from
+        psi = wave_from + math.radians(180.0 - rel_deg)
+        env = Environment(cfg, vessel, seed=seed, step_s=dt_s)
+        n = round(duration_s / dt_s)
+        rec = np.empty((n, 12))
+        for k in range(n):
+            env.advance()
+            t = k * dt_s
+            eta = np.array([speed_m_s * t * math.cos(psi), speed_m_s * t * math.sin(psi), psi])
+            s = env.sample(t, eta, np.array([speed_m_s, 0.0, 0.0]))
+            rec[k] = (*s.current_N, *s.wind_N, *s.wave_first_order_N, *s.wave_drift_N)
+        rows.append({"heading_rel_waves_deg": rel_deg,
+                     "rms": np.sqrt(np.mean(rec**2, axis=0)).round(1).tolist(),
+                     "mean": rec.mean(axis=0).round(1).tolist()})
+    return rows
+
+
+if __name__ == "__main__":  # python -m sitl.environment [SPEED_M_S]: the table of docs/vessel.md
+    import sys
+
+    from autopilot.config import load_config
+
+    _cfg = load_config()
+    _u = float(sys.argv[1]) if len(sys.argv) > 1 else 0.0
+    print(f"loads at {_u} m/s, RMS (mean) over 1800 s; columns X N, Y N, N N·m")
+    for _row in force_statistics(_cfg.environment, _cfg.vessel, speed_m_s=_u):
+        print(f"encounter angle μ = {_row['heading_rel_waves_deg']:3.0f}° "
+              "(180 head, 90 beam, 0 following):")
+        for _i, _name in enumerate(("current", "wind", "wave 1st order", "wave drift")):
+            _r = _row["rms"][3 * _i:3 * _i + 3]
+            _m = _row["mean"][3 * _i:3 * _i + 3]
+            print(f"   {_name:15s} " + "  ".join(f"{a:8.1f} ({b:8.1f})" for a, b in zip(_r, _m,
+                                                                                    strict=True)))
