@@ -22,7 +22,7 @@ The virtual course is ψ_d + atan2(w_y, w_x), the virtual heading removes the si
 u_c = √(|w|² − v²). Their rates r_c, u̇_c come from the analytic derivatives of w along the
 measured motion; β̇ uses the nominal model driven by the previous applied input.
 
-**Kinetic level — integral sliding surfaces (Fossen 2011, Ch. 12; Healey & Lienard 1993)** on the
+**Kinetic level — integral sliding surfaces (Healey & Lienard 1993; Fossen 2011)** on the
 nominal decoupled model of Eq. 17 (autopilot.vessel.nu_dot_decoupled)::
 
     s_u = ũ + λ_u ∫ũ dt,                     ũ = u − u_c
@@ -33,9 +33,9 @@ nominal decoupled model of Eq. 17 (autopilot.vessel.nu_dot_decoupled)::
 
 so that ṡ = −k s − k̂ tanh(s/φ) + d/m on each channel (d the lumped unknown force). The reaching
 law −k s − k̂ tanh(s/φ) is the constant-plus-proportional rate law of Gao & Hung (1993) with a
-tanh boundary layer against chattering (Slotine & Li 1991, Ch. 7).
+tanh boundary layer against chattering (Slotine & Li 1991, sliding control).
 
-**Adaptive switching gains with leakage** (σ-modification, Ioannou & Sun 1996, Ch. 8; the gain
+**Adaptive switching gains with leakage** (σ-modification, Ioannou & Sun 1996; the gain
 law of adaptive SMC as in Huang, Kuo & Chang 2008), with a dead zone of one boundary-layer
 width so the gain does not creep up on noise inside the layer::
 

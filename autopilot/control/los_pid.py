@@ -2,7 +2,7 @@
 
 What an ArduPilot-style boat autopilot does, made to track a moving reference:
 
-**Guidance — integral line-of-sight on the reference path** (Fossen 2011, Ch. 10: lookahead-based
+**Guidance — integral line-of-sight on the reference path** (Fossen 2011: lookahead-based
 LOS steering; the integral term of Børhaug, Pavlov & Pettersen 2008 handles the sideslip that
 currents, turning and constant sway forces cause). The path near the reference point p_d(t) is
 its osculating circle (tangent ψ_d, signed curvature κ = r_d/u_d). The boat's position is
@@ -25,8 +25,8 @@ the moving reference), clipped to [0, u_max] and to ±Δu_max about u_d:
 
     u_des = u_d − k_x σ − (k_x/T_x) ∫σ dt
 
-**Speed loop** — drag feedforward at the demanded speed plus a PI (Fossen's PID pole placement on
-m11 with bandwidth ω_u):
+**Speed loop** — drag feedforward at the demanded speed plus a PI (PID pole placement on m11 with
+bandwidth ω_u, Fossen 2011):
 
     τ_u = X_u u_des + X_|u|u |u_des| u_des + m11 u̇_d
           + m11 ω_u (u_des − u) + (m11 ω_u/T_u) ∫(u_des − u) dt
@@ -43,9 +43,17 @@ sway–yaw mode (+1.45 s⁻¹ at 5 m/s) amplifies. With ψ̃ = wrap(ψ − χ_d)
     τ_r = N_r r_cmd + N_|r|r |r_cmd| r_cmd + m33 ṙ_cmd + K_β u v
           + m33 ω_r (r_cmd − r) + (m33 ω_r/T_r) ∫(r_cmd − r) dt
 
-(K_p,rate = m33 ω_r by pole placement on the yaw inertia, Fossen 2011, Ch. 12.) Unlike the ASMC,
-the loop does not cancel the Munk moment or N_v v — a practitioner's PID knows only the hull's
-inertia and drag; the rate integral carries the steady moment in a turn.
+(K_p,rate = m33 ω_r by pole placement on the yaw inertia, as Fossen 2011 designs PID autopilots.)
+
+**Sway-velocity feedback K_β u v — the one term ArduPilot does not have.** Without it no gain set
+we tried holds this hull at 5 m/s, even starting on the track: the Munk moment grows by
+≈ 44.5 kN·m per m/s of sway at 5 m/s, and sway builds at ≈ 2.5·|r| m/s², so the restoring moment
+must rise faster than the 5 kN·m/s slew allows as soon as |r| exceeds ≈ 0.045 rad/s; gentle gains
+are too slow for the +1.45 s⁻¹ mode, stiff ones turn the slew limit into a limit cycle
+(docs/baselines.md, "What we noticed"). A practitioner meets this as "fishtailing at speed" and
+adds a sideslip term; K_β u v has the Munk moment's own form ((m22 − m11) u v), with K_β a tuned
+gain, not the model's value. Unlike the ASMC, the loop still does not cancel any model term
+exactly; the rate integral carries the remaining steady moment in a turn.
 
 **Limits and anti-windup.** The output is clipped by ``InputLimits.clip`` (magnitude and rate);
 each integrator (along-track, speed, heading, ILOS) stops when the channel it feeds is clipped in
