@@ -53,6 +53,16 @@ class VehicleThread:
     def vehicle(self):
         return self.runner.vehicle
 
+    def wait_param(self, name: str, value: float, timeout: float = 10.0) -> bool:
+        return wait_for(lambda: self.runner.param_table.get(name) == pytest.approx(value),
+                        timeout)
+
+    def wait_armed(self, armed: bool = True, timeout: float = 10.0) -> bool:
+        return wait_for(lambda: self.vehicle.armed == armed, timeout)
+
+    def wait_mode(self, mode: int, timeout: float = 10.0) -> bool:
+        return wait_for(lambda: int(self.vehicle.mode) == mode, timeout)
+
     def stored(self, mission_type: int = 0):
         return self.runner.mission.store.items(mission_type)
 
@@ -104,11 +114,15 @@ class Station:
     def command(self, cmd: int, *params: float, timeout: float = WAIT_S):
         p = list(params) + [0.0] * (7 - len(params))
         self.mav.command_long_send(1, 1, cmd, 0, *p)
-        return self.wait("COMMAND_ACK", lambda m: m.command == cmd, timeout)
+        return self.wait("COMMAND_ACK", lambda m: m.command == cmd and self._mine(m), timeout)
+
+    def _mine(self, m) -> bool:
+        # Replies go to every peer of the link; keep the ones addressed to this station.
+        return m.target_system in (0, self.sysid)
 
     def command_int(self, cmd: int, frame: int, p1=0.0, p2=0.0, p3=0.0, p4=0.0, x=0, y=0, z=0.0):
         self.mav.command_int_send(1, 1, frame, cmd, 0, 0, p1, p2, p3, p4, x, y, z)
-        return self.wait("COMMAND_ACK", lambda m: m.command == cmd)
+        return self.wait("COMMAND_ACK", lambda m: m.command == cmd and self._mine(m))
 
     def statustexts(self, seconds: float = 0.3) -> list[str]:
         return texts_of(self.drain(seconds))

@@ -100,10 +100,10 @@ class MissionGlue:
     def check_runnable(self) -> str | None:
         """Why AUTO cannot run the stored mission, or ``None``."""
         s = self.sequencer
+        # A transfer in progress does not matter: the stored (running) mission changes only
+        # when an upload completes, atomically, and the sequencer then reloads it.
         if s.state == mavlink2.MISSION_STATE_NO_MISSION or s.total == 0:
             return "no mission loaded"
-        if self.protocol.busy:
-            return "mission transfer in progress"
         return None
 
     def _events(self, events) -> None:

@@ -655,7 +655,9 @@ class Vehicle:
         motors = MAV.MAV_SYS_STATUS_SENSOR_MOTOR_OUTPUTS
         present = gps | ahrs | mag | motors
         enabled = gps | ahrs | mag | (motors if self.armed else 0)
-        health = 0
+        # No fence is enforced (not present), but its health bit means "not breached", as
+        # ArduPilot reports it; MAVProxy otherwise announces a "fence breach".
+        health = MAV.MAV_SYS_STATUS_GEOFENCE
         if self.position_valid():
             health |= gps | ahrs | mag
         if self._actuators is not None:
