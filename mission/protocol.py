@@ -49,8 +49,9 @@ plan, the sequencer and MISSION_CURRENT are untouched.
 - No item for ``item_timeout_s``: the request is repeated up to ``retries`` times, then ACK
   OPERATION_CANCELLED; ``overall_timeout_s`` after COUNT the transfer is cancelled likewise.
 - MISSION_ACK from the uploading station (it cancelled): transfer over, old plan kept.
-- Items when no upload runs: the last item of the upload just accepted → ACK ACCEPTED again (the
-  station missed our ACK); items with ``current`` 2 or 3 (ArduPilot's guided-mode convention) →
+- Items when no upload runs: the very last item of the upload just committed, from the same
+  station, before it sent anything else that changes plans → ACK ACCEPTED again (it missed our
+  ACK); items with ``current`` 2 or 3 (ArduPilot's guided-mode convention) →
   ``[]`` (left to the vehicle); anything else → ACK ERROR.
 
 Download: MISSION_REQUEST_LIST → MISSION_COUNT → MISSION_REQUEST_INT / MISSION_REQUEST →
@@ -397,6 +398,7 @@ class MissionProtocol:
                 ),
             ]
         self._transfer = None  # the same station restarted: abandon its old transfer
+        self._last_upload = None  # ...and it has moved on from its last upload
         count = int(msg.count)
         if count > self.capacity[t]:
             return [
@@ -408,7 +410,6 @@ class MissionProtocol:
             ]
         if count == 0:
             return self._clear(src, t)
-        self._last_upload = None
         self._transfer = _Transfer("upload", t, src, count, self._now, self._now, self.retries)
         return [self._request(self._transfer)]
 
@@ -420,7 +421,12 @@ class MissionProtocol:
         if tr is None or tr.kind != "upload":
             last = self._last_upload
             if last is not None and last[0] == src and last[1] == t and msg.seq == last[2].seq:
-                return [self._ack(src, mavlink2.MAV_MISSION_ACCEPTED, t)]
+                try:
+                    same = item_from_message(msg) == last[2]
+                except MissionItemError:
+                    same = False
+                if same:  # the station missed our ACK of the upload just committed
+                    return [self._ack(src, mavlink2.MAV_MISSION_ACCEPTED, t)]
             if msg.current in (2, 3):
                 return []  # ArduPilot guided-mode / altitude-change request: the vehicle's business
             return [
