@@ -8,10 +8,11 @@ as_printed:
   mpc:
     period_s: 0.1          # Table 3, T_s
     horizon_np: 30         # Table 3
-    horizon_nc: 5          # Table 3
+    move_blocks: [1, 1, 1, 1, 1]   # Table 3, N_c = 5 single moves, then the input is held
     q_x_e: 1000.0          # Table 3, Q = diag(1e3, 1e3, 5e3)
     q_y_e: 1000.0
     q_psi_e: 5000.0
+    q_r_error: 0.0         # outputs are [x_e, y_e, ψ_e] only (Eq. 30)
     r_tau_u: 0.1           # Table 3, R = diag(0.1, 0.1) on ΔU in N and N·m
     r_tau_r: 0.1
     # ρ_ζ is not given in Table 3; Section 4.3 sweeps {0, 1, 10, 100} and calls the weight
@@ -19,6 +20,10 @@ as_printed:
     rho_zeta: 100.0
     scale_variables: false          # the paper's QP is in newtons
     linearize_about: reference      # Section 2.4: linearised about the reference trajectory
+    riccati_iterations: 0           # no terminal cost in Eq. 33
+    prestabilise: false             # open-loop prediction Y = Ψξ + ΘΔU (Eq. 32)
+    prestabiliser_r_factor: 1.0     # (unused without prestabilise)
+    constrained_steps: 5            # (unused without prestabilise: all N_c moves constrained)
     osqp_eps_abs: 1.0e-3            # OSQP defaults: the paper names no solver settings
     osqp_eps_rel: 1.0e-3
     osqp_max_iter: 4000
@@ -55,6 +60,10 @@ as_printed:
     comp_max_fraction: 0.0
     rate_aware: false              # Section 3.3 reconstructs magnitude bounds only
     project_total: false           # U_total = U_mpc + U_comp is applied as is (Eq. 58)
+    # Wave filter on the model residual (the part of ΔX_k the model does not explain enters the
+    # prediction through a first-order low-pass). Measured: a 1–5 s filter raises Test 1's cost
+    # 30× under the default sea (its lag costs more than the wave motion), so it is off; the
+    # observer's own low-pass (above) does the wave filtering for the compensation.
     residual_filter_time_constant_s: 0.0
 
 ours:
@@ -63,20 +72,34 @@ ours:
     # Longer horizon: the sway–yaw mode is open-loop unstable (+1.45 s^-1 at 5 m/s); a 3 s
     # horizon with Q/R as printed drifts (Notes, probe). 6 s sees the turn through.
     horizon_np: 60
-    horizon_nc: 5
+    # N_c = 7 ramp blocks covering the horizon: the paper's N_c = 5 single moves change the
+    # input by at most 5 × 300 N within the plan and hold it for the remaining 5.5 s, so the
+    # plan cannot "accelerate, then ease off", and catching up at 5 m/s overshoots to 10 m/s.
+    move_blocks: [1, 1, 1, 2, 4, 8, 13, 30]
     q_x_e: 1000.0
     q_y_e: 1000.0
     q_psi_e: 5000.0
-    # With ΔU in newtons, R = 0.1 is a heavy brake against Q = 1e3 on metres; a lighter R lets
-    # the controller use the rate budget (the hard rate limits still bound it).
-    r_tau_u: 1.0e-3
-    r_tau_r: 1.0e-3
+    # Weight on the yaw-rate error r − r_d (rad/s), a fourth predicted output: damps the
+    # open-loop-unstable sway–yaw mode before it needs more moment than the rate limit gives.
+    q_r_error: 100000.0
+    r_tau_u: 0.1           # Table 3 (a lighter R, 1e-2 or 1e-3, chatters at the rate limit)
+    r_tau_r: 0.1
     rho_zeta: 100.0
     scale_variables: true           # ΔU in units of the per-step rate limit: O(1) variables
     linearize_about: state          # the linearisation point is where the boat is
+    # LQR terminal cost on ξ_N (Eq. 29 model, Q on Y, R on ΔU): the infinite-horizon tail an
+    # open-loop-unstable plant needs; 3 Riccati steps per solve track the slowly varying P.
+    riccati_iterations: 3
+    # Pre-stabilised prediction ΔU = −Kξ + c (autopilot/control/mpc_closed_loop.py). It is the
+    # only variant that holds Test 2 in calm water (the open-loop prediction of the unstable
+    # sway–yaw mode over 6 s grows e^(1.45·6) ≈ 6000× at 5 m/s and swamps the QP), but it loses
+    # Test 1 under the default disturbance, so it is off by default (docs/controller.md).
+    prestabilise: false
+    prestabiliser_r_factor: 10000.0 # K from an LQR with R × 1e4: gentle enough for the rate limits
+    constrained_steps: 3            # rate (hard) and magnitude (soft) limits on 3 moves
     osqp_eps_abs: 1.0e-5
     osqp_eps_rel: 1.0e-5
-    osqp_max_iter: 200
+    osqp_max_iter: 1000
     osqp_polishing: false           # polish prints to stdout from C on every no-active-set solve; tight eps instead
   observer:
     enabled: true
@@ -111,4 +134,8 @@ ours:
     comp_max_fraction: 0.5          # and at most half of the magnitude range
     rate_aware: true                # MPC rate bounds shrink by the compensation's step
     project_total: true             # the thrusters never see an infeasible total
+    # Wave filter on the model residual (the part of ΔX_k the model does not explain enters the
+    # prediction through a first-order low-pass). Measured: a 1–5 s filter raises Test 1's cost
+    # 30× under the default sea (its lag costs more than the wave motion), so it is off; the
+    # observer's own low-pass (above) does the wave filtering for the compensation.
     residual_filter_time_constant_s: 0.0

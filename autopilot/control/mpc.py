@@ -33,6 +33,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import osqp
+import scipy.linalg
 import scipy.sparse as sp
 
 from autopilot.vessel import HullParams
@@ -43,11 +44,27 @@ class MpcSettings:
     period_s: float
     horizon_np: int
     horizon_nc: int
+    # Lengths of the move blocks: within block b the per-step increment ΔU is one variable w_b
+    # (a ramp), so N_c variables can shape the input over the whole horizon. The paper's N_c
+    # single moves are (1, 1, 1, 1, 1); after the last block the input is held.
+    move_blocks: tuple[int, ...]
     q_diag: tuple[float, float, float]  # weights on x_e (m), y_e (m), ψ_e (rad)
     r_diag: tuple[float, float]  # weights on Δτ_u (N), Δτ_r (N·m)
     rho_zeta: float  # slack weight ρ_ζ
+    # Optional weight on the yaw-rate error r − r_d as a fourth predicted output (ours: damps
+    # the open-loop-unstable sway–yaw mode); 0 = the paper's outputs [x_e, y_e, ψ_e] only.
+    q_r_error: float
     scale_variables: bool
     linearize_about: str  # "reference" | "state"
+    # Terminal cost ξ_Nᵀ P ξ_N with P the LQR cost-to-go of the incremental model (Q on Y,
+    # R on ΔU), tracked by ``riccati_iterations`` Riccati steps per solve from the previous P.
+    # 0 = no terminal cost (the paper).
+    riccati_iterations: int
+    # Pre-stabilised prediction (ours, autopilot/control/mpc_closed_loop.py): ΔU = −Kξ + c with
+    # the LQR gain K inside the prediction. False = the paper's open-loop prediction.
+    prestabilise: bool
+    prestabiliser_r_factor: float  # the LQR of K uses R × this factor
+    constrained_steps: int  # limits imposed on the first predicted moves (prestabilised)
     eps_abs: float
     eps_rel: float
     max_iter: int
@@ -58,6 +75,16 @@ class MpcSettings:
             raise ValueError(
                 f"need 1 <= horizon_nc <= horizon_np, "
                 f"got nc={self.horizon_nc}, np={self.horizon_np}"
+            )
+        if len(self.move_blocks) != self.horizon_nc or self.move_blocks[0] != 1:
+            raise ValueError(
+                f"move_blocks must have horizon_nc = {self.horizon_nc} entries and start with 1, "
+                f"got {self.move_blocks}"
+            )
+        if any(b < 1 for b in self.move_blocks) or sum(self.move_blocks) > self.horizon_np:
+            raise ValueError(
+                f"move_blocks must be >= 1 and sum to <= horizon_np = {self.horizon_np}, "
+                f"got {self.move_blocks}"
             )
         if self.linearize_about not in ("reference", "state"):
             raise ValueError(
@@ -73,6 +100,10 @@ class MpcBounds:
     u_max: np.ndarray  # (2,)
     du_min: np.ndarray  # (2,) per step
     du_max: np.ndarray  # (2,) per step
+    # L of Eq. 37 for this solve: how far ζ = 1 relaxes each magnitude bound (N, N·m), > 0.
+    # The composite law passes the reconstruction margin |τ_comp| + U_safe, so ζ can give back
+    # at most what the compensation took, never more than the physical limits.
+    slack_span: np.ndarray  # (2,)
 
 
 @dataclass(frozen=True, slots=True)
@@ -142,22 +173,28 @@ class IncrementalMpc:
         self,
         hull: HullParams,
         settings: MpcSettings,
-        slack_span: np.ndarray,
         du_scale: np.ndarray,
     ) -> None:
-        """``slack_span`` is L of Eq. 37: how far ζ = 1 moves each magnitude bound (N, N·m);
-        ``du_scale`` the physical per-step rate limits, the unit of the scaled variables."""
+        """``du_scale``: the physical per-step rate limits, the unit of the scaled variables."""
         self.hull = hull
-        self._l_vec = np.asarray(slack_span, dtype=float)
-        if self._l_vec.shape != (2,) or not np.all(self._l_vec > 0):
-            raise ValueError(f"slack_span must be two positive numbers, got {slack_span!r}")
         self.s = settings
         nc, npred = settings.horizon_nc, settings.horizon_np
         self._nc, self._np = nc, npred
         self._nz = 2 * nc + 1
         self._blk = max(1, int(np.ceil(np.sqrt(npred + 1))))
+        blocks = np.asarray(settings.move_blocks)
+        self._block_len = blocks.astype(float)
+        starts = np.concatenate([[0], np.cumsum(blocks)[:-1]])
+        ends = np.cumsum(blocks)
+        i = np.arange(1, npred + 1)
+        self._hi_idx = [np.clip(i - s0, 0, None) for s0 in starts]
+        self._lo_idx = [np.clip(i - np.minimum(e0, i), 0, None) for e0 in ends]
+
         self._nblk = int(np.ceil((npred + 1) / self._blk))
-        self._qbar = np.tile(np.asarray(settings.q_diag, dtype=float), npred)  # (3Np,)
+        self._out = [0, 1, 2, 5] if settings.q_r_error > 0 else [0, 1, 2]
+        self._ny = len(self._out)
+        qy = list(settings.q_diag) + ([settings.q_r_error] if settings.q_r_error > 0 else [])
+        self._qbar = np.tile(np.asarray(qy, dtype=float), npred)  # (ny Np,)
         self._r = np.asarray(settings.r_diag, dtype=float)
         self._scale = (
             np.asarray(du_scale, dtype=float) if settings.scale_variables else np.ones(2)
@@ -165,6 +202,7 @@ class IncrementalMpc:
         if self._scale.shape != (2,) or not np.all(self._scale > 0):
             raise ValueError(f"du_scale must be two positive numbers, got {du_scale!r}")
         self._prev_plan: np.ndarray | None = None
+        self._p_term: np.ndarray | None = None
         self.last_model: tuple[np.ndarray, np.ndarray] | None = None  # (A, B) of the last solve
         self._prob: osqp.OSQP | None = None
         self._p_idx: np.ndarray | None = None
@@ -173,8 +211,9 @@ class IncrementalMpc:
     # ------------------------------------------------------------------ model
     def _prediction(
         self, a: np.ndarray, b: np.ndarray, dx0: np.ndarray, y0: np.ndarray, dc: np.ndarray
-    ) -> tuple[np.ndarray, np.ndarray]:
-        """Free response Y_free (N_p, 3) and Θ (3 N_p, 2 N_c), by recursion."""
+    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Free response Y_free (N_p, 3), Θ (3 N_p, 2 N_c), and the terminal ΔX_N: its free
+        value (6,) and its sensitivity to the block variables (6, 2 N_c)."""
         npred, nc = self._np, self._nc
         # Powers A^0 … A^{N_p} by blocks, with two batched products instead of N_p small ones:
         # A^{bj+i} = (A^b)^j A^i. Column 0 of M is ΔX_k, columns 1–2 are B.
@@ -198,13 +237,53 @@ class IncrementalMpc:
         # (T_s times the change of u_d, r_d per step) and is propagated without A (A ≈ I for
         # this correction) — second order in T_s, and it saves N_p products.
         dxs = cols[1:, :, 0] + np.cumsum(dc, axis=0)
-        y_free = y0 + np.cumsum(dxs[:, :3], axis=0)
+        y_free = y0 + np.cumsum(dxs[:, self._out], axis=0)
         g = np.cumsum(cols[:npred, :, 1:], axis=0)  # G_n = Σ_{m≤n} A^m B, (Np, 6, 2)
-        cg = g[:, :3, :]  # (Np, 3, 2)
-        theta = np.zeros((npred, 3, nc, 2))
+        # Θ for ramp blocks: block b = steps [s_b, e_b) contributes to Y_i (i = 1..N_p)
+        # Σ_{l=s_b}^{min(e_b, i)−1} C G_{i−1−l} = CGG[i − s_b] − CGG[i − min(e_b, i)],
+        # with CGG[n] = Σ_{m<n} C G_m.
+        ny = self._ny
+        cgg = np.zeros((npred + 1, ny, 2))
+        np.cumsum(g[:, self._out, :], axis=0, out=cgg[1:])
+        theta = np.empty((npred, ny, nc, 2))
         for j in range(nc):
-            theta[j:, :, j, :] = cg[: npred - j]
-        return y_free, theta.reshape(3 * npred, 2 * nc)
+            theta[:, :, j, :] = cgg[self._hi_idx[j]] - cgg[self._lo_idx[j]]
+        # ΔX_N = A^N ΔX_k + Σ_b Σ_{l∈b} A^{N−1−l} B w_b ;  Σ_{l=s}^{e−1} A^{N−1−l} B = G_{N−1−s} −
+        # G_{N−1−e} with G_{−1} = 0
+        gz = np.zeros((npred + 1, 6, 2))
+        gz[1:] = g
+        phi = np.empty((6, nc, 2))
+        for j in range(nc):
+            phi[:, j, :] = gz[self._hi_idx[j][-1]] - gz[self._lo_idx[j][-1]]
+        return y_free, theta.reshape(ny * npred, 2 * nc), dxs[-1], phi.reshape(6, 2 * nc)
+
+    def _terminal_weight(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """LQR cost-to-go P of ξ_{k+1} = Ã ξ_k + B̃ ΔU_k (Eq. 29) for Q on Y and R on ΔU,
+        refined by a few Riccati iterations from the last step's P (the model changes slowly);
+        solved from scratch with the DARE at the first step."""
+        at = np.zeros((9, 9))
+        at[:6, :6] = a
+        at[6:, :6] = a[:3]
+        at[6:, 6:] = np.eye(3)
+        bt = np.vstack([b, b[:3]])
+        qt = np.zeros((9, 9))
+        qt[6:, 6:] = np.diag(self.s.q_diag)
+        rt = np.diag(self._r)
+        if self._p_term is None:
+            try:
+                self._p_term = scipy.linalg.solve_discrete_are(at, bt, qt, rt)
+            except (np.linalg.LinAlgError, ValueError):
+                self._p_term = qt.copy()
+        p = self._p_term
+        for _ in range(self.s.riccati_iterations):
+            pb = p @ bt
+            k = np.linalg.solve(rt + bt.T @ pb, pb.T @ at)
+            p = qt + at.T @ p @ at - at.T @ pb @ k
+            p = 0.5 * (p + p.T)
+        if not np.all(np.isfinite(p)):
+            p = qt.copy()
+        self._p_term = p
+        return p
 
     # ------------------------------------------------------------------ QP
     def _setup(self, p_full: np.ndarray, q: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> None:
@@ -215,14 +294,21 @@ class IncrementalMpc:
         cum = np.zeros((2 * nc, 2 * nc))
         for j in range(nc):
             for l_ in range(j + 1):
-                cum[2 * j : 2 * j + 2, 2 * l_ : 2 * l_ + 2] = np.diag(self._scale)
-        ell = np.tile(self._l_vec, nc)[:, None]
+                cum[2 * j : 2 * j + 2, 2 * l_ : 2 * l_ + 2] = np.diag(
+                    self._scale * self._block_len[l_]
+                )
+        ell = np.tile(self._l_vec, nc)[:, None]  # placeholder values; updated every solve
         upper = np.hstack([cum, -ell])
         lower = np.hstack([cum, ell])
         zeta = np.zeros((1, nz))
         zeta[0, -1] = 1.0
         rows = np.vstack([rate, upper, lower, zeta])
         self._a_mat = sp.csc_matrix(rows)
+        # the ζ column (last) holds −L (upper rows), +L (lower rows) and 1 (its box), in order
+        self._a_data = self._a_mat.data.copy()
+        self._zeta_col = int(self._a_mat.indptr[-2])
+        if self._a_mat.indptr[-1] - self._zeta_col != 4 * nc + 1:
+            raise AssertionError("unexpected sparsity in the slack column")
         # dense upper triangle in CSC order (column-major, rows ascending), zeros kept explicit
         cols_, rows_ = np.nonzero(np.tril(np.ones((nz, nz))))  # transposed lower = upper, CSC
         self._p_rows, self._p_cols = rows_, cols_
@@ -282,15 +368,30 @@ class IncrementalMpc:
         if d_accel_rate is not None:
             dc = dc + ts * d_accel_rate
         self.last_model = (a, b)
-        y_free, theta = self._prediction(a, b, dx, x[:3], dc)
+        y_free, theta, dxn_free, phi = self._prediction(a, b, dx, x[self._out], dc)
+        if self._ny == 4:
+            y_free[:, 3] -= r_d[1:]  # the fourth output is r − r_d
 
         first = self._prob is None
         scale = self._scale
         sfull = np.tile(scale, self._nc)
         theta_s = theta * sfull[None, :]
         h = theta_s.T @ (theta_s * self._qbar[:, None])
-        h[np.diag_indices_from(h)] += np.tile(self._r, self._nc) * sfull**2
+        # Σ_l ‖ΔU_l‖²_R over every step of every block
+        h[np.diag_indices_from(h)] += (
+            np.tile(self._r, self._nc) * sfull**2 * np.repeat(self._block_len, 2)
+        )
         g = theta_s.T @ (self._qbar * y_free.ravel())
+        if s.riccati_iterations > 0:
+            p_t = self._terminal_weight(a, b)
+            # ξ_N = [ΔX_N; Y_N], both affine in w
+            ny = self._ny
+            xi_free = np.concatenate([dxn_free, y_free[-1, :3]])
+            xi_w = np.vstack([phi, theta[-ny : -ny + 3] if ny == 4 else theta[-3:]])
+            xi_w = xi_w * sfull[None, :]
+            pw_ = p_t @ xi_w
+            h += xi_w.T @ pw_
+            g += pw_.T @ xi_free
         nz = self._nz
         p_full = np.zeros((nz, nz))
         p_full[:-1, :-1] = h
@@ -311,14 +412,25 @@ class IncrementalMpc:
         inf = np.full(2 * nc, np.inf)
         lo = np.concatenate([du_lo, -inf, mag_lo, [0.0]])
         hi = np.concatenate([du_hi, mag_hi, inf, [1.0]])
+        span = np.asarray(bounds.slack_span, dtype=float)
+        if span.shape != (2,) or not np.all(span > 0) or not np.all(np.isfinite(span)):
+            raise ValueError(f"slack_span must be two positive finite numbers, got {span!r}")
+        self._l_vec = span
         try:
             if first:
                 self._setup(p_full, q, lo, hi)
                 build_ms = (time.perf_counter() - t0) * 1e3
             else:
                 build_ms = (time.perf_counter() - t0) * 1e3
+                ax = self._a_data.copy()
+                ls = np.tile(span, nc)
+                ax[self._zeta_col:] = np.concatenate([-ls, ls, [1.0]])
                 self._prob.update(
-                    Px=p_full[self._p_rows, self._p_cols][self._p_order], q=q, l=lo, u=hi
+                    Px=p_full[self._p_rows, self._p_cols][self._p_order],
+                    Ax=ax,
+                    q=q,
+                    l=lo,
+                    u=hi,
                 )
             res = self._prob.solve(raise_error=False)
             status = str(res.info.status)
@@ -345,7 +457,7 @@ class IncrementalMpc:
             slack = 0.0
         self._prev_plan = plan
         du0 = plan[0].copy()
-        pred = y_free + (theta @ plan.ravel()).reshape(self._np, 3)
+        pred = (y_free + (theta @ plan.ravel()).reshape(self._np, self._ny))[:, :3]
         return MpcSolution(
             delta_u=du0,
             u_mpc=u_prev + du0,

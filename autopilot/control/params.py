@@ -31,15 +31,20 @@ _F = dict(allow_inf_nan=False)
 class MpcParams(_S):
     period_s: float = Field(gt=0.0, le=1.0, **_F)
     horizon_np: int = Field(ge=1, le=200)
-    horizon_nc: int = Field(ge=1, le=50)
+    move_blocks: list[int] = Field(min_length=1, max_length=50)
     q_x_e: float = Field(ge=0.0, le=1e9, **_F)
     q_y_e: float = Field(ge=0.0, le=1e9, **_F)
     q_psi_e: float = Field(ge=0.0, le=1e9, **_F)
+    q_r_error: float = Field(ge=0.0, le=1e12, **_F)
     r_tau_u: float = Field(gt=0.0, le=1e9, **_F)
     r_tau_r: float = Field(gt=0.0, le=1e9, **_F)
     rho_zeta: float = Field(ge=0.0, le=1e12, **_F)
     scale_variables: bool
     linearize_about: Literal["reference", "state"]
+    riccati_iterations: int = Field(ge=0, le=100)
+    prestabilise: bool
+    prestabiliser_r_factor: float = Field(gt=0.0, le=1e12, **_F)
+    constrained_steps: int = Field(ge=1, le=50)
     osqp_eps_abs: float = Field(gt=0.0, le=1.0, **_F)
     osqp_eps_rel: float = Field(ge=0.0, le=1.0, **_F)
     osqp_max_iter: int = Field(ge=10, le=100000)
@@ -104,12 +109,18 @@ def mpc_settings(p: MpcParams, rho_zeta: float | None = None) -> MpcSettings:
     return MpcSettings(
         period_s=p.period_s,
         horizon_np=p.horizon_np,
-        horizon_nc=p.horizon_nc,
+        horizon_nc=len(p.move_blocks),
+        move_blocks=tuple(p.move_blocks),
         q_diag=(p.q_x_e, p.q_y_e, p.q_psi_e),
         r_diag=(p.r_tau_u, p.r_tau_r),
         rho_zeta=p.rho_zeta if rho_zeta is None else rho_zeta,
+        q_r_error=p.q_r_error,
         scale_variables=p.scale_variables,
         linearize_about=p.linearize_about,
+        riccati_iterations=p.riccati_iterations,
+        prestabilise=p.prestabilise,
+        prestabiliser_r_factor=p.prestabiliser_r_factor,
+        constrained_steps=p.constrained_steps,
         eps_abs=p.osqp_eps_abs,
         eps_rel=p.osqp_eps_rel,
         max_iter=p.osqp_max_iter,
@@ -152,7 +163,8 @@ def build_mpc_family(
     observer_k: float | None = None,
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
-    the wave filter; ``mpc-wf`` is ``mpc`` with the set's wave filter."""
+    the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
+    residual instead of an observer."""
     if name not in MPC_FAMILY:
         raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
     c = cset.composite
@@ -168,8 +180,14 @@ def build_mpc_family(
         comp_max_fraction=c.comp_max_fraction,
         rate_aware=full and c.rate_aware,
         project_total=c.project_total,
+        # mpc-wf: plain MPC with the same low-pass as the observer's d̂ filter, on its model
+        # residual (Notes, second probe), so the observer's own share is visible
         residual_filter_time_constant_s=(
-            c.residual_filter_time_constant_s if name in ("rdo-mpc", "mpc-wf") else 0.0
+            c.residual_filter_time_constant_s
+            if name == "rdo-mpc"
+            else cset.observer.lowpass_time_constant_s
+            if name == "mpc-wf"
+            else 0.0
         ),
     )
     return RdoMpcController(name, hull, limits, mpc_settings(cset.mpc, rho_zeta), comp, obs)

@@ -32,6 +32,7 @@ import numpy as np
 
 from autopilot.control.base import ControlOutput, InputLimits, tracking_error
 from autopilot.control.mpc import IncrementalMpc, MpcBounds, MpcSettings
+from autopilot.control.mpc_closed_loop import PrestabilisedMpc
 from autopilot.control.observer import ObserverSettings, RbfDisturbanceObserver
 from autopilot.gnc import wrap_pi
 from autopilot.messages import VesselState, WrenchDemand
@@ -79,7 +80,11 @@ class RdoMpcController:
         self._u_min = np.array([limits.tau_u_min_N, -limits.tau_r_max_Nm])
         self._u_max = np.array([limits.tau_u_max_N, limits.tau_r_max_Nm])
         self._du = np.array([limits.tau_u_rate_N_s * ts, limits.tau_r_rate_Nm_s * ts])
-        self._mpc = IncrementalMpc(hull, mpc, self._u_max - self._u_min, self._du)
+        self._mpc: IncrementalMpc | PrestabilisedMpc
+        if mpc.prestabilise:
+            self._mpc = PrestabilisedMpc(hull, mpc, self._du)
+        else:
+            self._mpc = IncrementalMpc(hull, mpc, self._du)
         self._obs = RbfDisturbanceObserver(hull, observer) if observer is not None else None
         self._x_prev: np.ndarray | None = None
         self._dx_used = np.zeros(6)
@@ -182,7 +187,8 @@ class RdoMpcController:
             du_min = -np.maximum(self._du + np.minimum(du_comp, 0.0), 0.0)
         else:
             du_max, du_min = self._du.copy(), -self._du
-        bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max)
+        span = np.maximum(np.abs(u_comp) + np.asarray(self.cs.u_safe), 1e-3)
+        bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max, slack_span=span)
 
         # 4. MPC and the total
         sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds)
@@ -194,8 +200,7 @@ class RdoMpcController:
             clipped = np.clip(u_total, lo_t, np.maximum(lo_t, hi_t))
             if np.any(np.abs(clipped - u_total) > 1e-9):
                 projected = True
-                # the compensation yields: charge the difference to it
-                u_comp = u_comp + (clipped - u_total)
+                # the MPC sees next period what was really applied: U(k) = U_total − U_comp
                 u_total = clipped
 
         self._x_prev = x

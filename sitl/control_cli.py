@@ -1,0 +1,315 @@
+"""``usv-sim run | table4 | sensitivity | bench``: the Section 4 studies from the command line.
+
+    usv-sim run SCENARIO --controller NAME [--as-printed] [--seed N] [--rho-zeta X]
+                [--no-waves] [--calm] [--json FILE] [--plots DIR]
+    usv-sim table4 [--as-printed] [--seeds N] [--no-waves] [--jobs J] [--json FILE]
+    usv-sim sensitivity [--seeds N] [--json FILE]
+    usv-sim bench [--steps N] [--json FILE]
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import math
+import os
+import sys
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.config import ExplorerConfig
+from autopilot.vessel import HullParams
+from sitl.scenarios import CONTROLLERS, SCENARIOS, RunResult, observer_scores, run_scenario
+
+PAPER_TABLE4 = {  # Section 4, Table 4: cumulative Σ J_k
+    1: {"mpc": 781_050.0, "asmc": 771_000.0, "rdo-mpc": 753_200.0},
+    2: {"mpc": 830_250.0, "asmc": 831_450.0, "rdo-mpc": 739_250.0},
+}
+TABLE4_CONTROLLERS = ("mpc", "mpc-wf", "asmc", "rdo-mpc", "los-pid")
+RHO_SWEEP = (0.0, 1.0, 10.0, 100.0)
+
+
+def _write_json(path: str | None, data: dict) -> None:
+    if path:
+        p = Path(path)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(p.suffix + ".tmp")
+        tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
+        os.replace(tmp, p)
+
+
+def _json_default(o):
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def _positive_int(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {v}")
+    return v
+
+
+def _seed(text: str) -> int:
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"seed must be an integer, got {text!r}") from None
+    if not 0 <= v < 2**32:
+        raise argparse.ArgumentTypeError(f"seed must be in [0, 2^32), got {v}")
+    return v
+
+
+def _nonneg_float(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
+    if not math.isfinite(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text!r}")
+    return v
+
+
+# --------------------------------------------------------------------------- run
+def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
+    res = run_scenario(
+        cfg,
+        args.scenario,
+        args.controller,
+        seed=args.seed,
+        as_printed=args.as_printed,
+        rho_zeta=args.rho_zeta,
+        waves=not args.no_waves,
+        environment=not args.calm,
+    )
+    out = dict(res.metrics)
+    if args.controller == "rdo-mpc":
+        out["observer"] = observer_scores(res.log, HullParams.from_config(cfg.vessel))
+    _print_run(out)
+    _write_json(args.json, out)
+    if args.plots:
+        from sitl.plots import plot_run
+
+        for p in plot_run(res, cfg, Path(args.plots)):
+            print(f"wrote {p}")
+    return 0
+
+
+def _print_run(m: dict) -> None:
+    print(
+        f"{m['scenario']} {m['controller']}{' (as printed)' if m['as_printed'] else ''} "
+        f"seed {m['seed']}: cumulative_cost {m['cumulative_cost']:.4g} "
+        f"(error term {m['error_cost']:.4g}), rms cross-track {m['rms_cross_track_m']:.2f} m, "
+        f"max {m['max_abs_cross_track_m']:.2f} m, lost_track {m['lost_track']}, "
+        f"violations {m['actuator_violations']}, step median {m['step_time_ms']['median']:.3f} ms"
+    )
+
+
+# --------------------------------------------------------------------------- table 4
+def _one(job: tuple) -> dict:
+    cfg, scenario, controller, seed, as_printed, waves, rho = job
+    r = run_scenario(
+        cfg, scenario, controller, seed=seed, as_printed=as_printed, waves=waves, rho_zeta=rho
+    )
+    m = dict(r.metrics)
+    if controller == "rdo-mpc":
+        m["observer"] = observer_scores(r.log, HullParams.from_config(cfg.vessel))
+    return m
+
+
+def _run_jobs(jobs: list[tuple], n_jobs: int, label: str) -> list[dict]:
+    from tqdm import tqdm
+
+    show = sys.stderr.isatty()
+    if n_jobs <= 1:
+        return [_one(j) for j in tqdm(jobs, desc=label, disable=not show)]
+    with ProcessPoolExecutor(max_workers=n_jobs) as ex:
+        return list(tqdm(ex.map(_one, jobs), total=len(jobs), desc=label, disable=not show))
+
+
+def table4_rows(results: list[dict], seeds: int) -> list[dict]:
+    rows = []
+    for test, scen in ((1, "test1"), (2, "test2")):
+        for ctrl in TABLE4_CONTROLLERS:
+            rs = [m for m in results if m["scenario"] == scen and m["controller"] == ctrl]
+            costs = np.array([m["cumulative_cost"] for m in rs])
+            rows.append(
+                {
+                    "test": test,
+                    "controller": ctrl,
+                    "cumulative_cost": float(np.median(costs)),
+                    "error_cost": float(np.median([m["error_cost"] for m in rs])),
+                    "worst_seed_cost": float(np.max(costs)),
+                    "worst_seed": int(rs[int(np.argmax(costs))]["seed"]),
+                    "lost_tracks": int(sum(m["lost_track"] for m in rs)),
+                    "violations": int(
+                        sum(
+                            m["actuator_violations"]["magnitude"] + m["actuator_violations"]["rate"]
+                            for m in rs
+                        )
+                    ),
+                    "seeds": seeds,
+                    "paper_cost": PAPER_TABLE4[test].get(ctrl),
+                }
+            )
+    # relative gain of RDO-MPC against each baseline: median over seeds of per-seed gains
+    for test, scen in ((1, "test1"), (2, "test2")):
+        ours = {m["seed"]: m["cumulative_cost"] for m in results
+                if m["scenario"] == scen and m["controller"] == "rdo-mpc"}
+        for row in rows:
+            if row["test"] != test or row["controller"] == "rdo-mpc":
+                continue
+            base = {m["seed"]: m["cumulative_cost"] for m in results
+                    if m["scenario"] == scen and m["controller"] == row["controller"]}
+            gains = [100.0 * (base[s] - ours[s]) / base[s] for s in ours if s in base]
+            row["rdo_mpc_gain_pct_median"] = float(np.median(gains))
+            row["rdo_mpc_gain_pct_worst"] = float(np.min(gains))
+    return rows
+
+
+def _print_table4(rows: list[dict], as_printed: bool, waves: bool) -> None:
+    print(f"Table 4 ({'as printed' if as_printed else 'ours'}, waves {'on' if waves else 'off'}):"
+          " median cumulative cost Σ J_k over seeds")
+    print(f"{'test':>4} {'controller':<9} {'median J':>11} {'worst J':>11} {'lost':>4} "
+          f"{'viol':>5} {'RDO gain med/worst %':>21} {'paper J':>9}")
+    for r in rows:
+        gain = (
+            f"{r['rdo_mpc_gain_pct_median']:+7.1f} / {r['rdo_mpc_gain_pct_worst']:+7.1f}"
+            if "rdo_mpc_gain_pct_median" in r else ""
+        )
+        paper = f"{r['paper_cost']:.0f}" if r["paper_cost"] else "-"
+        print(f"{r['test']:>4} {r['controller']:<9} {r['cumulative_cost']:>11.4g} "
+              f"{r['worst_seed_cost']:>11.4g} {r['lost_tracks']:>4} {r['violations']:>5} "
+              f"{gain:>21} {paper:>9}")
+    print("paper's gains of RDO-MPC: Test 1 3.57 % vs MPC, 2.31 % vs ASMC; "
+          "Test 2 10.96 % vs MPC, 11.09 % vs ASMC")
+
+
+def _cmd_table4(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
+    waves = not args.no_waves
+    jobs = [
+        (cfg, scen, ctrl, seed, args.as_printed and ctrl in ("mpc", "rdo-mpc"), waves, None)
+        for scen in ("test1", "test2")
+        for ctrl in TABLE4_CONTROLLERS
+        for seed in range(1, args.seeds + 1)
+    ]
+    results = _run_jobs(jobs, args.jobs, "table4")
+    rows = table4_rows(results, args.seeds)
+    _print_table4(rows, args.as_printed, waves)
+    _write_json(args.json, {"as_printed": args.as_printed, "waves": waves, "rows": rows,
+                            "runs": results})
+    return 0
+
+
+# --------------------------------------------------------------------------- sensitivity
+def _cmd_sensitivity(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
+    jobs = [
+        (cfg, "test3", "rdo-mpc", seed, False, True, rho)
+        for rho in RHO_SWEEP
+        for seed in range(1, args.seeds + 1)
+    ]
+    results = _run_jobs(jobs, args.jobs, "sensitivity")
+    rows = []
+    print("Section 4.3: Test 3, RDO-MPC, slack usage and tracking error per ρ_ζ "
+          "(median over seeds)")
+    print(f"{'rho':>6} {'mean ζ':>9} {'max ζ':>7} {'rms y_e m':>10} {'J':>11} {'lost':>4}")
+    for rho in RHO_SWEEP:
+        rs = [m for m in results if m.get("rho_zeta") == rho]
+        row = {
+            "rho_zeta": rho,
+            "mean_slack": float(np.median([m["qp"]["mean_slack"] for m in rs])),
+            "max_slack": float(np.median([m["qp"]["max_slack"] for m in rs])),
+            "rms_cross_track_m": float(np.median([m["rms_cross_track_m"] for m in rs])),
+            "rms_heading_error_rad": float(np.median([m["rms_heading_error_rad"] for m in rs])),
+            "cumulative_cost": float(np.median([m["cumulative_cost"] for m in rs])),
+            "lost_tracks": int(sum(m["lost_track"] for m in rs)),
+        }
+        rows.append(row)
+        print(f"{rho:>6g} {row['mean_slack']:>9.4f} {row['max_slack']:>7.3f} "
+              f"{row['rms_cross_track_m']:>10.2f} {row['cumulative_cost']:>11.4g} "
+              f"{row['lost_tracks']:>4}")
+    mono = all(a["mean_slack"] >= b["mean_slack"] for a, b in itertools.pairwise(rows))
+    print(f"slack usage falls monotonically with ρ_ζ: {mono}")
+    _write_json(args.json, {"rows": rows, "monotone": mono, "runs": results})
+    return 0
+
+
+# --------------------------------------------------------------------------- bench
+def _cmd_bench(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
+    out: dict = {"controllers": {}, "realtime_factor": {"test1": {}}}
+    osqp_ms: list[float] = []
+    for ctrl in CONTROLLERS:
+        res: RunResult = run_scenario(cfg, "test1", ctrl, seed=1)
+        st = res.log.status
+        steps = np.asarray(res.log.step_ms)
+        entry = {"step_ms": _stats(steps), "steps": int(steps.size)}
+        for part in ("qp_solve_ms", "build_ms", "observer_ms"):
+            vals = [s[part] for s in st if part in s]
+            if vals:
+                entry[part.removesuffix("_ms") + "_ms"] = _stats(np.asarray(vals))
+        if any("step_ms" in s for s in st):
+            ctrl_only = np.asarray([s["step_ms"] for s in st if "step_ms" in s])
+            entry["controller_ms"] = _stats(ctrl_only)
+            entry["allocation_ms"] = _stats(steps[: ctrl_only.size] - ctrl_only)
+        if ctrl in ("rdo-mpc", "mpc"):
+            osqp_ms += [s["qp_solve_ms"] for s in st if "qp_solve_ms" in s]
+        out["controllers"][ctrl] = entry
+        out["realtime_factor"]["test1"][ctrl] = res.metrics["realtime_factor"]
+        print(f"{ctrl:<8} step median {entry['step_ms']['median']:.3f} ms, "
+              f"p99 {entry['step_ms']['p99']:.3f} ms over {entry['steps']} steps; "
+              f"Test 1 closed loop {res.metrics['realtime_factor']:.0f}x real time"
+              + ("  (lost track: run ended early)" if res.metrics["lost_track"] else ""))
+    out["osqp_solve_ms"] = _stats(np.asarray(osqp_ms)) if osqp_ms else {}
+    if osqp_ms:
+        print(f"OSQP solve alone: median {out['osqp_solve_ms']['median']:.3f} ms, "
+              f"p99 {out['osqp_solve_ms']['p99']:.3f} ms")
+    _write_json(args.json, out)
+    return 0
+
+
+def _stats(a: np.ndarray) -> dict:
+    return {"median": float(np.median(a)), "p99": float(np.percentile(a, 99)),
+            "max": float(np.max(a))}
+
+
+# --------------------------------------------------------------------------- registry
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser("run", help="one Section 4 scenario, closed loop")
+    p.add_argument("scenario", choices=tuple(SCENARIOS))
+    p.add_argument("--controller", required=True, choices=CONTROLLERS)
+    p.add_argument("--as-printed", action="store_true",
+                   help="the paper's parameters for rdo-mpc and mpc (config/controller.yaml)")
+    p.add_argument("--seed", type=_seed, default=1)
+    p.add_argument("--rho-zeta", type=_nonneg_float, default=None, help="override ρ_ζ")
+    p.add_argument("--no-waves", action="store_true", help="current and wind only")
+    p.add_argument("--calm", action="store_true", help="no environment at all")
+    p.add_argument("--json", metavar="FILE")
+    p.add_argument("--plots", metavar="DIR")
+    p.set_defaults(handler=_cmd_run)
+
+    p = sub.add_parser("table4", help="Tests 1 and 2 for every controller over seeds")
+    p.add_argument("--as-printed", action="store_true")
+    p.add_argument("--seeds", type=_positive_int, default=5)
+    p.add_argument("--no-waves", action="store_true")
+    p.add_argument("--jobs", type=_positive_int, default=min(2, os.cpu_count() or 1))
+    p.add_argument("--json", metavar="FILE")
+    p.set_defaults(handler=_cmd_table4)
+
+    p = sub.add_parser("sensitivity", help="Section 4.3: ρ_ζ sweep on Test 3")
+    p.add_argument("--seeds", type=_positive_int, default=3)
+    p.add_argument("--jobs", type=_positive_int, default=min(2, os.cpu_count() or 1))
+    p.add_argument("--json", metavar="FILE")
+    p.set_defaults(handler=_cmd_sensitivity)
+
+    p = sub.add_parser("bench", help="per-step cost of each controller and real-time factor")
+    p.add_argument("--json", metavar="FILE")
+    p.set_defaults(handler=_cmd_bench)
