@@ -97,9 +97,12 @@ ours:
     prestabilise: false
     prestabiliser_r_factor: 10000.0 # K from an LQR with R × 1e4: gentle enough for the rate limits
     constrained_steps: 3            # rate (hard) and magnitude (soft) limits on 3 moves
-    osqp_eps_abs: 1.0e-5
-    osqp_eps_rel: 1.0e-5
-    osqp_max_iter: 1000
+    # Measured on the 600 QPs of a recorded Test 1 run against a polished 1e-9 solve
+    # (tests/test_mpc.py): eps 1e-5 → first move off by up to 8.7 N; eps 1e-6 with 1000
+    # iterations → 133 N·m when the cap cuts a solve short; eps 1e-6 with 4000 → ≤ 0.9 N.
+    osqp_eps_abs: 1.0e-6
+    osqp_eps_rel: 1.0e-6
+    osqp_max_iter: 4000
     osqp_polishing: false           # polish prints to stdout from C on every no-active-set solve; tight eps instead
   observer:
     enabled: true

@@ -355,6 +355,13 @@ class IncrementalMpc:
         t0 = time.perf_counter()
         s = self.s
         ts = s.period_s
+        if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < (
+            self._np + 1
+        ):
+            raise ValueError(
+                f"ref_window must be (8, >= N_p + 1 = {self._np + 1}), got {ref_window.shape}"
+            )
+        ref_window = ref_window[:, : self._np + 1]
         u_d, v_d, r_d = ref_window[3], ref_window[4], ref_window[5]
         if s.linearize_about == "reference":
             x_lin = np.array([0.0, 0.0, 0.0, u_d[0], v_d[0], r_d[0]])
@@ -455,6 +462,8 @@ class IncrementalMpc:
             first_u = np.clip(u_prev + plan[0], bounds.u_min, bounds.u_max)
             plan[0] = np.clip(first_u - u_prev, bounds.du_min, bounds.du_max)
             slack = 0.0
+        # the rate limit is physical: remove what the solver's tolerance left (≤ eps)
+        plan[0] = np.clip(plan[0], bounds.du_min, bounds.du_max)
         self._prev_plan = plan
         du0 = plan[0].copy()
         pred = (y_free + (theta @ plan.ravel()).reshape(self._np, self._ny))[:, :3]

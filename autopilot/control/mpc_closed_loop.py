@@ -120,6 +120,13 @@ class PrestabilisedMpc:
         s = self.s
         ts = s.period_s
         npred, nc, ncon, nz = self._np, self._nc, self._ncon, self._nz
+        if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < (
+            self._np + 1
+        ):
+            raise ValueError(
+                f"ref_window must be (8, >= N_p + 1 = {self._np + 1}), got {ref_window.shape}"
+            )
+        ref_window = ref_window[:, : self._np + 1]
         u_d, v_d, r_d = ref_window[3], ref_window[4], ref_window[5]
         if s.linearize_about == "state":
             x_lin = x
@@ -232,8 +239,9 @@ class PrestabilisedMpc:
         du_seq = dus @ coef
         du0 = du_seq[0].copy()
         if not solved:
-            du0 = np.clip(du0, bounds.du_min, bounds.du_max)
             du0 = np.clip(u_prev + du0, bounds.u_min, bounds.u_max) - u_prev
+        # the rate limit is physical: remove what the solver's tolerance left (≤ eps)
+        du0 = np.clip(du0, bounds.du_min, bounds.du_max)
         return MpcSolution(
             delta_u=du0,
             u_mpc=u_prev + du0,
