@@ -38,6 +38,7 @@ class NavigationConfig(_Section):
     acceptance_radius_m: float = Field(ge=0.5, le=500.0, allow_inf_nan=False)
     loiter_radius_m: float = Field(ge=0.5, le=500.0, allow_inf_nan=False)
     los_lookahead_m: float = Field(ge=1.0, le=500.0, allow_inf_nan=False)
+    los_integral_gain: float = Field(ge=0.0, le=2.0, allow_inf_nan=False)  # κ of integral LOS
     speed_kp_N_s_m: float = Field(ge=0.0, le=1e5, allow_inf_nan=False)
     speed_ki_N_m: float = Field(ge=0.0, le=1e5, allow_inf_nan=False)
     heading_kp_Nm_rad: float = Field(ge=0.0, le=1e6, allow_inf_nan=False)

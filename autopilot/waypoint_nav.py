@@ -6,7 +6,9 @@ turns a target into a demand; it never touches thrusters (allocation does).
 
 Guidance (Fossen's line-of-sight law): on the path P0 → P1 with course α and cross-track error
 e (positive to starboard of the path), the desired heading is ψ_d = α − atan(e / Δ) with the
-look-ahead Δ (``NAV_LOS_DIST``). Within Δ of P1, or without a P0, the boat points straight at P1.
+look-ahead Δ (``NAV_LOS_DIST``); the integral variant (ILOS, Børhaug et al. 2008) adds κ y_int to
+e, with ẏ_int = Δ e / (Δ² + (e + κ y_int)²), so current and wind leave no steady cross-track
+error. Within Δ of P1, or without a P0, the boat points straight at P1.
 
 Control: τ_u = X_u u_d + X_|u|u |u_d| u_d (the hull's drag at the demanded speed, so the PI only
 trims) + k_p,u (u_d − u) + k_i,u ∫(u_d − u); τ_r = k_p,ψ ψ̃ + k_i,ψ ∫ψ̃ − k_d,ψ r with ψ̃ =
@@ -112,6 +114,8 @@ class WaypointNav:
         self._tau_u = 0.0
         self._tau_r = 0.0
         self._loiter_driving = False
+        self._y_int = 0.0
+        self._segment: tuple | None = None
 
     def _limit(self, tau_u: float, tau_r: float, dt_s: float) -> WrenchDemand:
         lim = self.lim
@@ -122,6 +126,32 @@ class WaypointNav:
         self._tau_u = sat(tau_u, self._tau_u - du, self._tau_u + du)
         self._tau_r = sat(tau_r, self._tau_r - dr, self._tau_r + dr)
         return WrenchDemand(0.0, self._tau_u, self._tau_r)
+
+    def _integral_los(
+        self,
+        psi_d: float,
+        xte: float,
+        start: tuple[float, float] | None,
+        target: tuple[float, float],
+        dist: float,
+        dt_s: float,
+    ) -> float:
+        """Integral LOS (Børhaug, Pavlov & Pettersen 2008): removes the steady cross-track error
+        a current or a side wind leaves, by integrating the error into the look-ahead law."""
+        kappa = self.nav.los_integral_gain
+        seg = (start, target)
+        if seg != self._segment:
+            self._segment, self._y_int = seg, 0.0
+        la = self.nav.los_lookahead_m
+        if start is None or kappa <= 0 or dist < la:
+            return psi_d
+        e_i = xte + kappa * self._y_int
+        self._y_int += dt_s * la * xte / (la * la + e_i * e_i)
+        # Bound the integral so the corrective angle stays below 45°.
+        lim = la / kappa
+        self._y_int = sat(self._y_int, -lim, lim)
+        alpha = math.atan2(target[1] - start[1], target[0] - start[0])
+        return float(wrap_pi(alpha - math.atan((xte + kappa * self._y_int) / la)))
 
     def update(
         self, t_s: float, state: VesselState, req: NavRequest, dt_s: float
@@ -149,6 +179,7 @@ class WaypointNav:
         psi_d, bearing, dist, xte = los_geometry(
             state.x_m, state.y_m, (req.x_m, req.y_m), start, nav.los_lookahead_m
         )
+        psi_d = self._integral_los(psi_d, xte, start, (req.x_m, req.y_m), dist, dt_s)
         speed = max(0.0, req.speed_m_s)
         if req.kind is NavKind.LOITER:
             # Hysteresis: drive back once outside the radius, coast once inside half of it.

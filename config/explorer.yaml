@@ -145,19 +145,27 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     longitude_deg: 120.2000  # deg
     altitude_m: 3.0        # m AMSL, the lake's surface
   navigation:              # autopilot/waypoint_nav.py: LOS guidance + speed/heading PID
-    cruise_speed_m_s: 3.0  # m/s; survey speed of a 9.65 m work boat (Fn ≈ 0.31, below hump)
+    # m/s; the hull is directionally unstable and the growth rate rises with speed
+    # (docs/vessel.md): at 3 m/s the PID below settles into a ±80° heading limit cycle under
+    # Table 2's yaw limits, at 2 m/s it holds a 200 m leg within 5–9 m (mean 2–3 m) in the default sea
+    # (docs/mavlink.md, scripts/bench_waypoint_nav.py).
+    cruise_speed_m_s: 2.0
     max_speed_m_s: 6.0     # m/s; upper bound DO_CHANGE_SPEED may set (Fn ≈ 0.62)
     acceptance_radius_m: 5.0   # m; about half a hull length, used when an item gives 0
     loiter_radius_m: 10.0  # m; LOITER/HOLD-at-point: drive back once drifted this far
     los_lookahead_m: 25.0  # m; ≈ 2.5 L, Fossen's advice for LOS on a directionally unstable hull
+    # Integral LOS gain κ (dimensionless): integrates the cross-track error so current and
+    # wind do not leave a steady offset; 0 = plain LOS.
+    los_integral_gain: 1.0
     # Speed loop: τ_u = drag feed-forward + kp·e_u + ki·∫e_u. kp = m11/τ with τ ≈ 5 s:
     # 10 290 kg / 5 s ≈ 2000 N·s/m. ki small, it only removes the current/wind bias.
     speed_kp_N_s_m: 2000.0     # N per m/s
     speed_ki_N_m: 100.0        # N per m (of integrated speed error)
-    # Heading loop on m33 = 43 874 kg·m²: ωn ≈ 0.4 rad/s, ζ ≈ 0.9 → kp = m33 ωn² ≈ 7000,
-    # kd = 2 ζ ωn m33 − N_r ≈ 27 000; the hull's open-loop instability (docs/vessel.md) needs kd.
-    heading_kp_Nm_rad: 7000.0      # N·m per rad
-    heading_kd_Nm_s_rad: 27000.0   # N·m per rad/s
+    # Heading loop on m33 = 43 874 kg·m²: ωn ≈ 0.58 rad/s → kp = m33 ωn² ≈ 15 000; kd = 60 000
+    # (ζ ≈ 1.3, overdamped) because the rate feedback is what stabilises the open-loop unstable
+    # sway–yaw mode. Chosen from a sweep on a 200 m square (kp 1000–20 000, kd 8000–80 000).
+    heading_kp_Nm_rad: 15000.0     # N·m per rad
+    heading_kd_Nm_s_rad: 60000.0   # N·m per rad/s
     heading_ki_Nm_rad_s: 100.0     # N·m per rad·s; trims the steady yaw moment of the wind
     turn_slowdown_deg: 45.0    # deg; speed demand falls as cos(error) beyond this heading error
   failsafe:                # ground-station heartbeat loss (ArduPilot FS_GCS_*)

@@ -115,7 +115,7 @@ def test_list_read_and_set(proto, table):
     assert all(m.param_count == len(table.registry) for m in out)
     r = proto.handle(0.0, _msg("PARAM_REQUEST_READ", target_system=1, target_component=0,
                                param_id=b"HDG_KP", param_index=-1))
-    assert r[0].param_id == "HDG_KP" and r[0].param_value == 7000.0
+    assert r[0].param_id == "HDG_KP" and r[0].param_value == 15000.0
     r = proto.handle(0.0, _set("HDG_KP", 6500.0))
     assert len(r) == 1 and r[0].param_value == 6500.0
     assert table.get("HDG_KP") == 6500.0
@@ -135,7 +135,7 @@ def test_list_read_and_set(proto, table):
         ("FS_GCS_ACTION", 0.5, PARAM_TYPE_INT32, "not an integer"),
         ("RUD_ANGLE_MAX", 90.0, PARAM_TYPE_REAL32, "outside (0, 90)"),
         ("WP_SPEED", 6.0 + 1e-3, PARAM_TYPE_REAL32, "outside (0, 6]"),
-        ("WP_SPEED_MAX", 2.0, PARAM_TYPE_REAL32, "must not exceed"),  # cross-field rule
+        ("WP_SPEED_MAX", 1.5, PARAM_TYPE_REAL32, "must not exceed"),  # cross-field rule
         ("THR_FWD_MAX", 0.0, PARAM_TYPE_REAL32, "outside (0"),
     ],
 )
@@ -171,15 +171,15 @@ def test_accepted_sets_persist_and_reload_on_start(cfg, tmp_path):
     store = ParamStore(tmp_path / "params.json")
     t1 = ParamTable([explorer_source(cfg)])
     p1 = ParamProtocol(t1.registry, t1.get, t1.apply, store=store)
-    p1.handle(0.0, _set("WP_SPEED", 2.0))
+    p1.handle(0.0, _set("WP_SPEED", 2.5))
     p1.handle(0.0, _set("FS_GCS_ACTION", 1.0, PARAM_TYPE_INT32))
     loaded = store.load()
-    assert loaded.values == {"WP_SPEED": 2.0, "FS_GCS_ACTION": 1.0} and not loaded.problems
+    assert loaded.values == {"WP_SPEED": 2.5, "FS_GCS_ACTION": 1.0} and not loaded.problems
     t2 = ParamTable([explorer_source(cfg)])
     applied, problems = t2.load_overrides(loaded.values)
     assert applied == loaded.values and problems == []
     model = t2.sources[0].model
-    assert model.vehicle.navigation.cruise_speed_m_s == 2.0
+    assert model.vehicle.navigation.cruise_speed_m_s == 2.5
     assert model.vehicle.failsafe.gcs_action == 1 and isinstance(model.vehicle.failsafe.gcs_action,
                                                                  int)
 
@@ -229,7 +229,7 @@ def test_runner_reports_corrupt_store_and_keeps_yaml(tmp_path):
                                       str(state)])
     r = VehicleRunner(args, log=logs.append)
     try:
-        assert r.cfg.vehicle.navigation.cruise_speed_m_s == 3.0
+        assert r.cfg.vehicle.navigation.cruise_speed_m_s == 2.0
         assert any("corrupt parameter file" in s for s in logs), logs
     finally:
         r.close()

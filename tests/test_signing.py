@@ -68,18 +68,18 @@ def test_unsigned_commands_refused_on_every_link_reads_allowed(sveh):
             n0 = rejected(sveh, "unsigned")
             assert no_ack(st, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
             assert not sveh.vehicle.armed
-            st.mav.param_set_send(1, 1, b"WP_SPEED", 2.0, M.MAV_PARAM_TYPE_REAL32)
+            st.mav.param_set_send(1, 1, b"WP_SPEED", 2.5, M.MAV_PARAM_TYPE_REAL32)
             st.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15)
             st.mav.mission_count_send(1, 1, 3, 0)
             assert st.wait("MISSION_REQUEST_INT", timeout=QUIET_S) is None
             assert wait_for(lambda n0=n0: rejected(sveh, "unsigned") >= n0 + 4)
-            assert sveh.runner.cfg.vehicle.navigation.cruise_speed_m_s == 3.0
+            assert sveh.runner.cfg.vehicle.navigation.cruise_speed_m_s == 2.0
             assert sveh.vehicle.mode == 4
             assert sveh.stored() == ()
             # Reads are answered unsigned.
             st.mav.param_request_read_send(1, 1, b"WP_SPEED", -1)
             pv = st.wait("PARAM_VALUE", lambda m: m.param_id == "WP_SPEED")
-            assert pv is not None and pv.param_value == 3.0
+            assert pv is not None and pv.param_value == 2.0
             assert st.command(M.MAV_CMD_REQUEST_MESSAGE, M.MAVLINK_MSG_ID_AUTOPILOT_VERSION)
         finally:
             st.close()
@@ -119,8 +119,8 @@ def test_wrong_key_refused_right_key_works_replay_refused(sveh):
         assert good.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
         # Mission upload and PARAM_SET work signed.
         assert upload(good, square_mission(2)).type == M.MAV_MISSION_ACCEPTED
-        good.mav.param_set_send(1, 1, b"WP_SPEED", 2.0, M.MAV_PARAM_TYPE_REAL32)
-        assert good.wait("PARAM_VALUE", lambda m: m.param_id == "WP_SPEED").param_value == 2.0
+        good.mav.param_set_send(1, 1, b"WP_SPEED", 2.5, M.MAV_PARAM_TYPE_REAL32)
+        assert good.wait("PARAM_VALUE", lambda m: m.param_id == "WP_SPEED").param_value == 2.5
     finally:
         bad.close()
         good.close()

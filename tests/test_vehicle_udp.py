@@ -403,7 +403,7 @@ def test_param_list_read_set(veh, gcs):
     assert count == len(reg) and sorted(got) == list(range(count))
     assert {m.param_id for m in got.values()} == {s.name for s in reg}
     wp = next(m for m in got.values() if m.param_id == "WP_SPEED")
-    assert wp.param_type == M.MAV_PARAM_TYPE_REAL32 and wp.param_value == pytest.approx(3.0)
+    assert wp.param_type == M.MAV_PARAM_TYPE_REAL32 and wp.param_value == pytest.approx(2.0)
     fs = next(m for m in got.values() if m.param_id == "FS_GCS_ENABLE")
     assert fs.param_type == M.MAV_PARAM_TYPE_INT32 and fs.param_value == 1.0
 
@@ -581,12 +581,12 @@ def test_unknown_command_and_nan_params(veh, gcs):
     ack = gcs.command(31999)  # not a MAV_CMD at all
     assert ack.result == M.MAV_RESULT_UNSUPPORTED
     nan = float("nan")
-    ack = gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, nan, 2.0, nan, nan, nan, nan, nan)
-    assert ack.result == M.MAV_RESULT_ACCEPTED and veh.vehicle.speed_m_s == 2.0
+    ack = gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, nan, 2.5, nan, nan, nan, nan, nan)
+    assert ack.result == M.MAV_RESULT_ACCEPTED and veh.vehicle.speed_m_s == 2.5
     ack = gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, 50.0)
-    assert ack.result == M.MAV_RESULT_DENIED and veh.vehicle.speed_m_s == 2.0
-    ack = gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -2.0)
-    assert ack.result == M.MAV_RESULT_ACCEPTED and veh.vehicle.speed_m_s == 3.0
+    assert ack.result == M.MAV_RESULT_DENIED and veh.vehicle.speed_m_s == 2.5
+    ack = gcs.command(M.MAV_CMD_DO_CHANGE_SPEED, 1, -2.0)  # back to the cruise speed
+    assert ack.result == M.MAV_RESULT_ACCEPTED and veh.vehicle.speed_m_s == 2.0
 
 
 def test_set_home_long_and_int(veh, gcs):

@@ -1,0 +1,243 @@
+"""Transport-free pieces of the vehicle: geodesy, stream scheduling, waypoint navigation, and the
+Vehicle state machine driven directly (time passed in, no sockets)."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+from pymavlink.dialects.v20 import all as M
+
+from autopilot.messages import VesselState
+from autopilot.vehicle.geo import GeoOrigin, geodesic_distance_m
+from autopilot.vehicle.mission_glue import MissionGlue, make_mission_protocol
+from autopilot.vehicle.signing import SigningPolicy, is_read_only
+from autopilot.vehicle.telemetry import StreamScheduler, servo_pwm
+from autopilot.vehicle.vehicle import Vehicle
+from autopilot.waypoint_nav import NavKind, NavRequest, WaypointNav, los_geometry
+from drivers.mavlink_signing import SignatureStatus
+
+_E = M.MAVLink(None)
+
+
+# ------------------------------------------------------------------------------ geo
+@pytest.mark.parametrize("lat0", [0.0, 31.2, -45.0, 60.0, 80.0])
+def test_ned_geodetic_roundtrip_and_accuracy(lat0):
+    o = GeoOrigin(lat0, 120.2)
+    for x, y in [(0.0, 0.0), (1000.0, 0.0), (0.0, 1000.0), (-3000.0, 4000.0), (5000.0, -5000.0)]:
+        lat, lon = o.to_geodetic(x, y)
+        x2, y2 = o.to_ned(lat, lon)
+        assert x2 == pytest.approx(x, abs=1e-6) and y2 == pytest.approx(y, abs=1e-6)
+        d = math.hypot(x, y)
+        if d > 0:
+            # Against Vincenty on WGS-84: better than 1e-4 relative within ~7 km.
+            assert geodesic_distance_m(lat0, 120.2, lat, lon) == pytest.approx(d, rel=1e-4)
+
+
+def test_geo_origin_checks_and_dateline():
+    with pytest.raises(ValueError, match="latitude"):
+        GeoOrigin(89.5, 0.0)
+    with pytest.raises(ValueError, match="longitude"):
+        GeoOrigin(0.0, math.nan)
+    o = GeoOrigin(0.0, 179.999)
+    lat, lon = o.to_geodetic(0.0, 500.0)  # crosses the antimeridian
+    assert lon < -179.99
+    assert o.to_ned(lat, lon)[1] == pytest.approx(500.0, abs=1e-6)
+    # One degree of latitude at the equator on WGS-84 is 110 574 m.
+    assert GeoOrigin(0.0, 0.0).to_ned(0.5, 0.0)[0] == pytest.approx(110_574 / 2, rel=2e-4)
+
+
+# ------------------------------------------------------------------------------ streams
+def test_scheduler_rates_and_interval_changes(cfg):
+    s = StreamScheduler(cfg.vehicle.telemetry)
+    sent: dict[int, int] = {}
+    t = 0.0
+    while t < 10.0 - 1e-9:
+        for mid in s.due(t):
+            sent[mid] = sent.get(mid, 0) + 1
+        t += 0.02
+    assert sent[M.MAVLINK_MSG_ID_HEARTBEAT] == 10  # 1 Hz
+    assert sent[M.MAVLINK_MSG_ID_ATTITUDE] == 100  # 10 Hz
+    assert sent[M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT] == 50
+    assert sent[M.MAVLINK_MSG_ID_HOME_POSITION] == 1  # 0.1 Hz
+    assert M.MAVLINK_MSG_ID_ACTUATOR_OUTPUT_STATUS not in sent  # on request only
+    assert s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, 500_000)
+    assert s.interval_s(M.MAVLINK_MSG_ID_ATTITUDE) == 0.5
+    assert s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, 1)  # clamped to the loop rate
+    assert s.interval_s(M.MAVLINK_MSG_ID_ATTITUDE) == 0.02
+    assert s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, 0)  # back to the default
+    assert s.interval_s(M.MAVLINK_MSG_ID_ATTITUDE) == pytest.approx(0.1)
+    assert not s.set_interval_us(M.MAVLINK_MSG_ID_HIL_STATE, 1000)
+    assert not s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, math.nan)
+
+
+def test_servo_pwm_mapping():
+    assert servo_pwm(0.0, 6500, 5000) == 1500
+    assert servo_pwm(6500, 6500, 5000) == 1900
+    assert servo_pwm(-5000, 6500, 5000) == 1100
+    assert servo_pwm(-2500, 6500, 5000) == 1300
+    assert servo_pwm(1e9, 6500, 5000) == 1900
+
+
+# ------------------------------------------------------------------------------ navigation
+def test_los_geometry_signs():
+    # Path north along y = 0; boat 10 m to starboard (east): steer back to port (ψ_d < 0).
+    psi_d, bearing, dist, xte = los_geometry(0.0, 10.0, (100.0, 0.0), (-100.0, 0.0), 20.0)
+    assert xte == pytest.approx(10.0)
+    assert psi_d == pytest.approx(-math.atan(10 / 20))
+    assert dist == pytest.approx(math.hypot(100, 10))
+    # Within the look-ahead: point straight at the target.
+    psi_d, bearing, _, _ = los_geometry(95.0, 3.0, (100.0, 0.0), (-100.0, 0.0), 20.0)
+    assert psi_d == bearing == pytest.approx(math.atan2(-3.0, 5.0))
+
+
+def test_waypoint_nav_outputs_respect_limits_and_signs(cfg):
+    nav = WaypointNav(cfg)
+    s = VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    req = NavRequest(0.0, NavKind.GOTO, 0.0, 500.0, speed_m_s=3.0)  # due east: turn starboard
+    lim = cfg.limits
+    prev_u = prev_r = 0.0
+    for k in range(200):
+        w, st = nav.update(k * 0.02, s, req, 0.02)
+        assert lim.tau_u_min_N <= w.tau_u_N <= lim.tau_u_max_N
+        assert abs(w.tau_r_Nm) <= lim.tau_r_max_Nm
+        assert abs(w.tau_u_N - prev_u) <= lim.tau_u_rate_N_s * 0.02 + 1e-6
+        assert abs(w.tau_r_Nm - prev_r) <= lim.tau_r_rate_Nm_s * 0.02 + 1e-6
+        prev_u, prev_r = w.tau_u_N, w.tau_r_Nm
+    assert w.tau_r_Nm > 0  # clockwise (to starboard)
+    assert st.desired_heading_rad == pytest.approx(math.pi / 2)
+    # 90° off heading is beyond the 45° slowdown: speed demand drops to cos(90°) → 0.
+    assert st.desired_speed_m_s == pytest.approx(0.0, abs=1e-9)
+    w, _ = nav.update(5.0, s, NavRequest(5.0, NavKind.STOP), 0.02)
+    assert (w.tau_u_N, w.tau_r_Nm) == (0.0, 0.0)
+
+
+def test_waypoint_nav_reaches_a_point_in_the_plant(cfg):
+    """Closed loop on the plant (calm water): the boat gets within 5 m of a point 150 m away."""
+    from sitl.inprocess import InProcessSitl
+
+    sim = InProcessSitl(cfg, env_enabled=False, step_s=0.1)
+    nav = WaypointNav(cfg)
+    target = (100.0, 110.0)
+    best = math.inf
+    for k in range(1200):  # 120 s
+        s = sim.state
+        req = NavRequest(s.t_s, NavKind.GOTO, *target, speed_m_s=3.0, stop_at_target=True)
+        w, st = nav.update(s.t_s, s, req, 0.1)
+        sim.step(w.tau_u_N, w.tau_r_Nm)
+        best = min(best, st.distance_m)
+        if k > 0 and st.distance_m < 5.0:
+            break
+    assert best < 5.0, f"closest approach {best:.1f} m"
+
+
+# ------------------------------------------------------------------------------ vehicle
+@pytest.fixture()
+def veh(cfg, tmp_path):
+    holder: list[Vehicle] = []
+    proto = make_mission_protocol(tmp_path, cfg.vehicle)
+    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
+    v = Vehicle(cfg, mission=glue)
+    holder.append(v)
+    return v
+
+
+def _state(t: float, x: float = 0.0, y: float = 0.0) -> VesselState:
+    return VesselState(t, x, y, 0.0, 0.0, 0.0, 0.0)
+
+
+def _cmd(cmd: int, *p: float):
+    pp = list(p) + [0.0] * (7 - len(p))
+    m = _E.command_long_encode(1, 1, cmd, 0, *pp)
+    m._header.srcSystem, m._header.srcComponent = 255, 190
+    return m
+
+
+def _gcs_hb():
+    m = _E.heartbeat_encode(M.MAV_TYPE_GCS, M.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+    m._header.srcSystem, m._header.srcComponent = 255, 190
+    return m
+
+
+def _texts(msgs) -> str:
+    return " | ".join(m.text for m in msgs if m.get_type() == "STATUSTEXT")
+
+
+def test_gcs_failsafe_holds_in_guided_but_auto_continues(veh):
+    veh.step(0.0, _state(0.0))
+    veh.handle(0.0, _gcs_hb())
+    assert veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))[0].result == 0
+    assert veh.set_mode(type(veh.mode).GUIDED) is None
+    out = veh.step(4.0, _state(4.0))
+    assert not veh.failsafe_active
+    out = veh.step(5.5, _state(5.5))  # 5 s timeout passed
+    assert veh.failsafe_active and veh.mode.name == "HOLD"
+    assert "GCS failsafe" in _texts(out)
+    assert veh.heartbeat().system_status == M.MAV_STATE_CRITICAL
+    veh.handle(6.0, _gcs_hb())
+    out = veh.step(6.0, _state(6.0))
+    assert not veh.failsafe_active and "cleared" in _texts(out)
+
+
+def test_unsigned_heartbeat_does_not_feed_the_failsafe_when_signing(veh):
+    veh.signing = SigningPolicy(enabled=True)
+    veh.step(0.0, _state(0.0))
+    veh.handle(0.0, _gcs_hb(), signature=SignatureStatus.GOOD)
+    veh.handle(4.0, _gcs_hb(), signature=SignatureStatus.UNSIGNED)  # spoofed keep-alive
+    veh.step(5.5, _state(5.5))
+    assert veh.failsafe_active
+
+
+def test_signing_rejections_are_reported_rate_limited(veh):
+    veh.signing = SigningPolicy(enabled=True)
+    veh.step(0.0, _state(0.0))
+    for t in (0.1, 0.2, 0.3):
+        assert veh.handle(t, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), link="a") == []
+    assert veh.signing.rejected["a"]["unsigned"] == 3
+    assert "rejected 3" in _texts(veh.step(0.4, _state(0.4)))
+    veh.handle(0.5, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), signature=SignatureStatus.REPLAY)
+    assert "rejected" not in _texts(veh.step(1.0, _state(1.0)))  # within 5 s: quiet
+    assert "rejected 1" in _texts(veh.step(5.5, _state(5.5)))
+    assert not veh.armed
+
+
+def test_read_only_whitelist():
+    assert is_read_only(_cmd(M.MAV_CMD_REQUEST_MESSAGE, 148))
+    assert not is_read_only(_cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 1000))
+    assert not is_read_only(_cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    assert is_read_only(_gcs_hb())
+    assert not is_read_only(_E.setup_signing_encode(1, 1, [1] * 32, 0))
+    assert not is_read_only(_E.mission_clear_all_encode(1, 1, 0))
+
+
+def test_manual_mode_from_rc_override_and_timeout(veh):
+    veh.step(0.0, _state(0.0))
+    veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    veh.set_mode(type(veh.mode).MANUAL)
+    rc = _E.rc_channels_override_encode(1, 1, 1700, 0, 1900, 0, 0, 0, 0, 0)
+    rc._header.srcSystem = 255
+    veh.handle(0.1, rc)
+    req = veh.nav_request(0.2)
+    assert req.kind is NavKind.MANUAL
+    assert req.throttle == pytest.approx(1.0) and req.steering == pytest.approx(0.5)
+    assert veh.nav_request(1.5).kind is NavKind.STOP  # input older than 1 s
+    mc = _E.manual_control_encode(1, -500, 0, 0, 250, 0)
+    veh.handle(2.0, mc)
+    req = veh.nav_request(2.0)
+    assert req.throttle == pytest.approx(-0.5) and req.steering == pytest.approx(0.25)
+
+
+def test_disarmed_or_hold_means_stop_and_guided_goto(veh):
+    veh.step(0.0, _state(0.0))
+    assert veh.nav_request(0.0).kind is NavKind.STOP
+    veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    assert veh.nav_request(0.0).kind is NavKind.STOP  # HOLD
+    ack = veh.handle(0.1, _cmd(M.MAV_CMD_DO_REPOSITION, -1, 0, 0, 0, 31.201, 120.2, 0))
+    assert ack[0].result == M.MAV_RESULT_ACCEPTED and veh.mode.name == "GUIDED"
+    req = veh.nav_request(0.1)
+    assert req.kind is NavKind.GOTO and req.x_m == pytest.approx(110.9, abs=0.5)
+    # Arrived: keep station there.
+    veh.step(50.0, _state(50.0, req.x_m - 1.0, 0.0))
+    assert veh.nav_request(50.0).kind is NavKind.LOITER
+    # Home is where the boat was armed.
+    assert veh.home.lat_deg == pytest.approx(31.2)
