@@ -268,3 +268,14 @@ def test_bad_vehicle_config_names_key_and_rule(raw_cfg, mutate, key, phrase):
         parse_config(raw_cfg, "x.yaml")
     msg = str(ei.value)
     assert f"key '{key}" in msg and phrase in msg, msg
+
+
+def test_docs_parameter_table_is_current():
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    script = Path(__file__).resolve().parent.parent / "scripts" / "gen_param_table.py"
+    r = subprocess.run([sys.executable, str(script), "--check"], capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr

@@ -47,9 +47,9 @@ class ParamBinding:
 LIMIT_BINDINGS: tuple[ParamBinding, ...] = (
     ParamBinding("LIM_TAU_U_MIN", ("limits", "tau_u_min_N"), "N", "most negative surge force τ_u"),
     ParamBinding("LIM_TAU_U_MAX", ("limits", "tau_u_max_N"), "N", "largest surge force τ_u"),
-    ParamBinding("LIM_TAU_R_MAX", ("limits", "tau_r_max_Nm"), "N·m", "largest |yaw moment τ_r|"),
-    ParamBinding("LIM_TAU_U_RATE", ("limits", "tau_u_rate_N_s"), "N/s", "largest |dτ_u/dt|"),
-    ParamBinding("LIM_TAU_R_RATE", ("limits", "tau_r_rate_Nm_s"), "N·m/s", "largest |dτ_r/dt|"),
+    ParamBinding("LIM_TAU_R_MAX", ("limits", "tau_r_max_Nm"), "N·m", "largest yaw moment ±τ_r"),
+    ParamBinding("LIM_TAU_U_RATE", ("limits", "tau_u_rate_N_s"), "N/s", "τ_u rate limit"),
+    ParamBinding("LIM_TAU_R_RATE", ("limits", "tau_r_rate_Nm_s"), "N·m/s", "τ_r rate limit"),
 )
 
 THRUSTER_BINDINGS: tuple[ParamBinding, ...] = (
@@ -77,6 +77,7 @@ NAVIGATION_BINDINGS: tuple[ParamBinding, ...] = (
     ParamBinding("WP_RADIUS", (*_NAV, "acceptance_radius_m"), "m", "default acceptance radius"),
     ParamBinding("LOIT_RADIUS", (*_NAV, "loiter_radius_m"), "m", "loiter / hold-point radius"),
     ParamBinding("NAV_LOS_DIST", (*_NAV, "los_lookahead_m"), "m", "LOS look-ahead distance"),
+    ParamBinding("NAV_LOS_KI", (*_NAV, "los_integral_gain"), "", "integral LOS gain κ"),
     ParamBinding("SPD_KP", (*_NAV, "speed_kp_N_s_m"), "N·s/m", "speed loop proportional gain"),
     ParamBinding("SPD_KI", (*_NAV, "speed_ki_N_m"), "N/m", "speed loop integral gain"),
     ParamBinding("HDG_KP", (*_NAV, "heading_kp_Nm_rad"), "N·m/rad", "heading loop P gain"),
