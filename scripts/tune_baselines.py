@@ -13,9 +13,10 @@ realised): J = Σ_k e_kᵀ Q e_k + ΔU_kᵀ R ΔU_k with Q = diag(1e3, 1e3, 5e3)
 e_k = (x_e, y_e, ψ_e) at the control instants t_k = kT, k = 0…N−1, ΔU_k = U_k − U_{k−1} the
 step change of the applied input in N and N·m, U_{−1} = 0 (the boat starts with idle thrusters).
 
-The search minimises Σ log J over four runs — Tests 1 and 2, each in calm water and under a
-constant body-frame disturbance (300 N surge, 600 N sway, 1500 N·m yaw) — i.e. the geometric mean
-of the four costs, so the 5 m/s test does not swamp the 1 m/s one. A run that loses the track
+The search minimises Σ log J over six runs — Tests 1 and 2, each in calm water and under a
+constant body-frame disturbance of 300 N surge, 600 N sway, 1500 N·m yaw, and of the same with
+sway and yaw mirrored (−600 N, −1500 N·m) — i.e. the geometric mean of the six costs, so the
+5 m/s test does not swamp the 1 m/s one. A run that loses the track
 (final |p − p_d| > 50 m, or non-finite state) scores 1e12. The printed table goes into
 docs/baselines.md.
 """
@@ -52,6 +53,9 @@ Q_DIAG = (1e3, 1e3, 5e3)
 R_DIAG = (0.1, 0.1)
 X0_ERROR = (5.0, 2.0, 0.0)  # x_e, y_e, ψ_e at t = 0; at rest
 DISTURBANCE_BODY = (300.0, 600.0, 1500.0)  # N, N, N·m
+# The same magnitudes with sway and yaw mirrored: the first search, on the four calm/disturbed
+# runs alone, settled next to gains that lost Test 2 under this one (docs/baselines.md).
+MIRRORED_BODY = (300.0, -600.0, -1500.0)
 PLANT_STEP_S = 0.01
 LOST_TRACK_M = 50.0
 
@@ -69,6 +73,7 @@ class RunResult:
     sat_fraction_u: float
     sat_fraction_r: float
     step_us_median: float
+    step_us_p99: float
     steps: int
     tau_u_N: np.ndarray
     tau_r_Nm: np.ndarray
@@ -170,6 +175,7 @@ def simulate(
         sat_fraction_u=sat_u / n,
         sat_fraction_r=sat_r / n,
         step_us_median=float(np.median(times) * 1e6),
+        step_us_p99=float(np.percentile(times, 99) * 1e6),
         steps=n,
         tau_u_N=tu,
         tau_r_Nm=tr,
@@ -179,8 +185,10 @@ def simulate(
 CASES = (
     ("test1", "calm"),
     ("test1", "disturbed"),
+    ("test1", "mirrored"),
     ("test2", "calm"),
     ("test2", "disturbed"),
+    ("test2", "mirrored"),
 )
 DURATION_S = {"test1": 200.0, "test2": 250.0}
 
@@ -195,7 +203,7 @@ TRAJS: dict[str, Trajectory] = {}
 def run_case(make, test: str, dist: str, hull: HullParams) -> RunResult:
     if test not in TRAJS:
         TRAJS[test] = _traj(test)
-    d = DISTURBANCE_BODY if dist == "disturbed" else (0.0, 0.0, 0.0)
+    d = {"calm": (0.0, 0.0, 0.0), "disturbed": DISTURBANCE_BODY, "mirrored": MIRRORED_BODY}[dist]
     return simulate(make(), TRAJS[test], hull, DURATION_S[test], d)
 
 
@@ -203,15 +211,15 @@ def run_case(make, test: str, dist: str, hull: HullParams) -> RunResult:
 SEARCH = {
     "asmc": (
         "heading_lambda_per_s",
+        "approach_speed_along_m_s",
         "approach_speed_cross_m_s",
         "approach_distance_cross_m",
-        "yaw_reaching_gain_per_s",
     ),
     "los-pid": (
         "heading_gain_per_s",
-        "lookahead_time_s",
+        "yaw_rate_bandwidth_rad_s",
+        "sideslip_gain_kg",
         "along_track_gain_per_s",
-        "speed_bandwidth_rad_s",
     ),
 }
 
@@ -286,6 +294,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--evaluate-only", action="store_true",
                     help="only report the configured parameters, no search")
     ap.add_argument("--config", default=None, help="baselines YAML (default config/baselines.yaml)")
+    ap.add_argument("--bench", action="store_true",
+                    help="only time controller.step over a closed-loop Test 1 run (2000 steps)")
     args = ap.parse_args(argv)
     cfg = load_baselines_config(args.config)
     hull = HullParams.from_config(load_config().vessel)
@@ -293,6 +303,11 @@ def main(argv: list[str] | None = None) -> int:
     names = ("asmc", "los-pid") if args.controller == "both" else (args.controller,)
     for name in names:
         base = cfg.asmc if name == "asmc" else cfg.los_pid
+        if args.bench:
+            r = run_case(_factory(name, hull, limits, base), "test1", "calm", hull)
+            print(f"{name}: controller.step over {r.steps} closed-loop steps: median "
+                  f"{r.step_us_median:.1f} µs, p99 {r.step_us_p99:.1f} µs")
+            continue
         if args.evaluate_only:
             report(name, base, hull, limits)
             continue

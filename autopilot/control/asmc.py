@@ -17,6 +17,9 @@ Breivik & Fossen (2008), split into an along-track and a cross-track part,
 gives V̇₁ = x_p(w_x − u_d) + y_p(w_y − v_d) ≤ 0. The floor ``f_min u_d`` is what we adapted: the
 plain target-tracking law turns an underactuated boat that starts *ahead* of the reference
 round by 180° (X(0) has x_e = +5 m); with the floor it slows down instead, and V̇₁ ≤ 0 still holds.
+A speed cap |w| ≤ U_max scales w down (it keeps the bearing, so V̇₁ < 0 still holds whenever
+the cap exceeds the reference speed); it is the second thing we adapted: catching up from rest
+at u_d + U_ax ≈ 7 m/s, where the sway–yaw mode grows at > 2 s⁻¹, outruns the 5 kN·m/s yaw slew.
 The virtual course is ψ_d + atan2(w_y, w_x), the virtual heading removes the sideslip
 β = atan2(v, u): ψ_c = ψ_d + atan2(w_y, w_x) − β, and the virtual surge speed
 u_c = √(|w|² − v²). Their rates r_c, u̇_c come from the analytic derivatives of w along the
@@ -82,6 +85,7 @@ class AsmcParams(BaseModel):
     approach_speed_cross_m_s: float = _f(0.0, 5.0)  # U_ay
     approach_distance_cross_m: float = _f(0.0, 200.0, open_lo=True)  # Δ_y
     ahead_speed_floor_nondim: float = _f(0.0, 0.95)  # f_min: w_x ≥ f_min u_d
+    max_speed_m_s: float = _f(0.0, 15.0, open_lo=True)  # |w| ≤ this (catch-up speed cap)
     sideslip_speed_floor_m_s: float = _f(0.0, 5.0, open_lo=True)  # β = atan2(v, max(u, this))
     # kinetic level (integral sliding surfaces)
     surge_lambda_per_s: float = _f(0.0, 10.0)  # λ_u
@@ -146,6 +150,13 @@ def guidance(
         w_x, wd_x = floor, p.ahead_speed_floor_nondim * u_dot_d_m_s2
     w_y = v_d_m_s - p.approach_speed_cross_m_s * gy
     wd_y = -p.approach_speed_cross_m_s * dgy * ydot_p_m_s
+    n2 = w_x * w_x + w_y * w_y
+    cap = p.max_speed_m_s
+    if n2 > cap * cap:  # scale w onto the speed cap; d/dt(c w/|w|) = c(ẇ − w (wᵀẇ)/|w|²)/|w|
+        n = math.sqrt(n2)
+        k = cap / n
+        dot = (w_x * wd_x + w_y * wd_y) / n2
+        w_x, w_y, wd_x, wd_y = k * w_x, k * w_y, k * (wd_x - w_x * dot), k * (wd_y - w_y * dot)
     return w_x, w_y, wd_x, wd_y
 
 
