@@ -32,7 +32,10 @@ class MavProxy:
         env.pop("DISPLAY", None)
         self.p = subprocess.Popen(
             [sys.executable, str(MAVPROXY), f"--master=udpout:127.0.0.1:{port}",
-             "--source-system=250", "--nodtr", f"--state-basedir={cwd}", "--show-errors"],
+             "--source-system=250", "--nodtr", f"--state-basedir={cwd}", "--show-errors",
+             # A setting, not a modification: skip MAVFTP parameter download (we have no FTP;
+             # MAVProxy would otherwise wait for its timeout before PARAM_REQUEST_LIST).
+             "--cmd=set param_ftp 0"],
             stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
             text=True, cwd=cwd, env=env, bufsize=1,
         )

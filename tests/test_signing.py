@@ -61,6 +61,7 @@ def rejected(v: VehicleThread, reason: str) -> int:
 
 
 # ------------------------------------------------------------------------------ over UDP
+@pytest.mark.slow
 def test_unsigned_commands_refused_on_every_link_reads_allowed(sveh):
     for port in ports(sveh):
         st = Station(port)

@@ -81,7 +81,9 @@ class Station:
         )
         self.sysid, self.compid = sysid, compid
         self.heartbeat()
-        assert self.wait("HEARTBEAT") is not None, "no HEARTBEAT from the vehicle"
+        # Any packet from the vehicle proves the link (the 10 Hz ATTITUDE comes first; without
+        # a position only the 1 Hz HEARTBEAT/SYS_STATUS do).
+        assert self.wait_any() is not None, "nothing from the vehicle"
 
     @property
     def mav(self):
@@ -99,6 +101,14 @@ class Station:
             if m is None or m.get_srcSystem() != 1:
                 continue
             if cond is None or cond(m):
+                return m
+        return None
+
+    def wait_any(self, timeout: float = WAIT_S):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            m = self.c.recv_match(blocking=True, timeout=0.2)
+            if m is not None and m.get_srcSystem() == 1:
                 return m
         return None
 
