@@ -15,7 +15,7 @@ import pytest
 
 from drivers.mavlink_link import LinkError, LinkSet, parse_url
 from drivers.mavlink_signing import Signer
-from tests.test_vehicle_udp import M, Station
+from tests.test_vehicle_udp import M, Station, read_tlog
 
 _E = M.MAVLink(None)
 
@@ -141,8 +141,7 @@ def test_serial_link_over_a_pty():
 def _start(tmp_path, *extra):
     cmd = [sys.executable, "-m", "autopilot.main", "--mavlink", "udpin:127.0.0.1:0",
            "--state-dir", str(tmp_path / "state"), *extra]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         env={**os.environ, "MAVLINK20": "1"})
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = ""
     end = time.monotonic() + 30
     while time.monotonic() < end:
@@ -171,14 +170,12 @@ def test_process_exits_cleanly_on_signal(tmp_path, sig):
     err = p.stderr.read()
     assert rc == 0, err
     assert "stopped cleanly" in err
-    # The tlog is complete: every record parses, the last one included.
-    from pymavlink import mavutil
-
-    log = mavutil.mavlink_connection(str(tlog))
-    kinds = set()
-    while (m := log.recv_match()) is not None:
-        kinds.add(m.get_type())
+    # The tlog is complete: every record parses, the last one included, times increase.
+    records = read_tlog(tlog)
+    kinds = {m.get_type() for _, m in records}
     assert {"HEARTBEAT", "COMMAND_LONG", "COMMAND_ACK"} <= kinds
+    times = [t for t, _ in records]
+    assert times == sorted(times) and abs(times[-1] / 1e6 - time.time()) < 600
 
 
 @pytest.mark.parametrize(

@@ -9,7 +9,6 @@ Timeouts only bound how long a test waits; no wall-clock figure is asserted.
 from __future__ import annotations
 
 import math
-import os
 import subprocess
 import sys
 import threading
@@ -17,9 +16,6 @@ import time
 from pathlib import Path
 
 import pytest
-
-os.environ.setdefault("MAVLINK20", "1")  # pymavlink clients speak MAVLink 2 from the start
-
 from pymavlink import mavutil
 from pymavlink.dialects.v20 import all as mav_all
 
@@ -79,6 +75,12 @@ class Station:
         self.c = mavutil.mavlink_connection(
             f"udpout:127.0.0.1:{port}", source_system=sysid, source_component=compid
         )
+        # MAVLink 2 for this connection only. (Setting MAVLINK20 in the environment, or letting
+        # mavutil auto-switch on our first v2 packet, would switch pymavlink's global dialect for
+        # every other test in the process.)
+        self.c.mav = mav_all.MAVLink(self.c, srcSystem=sysid, srcComponent=compid)
+        self.c.mav.robust_parsing = True
+        self.c.WIRE_PROTOCOL_VERSION = "2.0"
         self.sysid, self.compid = sysid, compid
         self.heartbeat()
         # Any packet from the vehicle proves the link (the 10 Hz ATTITUDE comes first; without
@@ -220,6 +222,23 @@ def gcs(veh):
     st = Station(veh.port)
     yield st
     st.close()
+
+
+def read_tlog(path: Path) -> list:
+    """Decode a .tlog record by record (8-byte big-endian µs + one MAVLink 2 packet) without
+    mavutil, whose auto-detection would switch pymavlink's global dialect."""
+    data = path.read_bytes()
+    dec = mav_all.MAVLink(None)
+    out, i = [], 0
+    while i < len(data):
+        assert i + 8 + 10 <= len(data), f"truncated record at byte {i}"
+        t_us = int.from_bytes(data[i : i + 8], "big")
+        pkt_start = i + 8
+        assert data[pkt_start] == 0xFD, f"record at byte {i} is not MAVLink 2"
+        n = 12 + data[pkt_start + 1] + (13 if data[pkt_start + 2] & 1 else 0)
+        out.append((t_us, dec.decode(bytearray(data[pkt_start : pkt_start + n]))))
+        i = pkt_start + n
+    return out
 
 
 def wait_for(pred, timeout: float = WAIT_S) -> bool:
@@ -634,7 +653,6 @@ def test_tlog_readable_by_mavlogdump(tmp_path):
     out = subprocess.run(
         [sys.executable, str(dump), "--types", "HEARTBEAT,COMMAND_ACK,COMMAND_LONG", str(tlog)],
         capture_output=True, text=True, timeout=60, check=True,
-        env={**os.environ, "MAVLINK20": "1"},
     ).stdout
     assert "HEARTBEAT" in out and "type : 11" in out
     assert "COMMAND_LONG" in out and "COMMAND_ACK" in out  # both directions are logged
