@@ -154,6 +154,7 @@ class VehicleRunner:
         for n in notices:
             self.log(f"usv-autopilot: {n}")
             self.vehicle.notify(4, n)  # MAV_SEVERITY_WARNING
+        self.handle_errors = 0
         self._t0 = time.monotonic()
 
     # ------------------------------------------------------------------ callbacks
@@ -189,8 +190,14 @@ class VehicleRunner:
     def step_once(self) -> None:
         t = self.now()
         for inb in self.links.poll():
-            replies = self.vehicle.handle(t, inb.msg, signature=inb.signature,
-                                          loopback=inb.loopback, link=inb.link)
+            try:
+                replies = self.vehicle.handle(t, inb.msg, signature=inb.signature,
+                                              loopback=inb.loopback, link=inb.link)
+            except Exception as exc:  # one bad message must not stop the boat: log, go on
+                self.handle_errors += 1
+                self.log(f"usv-autopilot: error handling {inb.msg.get_type()} from "
+                         f"{inb.link}: {exc!r}")
+                continue
             for m in replies:
                 self.links.send(m, inb.link)
         nav_state = None

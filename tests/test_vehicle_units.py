@@ -6,6 +6,8 @@ from __future__ import annotations
 import math
 
 import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
 from pymavlink.dialects.v20 import all as M
 
 from autopilot.messages import VesselState
@@ -241,3 +243,35 @@ def test_disarmed_or_hold_means_stop_and_guided_goto(veh):
     assert veh.nav_request(50.0).kind is NavKind.LOITER
     # Home is where the boat was armed.
     assert veh.home.lat_deg == pytest.approx(31.2)
+
+
+_floats = st.floats(allow_nan=True, allow_infinity=True, width=32)
+
+
+@settings(max_examples=150, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture])
+@given(
+    cmd=st.sampled_from([*sorted(Vehicle._COMMANDS), 0, 1, 31999, 65535]),
+    params=st.lists(_floats, min_size=7, max_size=7),
+    as_int=st.booleans(),
+    frame=st.sampled_from([0, 2, 3, 5, 6, 99]),
+)
+def test_any_command_gets_exactly_one_ack_and_never_raises(veh, cmd, params, as_int, frame):
+    veh.step(0.0, _state(0.0))
+    if as_int:
+        def toint(v):
+            return 0 if not math.isfinite(v) else max(-(2**31), min(2**31 - 1, int(v * 1e7)))
+
+        m = _E.command_int_encode(1, 1, frame, cmd, 0, 0, *params[:4], toint(params[4]),
+                                  toint(params[5]), params[6])
+    else:
+        m = _E.command_long_encode(1, 1, cmd, 0, *params)
+    m._header.srcSystem, m._header.srcComponent = 255, 190
+    out = veh.handle(0.1, m)
+    acks = [o for o in out if o.get_type() == "COMMAND_ACK"]
+    assert len(acks) == 1 and acks[0].command == cmd
+    assert acks[0].result in (M.MAV_RESULT_ACCEPTED, M.MAV_RESULT_DENIED, M.MAV_RESULT_FAILED,
+                              M.MAV_RESULT_UNSUPPORTED)
+    if cmd not in Vehicle._COMMANDS:
+        assert acks[0].result == M.MAV_RESULT_UNSUPPORTED
+    veh.step(0.2, _state(0.2))  # and the vehicle still steps

@@ -580,11 +580,6 @@ class Vehicle:
     def _cmd_get_home(self, t_s, msg, p, _xyz):
         return MAV.MAV_RESULT_ACCEPTED, [self.home_position()]
 
-    def _cmd_protocol_version(self, t_s, msg, p, _xyz):
-        return MAV.MAV_RESULT_ACCEPTED, [
-            _M.protocol_version_encode(200, 200, 200, bytes(8), bytes(8))
-        ]
-
     def _cmd_reposition(self, t_s, msg, p, xyz):
         lat, lon, _ = xyz
         if self.mode is not Mode.GUIDED:
@@ -608,7 +603,6 @@ class Vehicle:
         MAV.MAV_CMD_REQUEST_MESSAGE: _cmd_request_message,
         MAV.MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES: _cmd_request_capabilities,
         MAV.MAV_CMD_GET_HOME_POSITION: _cmd_get_home,
-        MAV.MAV_CMD_REQUEST_PROTOCOL_VERSION: _cmd_protocol_version,
         MAV.MAV_CMD_DO_REPOSITION: _cmd_reposition,
     }
 
