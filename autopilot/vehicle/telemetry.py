@@ -184,9 +184,12 @@ def attitude(t_boot_s: float, s: VesselState) -> object:
 
 
 def vfr_hud(s: VesselState, throttle_pct: int, alt_m: float) -> object:
+    """VFR_HUD. Its ``throttle`` field is uint16 0–100 %: reverse thrust (negative
+    ``throttle_pct``) is reported by magnitude, as ArduPilot Rover does."""
     vn, ve = _ground_velocity(s)
     heading = round(math.degrees(float(wrap_pi(s.psi_rad)) % (2 * math.pi))) % 360
-    return _M.vfr_hud_encode(s.u_m_s, math.hypot(vn, ve), heading, throttle_pct, alt_m, 0.0)
+    throttle = min(100, abs(int(throttle_pct)))
+    return _M.vfr_hud_encode(s.u_m_s, math.hypot(vn, ve), heading, throttle, alt_m, 0.0)
 
 
 def servo_pwm(value: float, pos_max: float, neg_max: float) -> int:
