@@ -39,8 +39,11 @@ def test_bad_config_fails_every_subcommand_with_the_message(tmp_path, raw_cfg, c
 def test_subcommands_are_registered_by_module():
     parser = cli.build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
-    assert {"maneuver", "modes", "open-loop"} <= set(sub.choices)
-    assert cli.SUBCOMMAND_MODULES == ["sitl.maneuvers", "sitl.schedule"]
+    assert {"maneuver", "modes", "open-loop", "run", "table4", "sensitivity", "bench"} <= set(
+        sub.choices
+    )
+    assert cli.SUBCOMMAND_MODULES[:2] == ["sitl.maneuvers", "sitl.schedule"]
+    assert "sitl.control_cli" in cli.SUBCOMMAND_MODULES
 
 
 def test_speed_trial_reaches_the_damping_root(tmp_path, cfg, capsys):
