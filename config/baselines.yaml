@@ -2,21 +2,23 @@
 #
 # Every key is required, unknown keys are errors (autopilot/control/baselines.py). Units are in
 # the key names; "_nondim" marks a dimensionless ratio. The gains marked TUNED came from
-#   .venv/bin/python scripts/tune_baselines.py --controller both --maxfev 50
-# (Nelder–Mead on log-gains minimising Σ log J over Tests 1 and 2, calm and with a constant
-# 300 N / 600 N / 1500 N·m disturbance, nominal hull, X(0) = [5, 2, 0, 0, 0, 0]; the search log
-# and its result tables are in docs/baselines.md). The others were set by hand from the physics
-# stated beside them and held fixed during the search.
+#   .venv/bin/python scripts/tune_baselines.py --controller asmc --maxfev 30
+#   .venv/bin/python scripts/tune_baselines.py --controller los-pid --maxfev 30
+# run on the values of commit c4e064b (the search starts from the file's values): Nelder–Mead
+# on log-gains minimising Σ log J over Tests 1 and 2, calm, under a constant 300 N / 600 N /
+# 1500 N·m body-frame disturbance and under its sway/yaw mirror; nominal hull,
+# X(0) = [5, 2, 0, 0, 0, 0]. Search log and result tables: docs/baselines.md. The other values
+# were set by hand from the physics stated beside them and held fixed during the search.
 
 controller_baselines:
   asmc:
     period_s: 0.1                      # T_s of Table 3, the same period as the MPC
     # --- kinematic level: constant-bearing guidance (Breivik & Fossen 2008), reference frame
-    approach_speed_along_m_s: 2.005    # TUNED U_ax: catch-up speed over u_d when far behind
+    approach_speed_along_m_s: 1.916    # TUNED U_ax: catch-up speed over u_d when far behind
     approach_distance_along_m: 10.0    # Δ_x: along-track error at which half of U_ax is used;
                                        # ~2 hull lengths, so a few metres only trim the speed
-    approach_speed_cross_m_s: 0.7143   # TUNED U_ay: lateral approach speed when far off the path
-    approach_distance_cross_m: 12.81   # TUNED Δ_y: cross-track softening distance
+    approach_speed_cross_m_s: 0.6989   # TUNED U_ay: lateral approach speed when far off the path
+    approach_distance_cross_m: 16.61   # TUNED Δ_y: cross-track softening distance
     ahead_speed_floor_nondim: 0.3      # f_min: when ahead, slow to 30 % of u_d rather than turn
                                        # round (X(0) starts 5 m ahead; see asmc.py docstring)
     max_speed_m_s: 5.5                 # |w| cap: catch up at ≤ 5.5 m/s; faster, the sway–yaw
@@ -25,8 +27,8 @@ controller_baselines:
                                        # when the boat is nearly at rest
     # --- kinetic level: integral sliding surfaces (Healey & Lienard 1993; Fossen 2011)
     surge_lambda_per_s: 0.2            # λ_u: integral action on the surge-speed error (5 s)
-    heading_lambda_per_s: 0.7       # TUNED λ_ψ: heading surface bandwidth; ≥ 0.37 loses
-                                       # Test 2, ≥ 0.68 fights the 5 kN·m/s yaw slew (search log)
+    heading_lambda_per_s: 0.6013       # TUNED λ_ψ: heading surface bandwidth; 0.945 and 0.37–0.50
+                                       # lost Test 2 in the searches (docs/baselines.md)
     surge_reaching_gain_per_s: 0.5     # k_u: proportional reaching rate (2 s time constant)
     yaw_reaching_gain_per_s: 0.5       # k_r: proportional reaching rate (2 s time constant)
     surge_boundary_layer_m_s: 0.2      # φ_u: tanh layer; ~4 % of 5 m/s, no chattering at 0.1 s
@@ -52,7 +54,7 @@ controller_baselines:
     ilos_gain_nondim: 0.2              # κ_i: slow sideslip integral (Børhaug et al. use 0.1–0.5)
     ilos_integral_limit_m: 50.0        # |y_int| backstop
     # --- desired speed = u_d + PI on the along-track error
-    along_track_gain_per_s: 0.3034        # PROVISIONAL k_x (tuned below)
+    along_track_gain_per_s: 0.3166        # TUNED k_x: 1 m/s of extra speed per 3.2 m behind
     along_track_integral_time_s: 50.0  # T_x: slow; removes the along-track offset a drag
                                        # mismatch or surge disturbance leaves
     along_track_speed_limit_m_s: 1.0   # |u_des − u_d| ≤ 1 m/s: catch up without reaching the
@@ -63,12 +65,12 @@ controller_baselines:
     speed_integral_time_s: 10.0        # T_u
     speed_integral_limit_N: 5000.0     # |K_i,u ∫|: covers the 300 N test disturbance 15×
     # --- heading cascade (ArduPilot AR_AttitudeControl style)
-    heading_gain_per_s: 0.2353            # PROVISIONAL K_ψ (tuned below)
+    heading_gain_per_s: 0.1499            # TUNED K_ψ: turn-rate demand per rad of heading error
     max_lateral_accel_m_s2: 0.3        # a_lat,max (ArduPilot TURN_MAX_G ≈ 0.03 g): r_max =
                                        # 0.06 rad/s at 5 m/s, the largest Test 2 reference rate
     max_turn_accel_rad_s2: 1.0         # ṙ_max: left wide open — slewing r_cmd cuts the heading
                                        # feedback that stabilises the hull (docs/baselines.md)
-    yaw_rate_bandwidth_rad_s: 0.9044      # PROVISIONAL ω_r (tuned below)
+    yaw_rate_bandwidth_rad_s: 1.194      # TUNED ω_r: K_p,r = m33 ω_r ≈ 52 kN·m per rad/s
     yaw_rate_integral_time_s: 5.0      # T_r
     yaw_rate_integral_limit_Nm: 40000.0  # |K_i,r ∫|: most of the 46.6 kN·m range
-    sideslip_gain_kg: 8681.0           # PROVISIONAL K_β (tuned below)
+    sideslip_gain_kg: 8582.0           # TUNED K_β: τ_r += K_β u v; ≈ the Munk (m22 − m11) = 10 482 kg

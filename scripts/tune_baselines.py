@@ -296,6 +296,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--config", default=None, help="baselines YAML (default config/baselines.yaml)")
     ap.add_argument("--bench", action="store_true",
                     help="only time controller.step over a closed-loop Test 1 run (2000 steps)")
+    ap.add_argument("--perturbed", action="store_true",
+                    help="only run Tests 1 and 2 on the 10 %%-perturbed plant (not tuned for)")
     args = ap.parse_args(argv)
     cfg = load_baselines_config(args.config)
     hull = HullParams.from_config(load_config().vessel)
@@ -310,6 +312,16 @@ def main(argv: list[str] | None = None) -> int:
             continue
         if args.evaluate_only:
             report(name, base, hull, limits)
+            continue
+        if args.perturbed:
+            plant = hull.perturbed(0.1)
+            make = _factory(name, hull, limits, base)  # nominal model inside the controller
+            for test in ("test1", "test2"):
+                for dist in ("calm", "disturbed"):
+                    d = DISTURBANCE_BODY if dist == "disturbed" else (0.0, 0.0, 0.0)
+                    r = simulate(make(), _traj(test), plant, DURATION_S[test], d)
+                    print(f"{name} {test} perturbed-10% {dist}: J = {r.cost:,.0f}, steady RMS "
+                          f"y_e {r.rms_cross_track_steady_m:.3f} m, lost {r.lost_track}")
             continue
         print(f"\n== {name}: Nelder–Mead over {SEARCH[name]} (log scale), maxfev {args.maxfev}")
         report(name, base, hull, limits)
