@@ -46,7 +46,7 @@ sway–yaw mode (+1.45 s⁻¹ at 5 m/s) amplifies. With ψ̃ = wrap(ψ − χ_d)
 (K_p,rate = m33 ω_r by pole placement on the yaw inertia, as Fossen 2011 designs PID autopilots.)
 
 **Sway-velocity feedback K_β u v — the one term ArduPilot does not have.** Without it no gain set
-we tried holds this hull at 5 m/s, even starting on the track: the Munk moment grows by
+we tried (~50) brings this hull back from a 2 m offset at 5 m/s: the Munk moment grows by
 ≈ 44.5 kN·m per m/s of sway at 5 m/s, and sway builds at ≈ 2.5·|r| m/s², so the restoring moment
 must rise faster than the 5 kN·m/s slew allows as soon as |r| exceeds ≈ 0.045 rad/s; gentle gains
 are too slow for the +1.45 s⁻¹ mode, stiff ones turn the slew limit into a limit cycle
