@@ -161,18 +161,23 @@ def table4_rows(results: list[dict], seeds: int) -> list[dict]:
                     "paper_cost": PAPER_TABLE4[test].get(ctrl),
                 }
             )
-    # relative gain of RDO-MPC against each baseline: median over seeds of per-seed gains
+    # relative gain of RDO-MPC against each baseline: median over the seeds where neither run
+    # lost the track (a lost run is a failure, not a number), and the worst of those seeds
     for test, scen in ((1, "test1"), (2, "test2")):
-        ours = {m["seed"]: m["cumulative_cost"] for m in results
+        ours = {m["seed"]: m for m in results
                 if m["scenario"] == scen and m["controller"] == "rdo-mpc"}
         for row in rows:
             if row["test"] != test or row["controller"] == "rdo-mpc":
                 continue
-            base = {m["seed"]: m["cumulative_cost"] for m in results
+            base = {m["seed"]: m for m in results
                     if m["scenario"] == scen and m["controller"] == row["controller"]}
-            gains = [100.0 * (base[s] - ours[s]) / base[s] for s in ours if s in base]
-            row["rdo_mpc_gain_pct_median"] = float(np.median(gains))
-            row["rdo_mpc_gain_pct_worst"] = float(np.min(gains))
+            both = [s for s in ours if s in base
+                    and not ours[s]["lost_track"] and not base[s]["lost_track"]]
+            gains = [100.0 * (base[s]["cumulative_cost"] - ours[s]["cumulative_cost"])
+                     / base[s]["cumulative_cost"] for s in both]
+            row["gain_seeds"] = len(both)
+            row["rdo_mpc_gain_pct_median"] = float(np.median(gains)) if gains else None
+            row["rdo_mpc_gain_pct_worst"] = float(np.min(gains)) if gains else None
     return rows
 
 
@@ -180,16 +185,19 @@ def _print_table4(rows: list[dict], as_printed: bool, waves: bool) -> None:
     print(f"Table 4 ({'as printed' if as_printed else 'ours'}, waves {'on' if waves else 'off'}):"
           " median cumulative cost Σ J_k over seeds")
     print(f"{'test':>4} {'controller':<9} {'median J':>11} {'worst J':>11} {'lost':>4} "
-          f"{'viol':>5} {'RDO gain med/worst %':>21} {'paper J':>9}")
+          f"{'viol':>5} {'RDO gain med/worst % (seeds)':>25} {'paper J':>9}")
     for r in rows:
-        gain = (
-            f"{r['rdo_mpc_gain_pct_median']:+7.1f} / {r['rdo_mpc_gain_pct_worst']:+7.1f}"
-            if "rdo_mpc_gain_pct_median" in r else ""
-        )
+        if r.get("rdo_mpc_gain_pct_median") is not None:
+            gain = (f"{r['rdo_mpc_gain_pct_median']:+6.1f} / {r['rdo_mpc_gain_pct_worst']:+6.1f}"
+                    f" ({r['gain_seeds']})")
+        elif "gain_seeds" in r:
+            gain = "n/a (lost tracks)"
+        else:
+            gain = ""
         paper = f"{r['paper_cost']:.0f}" if r["paper_cost"] else "-"
         print(f"{r['test']:>4} {r['controller']:<9} {r['cumulative_cost']:>11.4g} "
               f"{r['worst_seed_cost']:>11.4g} {r['lost_tracks']:>4} {r['violations']:>5} "
-              f"{gain:>21} {paper:>9}")
+              f"{gain:>25} {paper:>9}")
     print("paper's gains of RDO-MPC: Test 1 3.57 % vs MPC, 2.31 % vs ASMC; "
           "Test 2 10.96 % vs MPC, 11.09 % vs ASMC")
 

@@ -106,3 +106,25 @@ def test_cli_bad_config_for_control_commands(tmp_path, capsys):
     for sub in (["run", "test1", "--controller", "mpc"], ["table4"], ["sensitivity"], ["bench"]):
         assert main(["--config", str(bad), *sub]) == 2
         assert "vessel.mass_kg" in capsys.readouterr().err
+
+
+def test_table4_gains_skip_lost_tracks():
+    from sitl.control_cli import table4_rows
+
+    def run(scen, ctrl, seed, cost, lost=False):
+        return {"scenario": scen, "controller": ctrl, "seed": seed, "cumulative_cost": cost,
+                "error_cost": cost, "lost_track": lost,
+                "actuator_violations": {"magnitude": 0, "rate": 0}}
+
+    runs = []
+    for ctrl in ("mpc", "mpc-wf", "asmc", "los-pid"):
+        runs += [run("test1", ctrl, 1, 100.0), run("test1", ctrl, 2, 100.0, lost=True)]
+        runs += [run("test2", ctrl, 1, 100.0, lost=True), run("test2", ctrl, 2, 100.0, True)]
+    runs += [run("test1", "rdo-mpc", 1, 90.0), run("test1", "rdo-mpc", 2, 50.0)]
+    runs += [run("test2", "rdo-mpc", 1, 90.0), run("test2", "rdo-mpc", 2, 50.0)]
+    rows = {(r["test"], r["controller"]): r for r in table4_rows(runs, 2)}
+    assert rows[(1, "mpc")]["rdo_mpc_gain_pct_median"] == pytest.approx(10.0)  # seed 2 skipped
+    assert rows[(1, "mpc")]["gain_seeds"] == 1
+    assert rows[(1, "mpc")]["lost_tracks"] == 1
+    assert rows[(2, "mpc")]["rdo_mpc_gain_pct_median"] is None
+    assert rows[(1, "rdo-mpc")]["cumulative_cost"] == pytest.approx(70.0)
