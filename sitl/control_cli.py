@@ -221,13 +221,13 @@ def _cmd_table4(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
 # --------------------------------------------------------------------------- sensitivity
 def _cmd_sensitivity(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     jobs = [
-        (cfg, "test3", "rdo-mpc", seed, False, True, rho)
+        (cfg, args.scenario, "rdo-mpc", seed, False, True, rho)
         for rho in RHO_SWEEP
         for seed in range(1, args.seeds + 1)
     ]
     results = _run_jobs(jobs, args.jobs, "sensitivity")
     rows = []
-    print("Section 4.3: Test 3, RDO-MPC, slack usage and tracking error per ρ_ζ "
+    print(f"Section 4.3: {args.scenario}, RDO-MPC, slack usage and tracking error per ρ_ζ "
           "(median over seeds)")
     print(f"{'rho':>6} {'mean ζ':>9} {'max ζ':>7} {'rms y_e m':>10} {'J':>11} {'lost':>4}")
     for rho in RHO_SWEEP:
@@ -247,7 +247,8 @@ def _cmd_sensitivity(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
               f"{row['lost_tracks']:>4}")
     mono = all(a["mean_slack"] >= b["mean_slack"] for a, b in itertools.pairwise(rows))
     print(f"slack usage falls monotonically with ρ_ζ: {mono}")
-    _write_json(args.json, {"rows": rows, "monotone": mono, "runs": results})
+    _write_json(args.json, {"scenario": args.scenario, "rows": rows, "monotone": mono,
+                            "runs": results})
     return 0
 
 
@@ -312,7 +313,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--json", metavar="FILE")
     p.set_defaults(handler=_cmd_table4)
 
-    p = sub.add_parser("sensitivity", help="Section 4.3: ρ_ζ sweep on Test 3")
+    p = sub.add_parser("sensitivity", help="Section 4.3: ρ_ζ sweep (Test 3 by default)")
+    p.add_argument("--scenario", choices=tuple(SCENARIOS), default="test3")
     p.add_argument("--seeds", type=_positive_int, default=3)
     p.add_argument("--jobs", type=_positive_int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--json", metavar="FILE")
