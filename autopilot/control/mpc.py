@@ -166,6 +166,39 @@ def reference_drift(psi_e: float, u_d: np.ndarray, v_d: np.ndarray, r_d: np.ndar
     return out
 
 
+def step_model(
+    hull: HullParams,
+    s: MpcSettings,
+    x: np.ndarray,
+    ref_window: np.ndarray,
+    d_accel_rate: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """This step's discrete model, shared by both MPC formulations.
+
+    Checks ``ref_window`` is (8, ≥ N_p + 1) and keeps its first N_p + 1 columns; linearises
+    about the reference or the measured state (``s.linearize_about``); returns
+    (window, A = I + T_s A_c, B = T_s B_c, Δc (N_p, 6): the known change per step of the
+    reference-driven drift, plus the optional disturbance trend).
+    """
+    npred = s.horizon_np
+    if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < npred + 1:
+        raise ValueError(
+            f"ref_window must be (8, >= N_p + 1 = {npred + 1}), got {ref_window.shape}"
+        )
+    ref_window = ref_window[:, : npred + 1]
+    u_d, v_d, r_d = ref_window[3], ref_window[4], ref_window[5]
+    if s.linearize_about == "reference":
+        x_lin = np.array([0.0, 0.0, 0.0, u_d[0], v_d[0], r_d[0]])
+    else:
+        x_lin = x
+    ac, bc = error_jacobians(hull, x_lin, float(u_d[0]), float(v_d[0]), float(r_d[0]))
+    ts = s.period_s
+    dc = ts * np.diff(reference_drift(float(x[2]), u_d, v_d, r_d), axis=0)
+    if d_accel_rate is not None:
+        dc = dc + ts * d_accel_rate
+    return ref_window, np.eye(6) + ts * ac, ts * bc, dc
+
+
 class IncrementalMpc:
     """The RMPC of Section 3.1 with a persistent OSQP problem (set up once, updated in place)."""
 
@@ -354,26 +387,8 @@ class IncrementalMpc:
         """
         t0 = time.perf_counter()
         s = self.s
-        ts = s.period_s
-        if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < (
-            self._np + 1
-        ):
-            raise ValueError(
-                f"ref_window must be (8, >= N_p + 1 = {self._np + 1}), got {ref_window.shape}"
-            )
-        ref_window = ref_window[:, : self._np + 1]
-        u_d, v_d, r_d = ref_window[3], ref_window[4], ref_window[5]
-        if s.linearize_about == "reference":
-            x_lin = np.array([0.0, 0.0, 0.0, u_d[0], v_d[0], r_d[0]])
-        else:
-            x_lin = x
-        ac, bc = error_jacobians(self.hull, x_lin, float(u_d[0]), float(v_d[0]), float(r_d[0]))
-        a = np.eye(6) + ts * ac
-        b = ts * bc
-        drift = reference_drift(float(x[2]), u_d, v_d, r_d)
-        dc = ts * np.diff(drift, axis=0)  # (Np, 6)
-        if d_accel_rate is not None:
-            dc = dc + ts * d_accel_rate
+        ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate)
+        r_d = ref_window[5]
         self.last_model = (a, b)
         y_free, theta, dxn_free, phi = self._prediction(a, b, dx, x[self._out], dc)
         if self._ny == 4:

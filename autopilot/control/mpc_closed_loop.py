@@ -30,13 +30,7 @@ import osqp
 import scipy.linalg
 import scipy.sparse as sp
 
-from autopilot.control.mpc import (
-    MpcBounds,
-    MpcSettings,
-    MpcSolution,
-    error_jacobians,
-    reference_drift,
-)
+from autopilot.control.mpc import MpcBounds, MpcSettings, MpcSolution, step_model
 from autopilot.vessel import HullParams
 
 
@@ -118,23 +112,8 @@ class PrestabilisedMpc:
     ) -> MpcSolution:
         t0 = time.perf_counter()
         s = self.s
-        ts = s.period_s
         npred, nc, ncon, nz = self._np, self._nc, self._ncon, self._nz
-        if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < (
-            self._np + 1
-        ):
-            raise ValueError(
-                f"ref_window must be (8, >= N_p + 1 = {self._np + 1}), got {ref_window.shape}"
-            )
-        ref_window = ref_window[:, : self._np + 1]
-        u_d, v_d, r_d = ref_window[3], ref_window[4], ref_window[5]
-        if s.linearize_about == "state":
-            x_lin = x
-        else:
-            x_lin = np.array([0.0, 0.0, 0.0, u_d[0], v_d[0], r_d[0]])
-        ac, bc = error_jacobians(self.hull, x_lin, float(u_d[0]), float(v_d[0]), float(r_d[0]))
-        a = np.eye(6) + ts * ac
-        b = ts * bc
+        ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate)
         self.last_model = (a, b)
         at = np.zeros((9, 9))
         at[:6, :6] = a
@@ -143,10 +122,6 @@ class PrestabilisedMpc:
         bt = np.vstack([b, b[:3]])
         k, p_term = self._lqr(at, bt)
         acl = at - bt @ k
-        drift = reference_drift(float(x[2]), u_d, v_d, r_d)
-        dc = ts * np.diff(drift, axis=0)
-        if d_accel_rate is not None:
-            dc = dc + ts * d_accel_rate
         dcaug = np.hstack([dc, dc[:, :3]])  # Y_{i+1} = Y_i + C ΔX_{i+1}
 
         # ξ_i and ΔU_i as affine maps of [1; w] (w: scaled block variables, c = S w)
