@@ -234,6 +234,16 @@ class IncrementalMpc:
         )
         if self._scale.shape != (2,) or not np.all(self._scale > 0):
             raise ValueError(f"du_scale must be two positive numbers, got {du_scale!r}")
+        # index and weight arrays reused every solve (np.tile is slow on tiny arrays)
+        self._tile = np.tile(np.arange(2), nc)
+        self._sfull = self._scale[self._tile]
+        self._diag = np.diag_indices(2 * nc)
+        self._r_diag_full = (
+            self._r[self._tile] * self._sfull**2 * np.repeat(self._block_len, 2)
+        )
+        qt = np.zeros((9, 9))
+        qt[6:, 6:] = np.diag(settings.q_diag)
+        self._qt, self._rt = qt, np.diag(self._r)
         self._prev_plan: np.ndarray | None = None
         self._p_term: np.ndarray | None = None
         self.last_model: tuple[np.ndarray, np.ndarray] | None = None  # (A, B) of the last solve
@@ -299,9 +309,7 @@ class IncrementalMpc:
         at[6:, :6] = a[:3]
         at[6:, 6:] = np.eye(3)
         bt = np.vstack([b, b[:3]])
-        qt = np.zeros((9, 9))
-        qt[6:, 6:] = np.diag(self.s.q_diag)
-        rt = np.diag(self._r)
+        qt, rt = self._qt, self._rt
         if self._p_term is None:
             try:
                 self._p_term = scipy.linalg.solve_discrete_are(at, bt, qt, rt)
@@ -396,13 +404,11 @@ class IncrementalMpc:
 
         first = self._prob is None
         scale = self._scale
-        sfull = np.tile(scale, self._nc)
+        sfull = self._sfull
         theta_s = theta * sfull[None, :]
         h = theta_s.T @ (theta_s * self._qbar[:, None])
         # Σ_l ‖ΔU_l‖²_R over every step of every block
-        h[np.diag_indices_from(h)] += (
-            np.tile(self._r, self._nc) * sfull**2 * np.repeat(self._block_len, 2)
-        )
+        h[self._diag] += self._r_diag_full
         g = theta_s.T @ (self._qbar * y_free.ravel())
         if s.riccati_iterations > 0:
             p_t = self._terminal_weight(a, b)
@@ -427,10 +433,10 @@ class IncrementalMpc:
         q *= self._obj_scale
 
         nc = self._nc
-        du_lo = np.tile(bounds.du_min / scale, nc)
-        du_hi = np.tile(bounds.du_max / scale, nc)
-        mag_hi = np.tile(bounds.u_max - u_prev, nc)
-        mag_lo = np.tile(bounds.u_min - u_prev, nc)
+        du_lo = (bounds.du_min / scale)[self._tile]
+        du_hi = (bounds.du_max / scale)[self._tile]
+        mag_hi = (bounds.u_max - u_prev)[self._tile]
+        mag_lo = (bounds.u_min - u_prev)[self._tile]
         inf = np.full(2 * nc, np.inf)
         lo = np.concatenate([du_lo, -inf, mag_lo, [0.0]])
         hi = np.concatenate([du_hi, mag_hi, inf, [1.0]])
@@ -445,7 +451,7 @@ class IncrementalMpc:
             else:
                 build_ms = (time.perf_counter() - t0) * 1e3
                 ax = self._a_data.copy()
-                ls = np.tile(span, nc)
+                ls = span[self._tile]
                 ax[self._zeta_col:] = np.concatenate([-ls, ls, [1.0]])
                 self._prob.update(
                     Px=p_full[self._p_rows, self._p_cols][self._p_order],
