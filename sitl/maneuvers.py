@@ -189,10 +189,11 @@ def approach_thrust_each_N(cfg: ExplorerConfig, *, thrust_fraction: float = 1.0,
     return t
 
 
-def turning_circle(cfg: ExplorerConfig, *, env: bool = False, seed: int | None = None,
-                   thrust_fraction: float = 1.0, approach_speed_m_s: float | None = None,
-                   approach_s: float = 20.0, max_time_s: float = 600.0) -> tuple[dict, Record]:
-    """IMO turning circle to starboard: approach, then both rudders hard over."""
+def _approach(cfg: ExplorerConfig, env: bool, seed: int | None, thrust_fraction: float,
+              approach_speed_m_s: float | None, approach_s: float):
+    """The straight approach shared by the turning circle and the zig-zag: steady thrust with a
+    heading hold for ``approach_s``. Returns (thrust each N, plant, record, execute index,
+    unwrapped heading at execute)."""
     thrust = approach_thrust_each_N(cfg, thrust_fraction=thrust_fraction,
                                     approach_speed_m_s=approach_speed_m_s)
     hull = HullParams.from_config(cfg.vessel)
@@ -203,8 +204,15 @@ def turning_circle(cfg: ExplorerConfig, *, env: bool = False, seed: int | None =
     while plant.t_s < approach_s - 1e-9:
         rec.add(plant, plant.step(helm.command(plant.t_s, plant.psi_unwrapped_rad,
                                                plant.state.r_rad_s), DT_S))
-    k0 = len(rec.t_s) - 1
-    psi0 = plant.psi_unwrapped_rad
+    return thrust, plant, rec, len(rec.t_s) - 1, plant.psi_unwrapped_rad
+
+
+def turning_circle(cfg: ExplorerConfig, *, env: bool = False, seed: int | None = None,
+                   thrust_fraction: float = 1.0, approach_speed_m_s: float | None = None,
+                   approach_s: float = 20.0, max_time_s: float = 600.0) -> tuple[dict, Record]:
+    """IMO turning circle to starboard: approach, then both rudders hard over."""
+    thrust, plant, rec, k0, psi0 = _approach(cfg, env, seed, thrust_fraction,
+                                             approach_speed_m_s, approach_s)
     hard = -cfg.thrusters.rudder_max_angle_rad  # thrust vectors to port: turn to starboard
     while plant.t_s < approach_s + max_time_s:
         rec.add(plant, plant.step(_cmd(plant.t_s, thrust, thrust, hard, hard), DT_S))
@@ -246,18 +254,8 @@ def zigzag(cfg: ExplorerConfig, *, env: bool = False, seed: int | None = None,
     if not 0.0 < angle_deg <= cfg.thrusters.rudder_max_angle_deg:
         raise ValueError(f"angle_deg must be in (0, {cfg.thrusters.rudder_max_angle_deg}], "
                          f"got {angle_deg!r}")
-    thrust = approach_thrust_each_N(cfg, thrust_fraction=thrust_fraction,
-                                    approach_speed_m_s=approach_speed_m_s)
-    hull = HullParams.from_config(cfg.vessel)
-    u0 = steady_surge_speed_m_s(hull, 2.0 * thrust)
-    plant = _plant(cfg, env, seed, u0, thrust)
-    helm = _Approach(cfg, thrust, env)
-    rec = Record()
-    while plant.t_s < approach_s - 1e-9:
-        rec.add(plant, plant.step(helm.command(plant.t_s, plant.psi_unwrapped_rad,
-                                               plant.state.r_rad_s), DT_S))
-    k0 = len(rec.t_s) - 1
-    psi0 = plant.psi_unwrapped_rad
+    thrust, plant, rec, k0, psi0 = _approach(cfg, env, seed, thrust_fraction,
+                                             approach_speed_m_s, approach_s)
     a = math.radians(angle_deg)
     side = 1.0  # +1: heading change to starboard ordered (rudder −α), −1: to port
     reversal_idx: list[int] = []
