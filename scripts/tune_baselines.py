@@ -48,6 +48,7 @@ from autopilot.trajectory import (
     sinusoid_reference,
 )
 from autopilot.vessel import HullParams, eta_dot, nu_dot_decoupled
+from sitl.scenarios import input_limits
 
 Q_DIAG = (1e3, 1e3, 5e3)
 R_DIAG = (0.1, 0.1)
@@ -80,15 +81,9 @@ class RunResult:
 
 
 def input_limits_from_config() -> InputLimits:
-    """Table 2 limits (config/explorer.yaml ``limits:``) as the controller's InputLimits."""
-    lim = load_config().limits
-    return InputLimits(
-        tau_u_min_N=lim.tau_u_min_N,
-        tau_u_max_N=lim.tau_u_max_N,
-        tau_r_max_Nm=lim.tau_r_max_Nm,
-        tau_u_rate_N_s=lim.tau_u_rate_N_s,
-        tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s,
-    )
+    """The limits every controller runs with in the scenarios: the box inside Table 2 ∩ the
+    thrusters' attainable set, and Table 2's rates (``sitl.scenarios.input_limits``)."""
+    return input_limits(load_config())
 
 
 def simulate(
