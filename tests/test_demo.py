@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import pytest
@@ -13,7 +14,7 @@ def test_mission_is_a_closed_box_of_60_m_legs():
     lat0, lon0 = 31.2, 120.2
     pts = [(lat0, lon0), *mission_waypoints(lat0, lon0)]
     r = 6_378_137.0
-    for (la1, lo1), (la2, lo2) in zip(pts, pts[1:], strict=False):
+    for (la1, lo1), (la2, lo2) in itertools.pairwise(pts):
         dn = math.radians(la2 - la1) * r
         de = math.radians(lo2 - lo1) * r * math.cos(math.radians(lat0))
         assert math.hypot(dn, de) == pytest.approx(LEG_M, abs=0.01)
