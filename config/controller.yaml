@@ -28,6 +28,8 @@ as_printed:
     osqp_eps_rel: 1.0e-3
     osqp_max_iter: 4000
     osqp_polishing: false
+    active_set_refinement: false    # the paper: OSQP's answer as it comes
+    osqp_retry_eps: 1.0e-6          # (unused without active_set_refinement)
   observer:
     enabled: true
     substeps: 1            # explicit Euler at T_s (the paper gives the continuous law only)
@@ -100,10 +102,20 @@ ours:
     # Measured on the 600 QPs of a recorded Test 1 run against a polished 1e-9 solve
     # (tests/test_mpc.py): eps 1e-5 → first move off by up to 8.7 N; eps 1e-6 with 1000
     # iterations → 133 N·m when the cap cuts a solve short; eps 1e-6 with 4000 → ≤ 0.9 N.
-    osqp_eps_abs: 1.0e-6
-    osqp_eps_rel: 1.0e-6
+    # OSQP only has to find the active set: the move itself comes from the exact KKT solve
+    # (active_set_refinement below). Measured on 600 recorded Test 1 QPs against a 1e-9 solve
+    # (tests/test_mpc.py): without refinement, eps 1e-5 → first move off by up to 8.7 N and
+    # eps 1e-6 → up to 27 N·m, with iteration spikes to ~1900; with it, eps 1e-4 → ≤ 3e-4 N
+    # on all 600 (none retried), median 50 iterations.
+    osqp_eps_abs: 1.0e-4
+    osqp_eps_rel: 1.0e-4
     osqp_max_iter: 4000
-    osqp_polishing: false           # polish prints to stdout from C on every no-active-set solve; tight eps instead
+    osqp_polishing: false           # OSQP's polish prints to stdout from C on every no-active-set solve
+    # ...so the polish is done in numpy (autopilot/control/mpc.py, refine_active_set): OSQP at
+    # a loose eps gives the active set, one exact KKT solve gives the move, and the point is kept
+    # only if it passes the KKT check; otherwise OSQP finishes the solve at osqp_retry_eps.
+    active_set_refinement: true
+    osqp_retry_eps: 1.0e-6
   observer:
     enabled: true
     substeps: 5

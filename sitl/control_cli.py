@@ -261,7 +261,7 @@ def _cmd_bench(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
         st = res.log.status
         steps = np.asarray(res.log.step_ms)
         entry = {"step_ms": _stats(steps), "steps": int(steps.size)}
-        for part in ("qp_solve_ms", "build_ms", "observer_ms"):
+        for part in ("qp_solve_ms", "refine_ms", "build_ms", "observer_ms"):
             vals = [s[part] for s in st if part in s]
             if vals:
                 entry[part.removesuffix("_ms") + "_ms"] = _stats(np.asarray(vals))

@@ -94,8 +94,8 @@ def test_slack_zero_when_feasible_and_positive_when_not(hull, ccfg):
 
 def test_first_move_matches_tight_reference_solve(cfg, hull, ccfg):
     """The applied move at our OSQP settings agrees with a tight-tolerance, polished solve of
-    the same QP within 1 N / 1 N·m over the 300 QPs of a recorded closed-loop run (Test 1,
-    30 s, default environment, seed 1)."""
+    the same QP within 0.01 N / 0.01 N·m (the issue asks ≤ 1) over the 300 QPs of a recorded
+    closed-loop run (Test 1, 30 s, default environment, seed 1)."""
     from sitl import scenarios
 
     recorded = []
@@ -124,7 +124,8 @@ def test_first_move_matches_tight_reference_solve(cfg, hull, ccfg):
         assert b.solved
         errs.append(np.abs(a.delta_u - b.delta_u))
     errs = np.array(errs)
-    assert errs[:, 0].max() <= 1.0 and errs[:, 1].max() <= 1.0, errs.max(axis=0)
+    # measured: ≤ 3e-4 N / N·m (OSQP at eps 1e-4 + the exact active-set refinement, none retried)
+    assert errs[:, 0].max() <= 0.01 and errs[:, 1].max() <= 0.01, errs.max(axis=0)
 
 
 def test_prediction_matches_nonlinear_hull_over_one_second(hull, ccfg):

@@ -35,6 +35,7 @@ import numpy as np
 import osqp
 import scipy.linalg
 import scipy.sparse as sp
+from scipy.linalg.lapack import dgesv as _dgesv
 
 from autopilot.vessel import HullParams
 
@@ -69,6 +70,14 @@ class MpcSettings:
     eps_rel: float
     max_iter: int
     polishing: bool
+    # Active-set refinement (ours, :func:`refine_active_set`): OSQP's polish done in numpy and
+    # made to correct its guess — from OSQP's primal–dual estimate take the active constraints,
+    # solve the equality-constrained KKT system exactly, fix the working set a few times if the
+    # point fails the KKT check, and keep only a verified KKT point; otherwise finish with OSQP
+    # at ``retry_eps``. A loose eps then gives an exact move. (OSQP 1.1.3's own polish prints to
+    # stdout from C on every solve with no active constraint, and does not correct its guess.)
+    refine_active_set: bool
+    retry_eps: float
 
     def __post_init__(self) -> None:
         if self.horizon_nc < 1 or self.horizon_np < self.horizon_nc:
@@ -118,6 +127,10 @@ class MpcSolution:
     qp_solve_ms: float
     build_ms: float
     predicted_y: np.ndarray  # (N_p, 3) predicted outputs
+    # active-set refinement: "off", "exact after N changes" (KKT point verified) or "retried"
+    # (OSQP finished the solve at retry_eps)
+    refinement: str = "off"
+    refine_ms: float = 0.0  # wall time of the refinement (qp_solve_ms is OSQP's own solve time)
 
 
 def error_jacobians(
@@ -199,6 +212,74 @@ def step_model(
     return ref_window, np.eye(6) + ts * ac, ts * bc, dc
 
 
+def refine_active_set(
+    p: np.ndarray,
+    q: np.ndarray,
+    a: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    max_changes: int = 8,
+    tol: float = 1e-9,
+) -> tuple[np.ndarray | None, int]:
+    """The exact minimiser of ½zᵀPz + qᵀz s.t. lo ≤ Az ≤ hi, from an approximate primal–dual
+    pair (x, y) of OSQP; returns (z or None, working-set changes made).
+
+    The first working set is read as OSQP's polish reads it (lower bound active where
+    Az − lo < −y, upper where hi − Az < y). Each round solves the equality-constrained KKT
+    system [P Aᵂᵀ; Aᵂ 0][z; yᵂ] = [−q; bᵂ] exactly (LU with pivoting), then either
+    accepts z — feasible to ``tol`` (relative) with every multiplier of its bound's sign, i.e. a
+    KKT point of the convex QP and so its minimiser — or changes the working set by one
+    constraint (adds the most violated, else drops the multiplier of the wrong sign) and tries
+    again, at most ``max_changes`` times.
+    A singular KKT matrix (a dependent working set, or ρ_ζ = 0 with ζ off its bounds) or no
+    success returns None: the caller falls back.
+    """
+    # The full KKT matrix, LU with pivoting. (A Schur complement on P would be cheaper but P⁻¹
+    # carries 1/ρ_ζ, orders of magnitude above the move block, and loses ~10 digits.)
+    n = x.size
+    ax = a @ x
+    lower = (ax - lo) < -y
+    upper = ((hi - ax) < y) & ~lower
+    lo_chk = lo - tol * (1.0 + np.abs(lo))  # ±inf bounds stay ±inf
+    hi_chk = hi + tol * (1.0 + np.abs(hi))
+    sign_tol = tol * (1.0 + float(np.abs(q).max()))
+    for change in range(max_changes + 1):
+        work = lower | upper
+        idx = np.flatnonzero(work)
+        m = idx.size
+        kkt = np.zeros((n + m, n + m))
+        kkt[:n, :n] = p
+        aw = a[idx]
+        kkt[:n, n:] = aw.T
+        kkt[n:, :n] = aw
+        low_w = lower[idx]
+        rhs = np.concatenate([-q, np.where(low_w, lo[idx], hi[idx])])
+        _, _, sol, info = _dgesv(kkt, rhs)
+        if info != 0 or not np.isfinite(sol).all():
+            return None, change  # singular: P not positive definite or a dependent working set
+        z, yw = sol[:n], sol[n:]
+        az = a @ z
+        viol = np.maximum(lo_chk - az, az - hi_chk)
+        viol[work] = -np.inf
+        i = int(viol.argmax())
+        if viol[i] > 0.0:
+            if az[i] < lo_chk[i]:
+                lower[i] = True
+            else:
+                upper[i] = True
+            continue
+        if m:
+            wrong = np.where(low_w, yw, -yw)  # > 0: the multiplier pulls the wrong way
+            j = int(wrong.argmax())
+            if wrong[j] > sign_tol:
+                lower[idx[j]] = upper[idx[j]] = False
+                continue
+        return z, change
+    return None, max_changes
+
+
 class IncrementalMpc:
     """The RMPC of Section 3.1 with a persistent OSQP problem (set up once, updated in place)."""
 
@@ -222,8 +303,15 @@ class IncrementalMpc:
         i = np.arange(1, npred + 1)
         self._hi_idx = [np.clip(i - s0, 0, None) for s0 in starts]
         self._lo_idx = [np.clip(i - np.minimum(e0, i), 0, None) for e0 in ends]
+        self._hi_all = np.array(self._hi_idx)  # (N_c, N_p)
+        self._lo_all = np.array(self._lo_idx)
 
         self._nblk = int(np.ceil((npred + 1) / self._blk))
+        self._pw = np.empty((self._blk, 6, 6))  # work arrays of the prediction
+        self._pw[0] = np.eye(6)
+        self._big = np.empty((self._nblk, 6, 6))
+        self._big[0] = np.eye(6)
+        self._inf = np.full(2 * nc, np.inf)
         self._out = [0, 1, 2, 5] if settings.q_r_error > 0 else [0, 1, 2]
         self._ny = len(self._out)
         qy = list(settings.q_diag) + ([settings.q_r_error] if settings.q_r_error > 0 else [])
@@ -244,6 +332,9 @@ class IncrementalMpc:
         qt = np.zeros((9, 9))
         qt[6:, 6:] = np.diag(settings.q_diag)
         self._qt, self._rt = qt, np.diag(self._r)
+        self._at = np.zeros((9, 9))
+        self._at[6:, 6:] = np.eye(3)
+        self._bt = np.zeros((9, 2))
         self._prev_plan: np.ndarray | None = None
         self._p_term: np.ndarray | None = None
         self.last_model: tuple[np.ndarray, np.ndarray] | None = None  # (A, B) of the last solve
@@ -261,16 +352,14 @@ class IncrementalMpc:
         # Powers A^0 … A^{N_p} by blocks, with two batched products instead of N_p small ones:
         # A^{bj+i} = (A^b)^j A^i. Column 0 of M is ΔX_k, columns 1–2 are B.
         blk = self._blk
-        pw = np.empty((blk, 6, 6))
-        pw[0] = np.eye(6)
+        pw = self._pw  # pw[0] = I, set at construction
         for i in range(1, blk):
-            pw[i] = a @ pw[i - 1]
+            np.matmul(a, pw[i - 1], out=pw[i])
         ab = a @ pw[blk - 1]
         nb = self._nblk
-        big = np.empty((nb, 6, 6))
-        big[0] = np.eye(6)
+        big = self._big  # big[0] = I
         for j in range(1, nb):
-            big[j] = ab @ big[j - 1]
+            np.matmul(ab, big[j - 1], out=big[j])
         m = np.empty((6, 3))
         m[:, 0] = dx0
         m[:, 1:] = b
@@ -288,27 +377,24 @@ class IncrementalMpc:
         ny = self._ny
         cgg = np.zeros((npred + 1, ny, 2))
         np.cumsum(g[:, self._out, :], axis=0, out=cgg[1:])
-        theta = np.empty((npred, ny, nc, 2))
-        for j in range(nc):
-            theta[:, :, j, :] = cgg[self._hi_idx[j]] - cgg[self._lo_idx[j]]
+        theta = (cgg[self._hi_all] - cgg[self._lo_all]).transpose(1, 2, 0, 3)  # (Np, ny, Nc, 2)
         # ΔX_N = A^N ΔX_k + Σ_b Σ_{l∈b} A^{N−1−l} B w_b ;  Σ_{l=s}^{e−1} A^{N−1−l} B = G_{N−1−s} −
         # G_{N−1−e} with G_{−1} = 0
         gz = np.zeros((npred + 1, 6, 2))
         gz[1:] = g
-        phi = np.empty((6, nc, 2))
-        for j in range(nc):
-            phi[:, j, :] = gz[self._hi_idx[j][-1]] - gz[self._lo_idx[j][-1]]
+        phi = (gz[self._hi_all[:, -1]] - gz[self._lo_all[:, -1]]).transpose(1, 0, 2)  # (6, Nc, 2)
         return y_free, theta.reshape(ny * npred, 2 * nc), dxs[-1], phi.reshape(6, 2 * nc)
 
     def _terminal_weight(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """LQR cost-to-go P of ξ_{k+1} = Ã ξ_k + B̃ ΔU_k (Eq. 29) for Q on Y and R on ΔU,
         refined by a few Riccati iterations from the last step's P (the model changes slowly);
         solved from scratch with the DARE at the first step."""
-        at = np.zeros((9, 9))
+        at = self._at  # its constant blocks (0 and I) were set at construction
         at[:6, :6] = a
         at[6:, :6] = a[:3]
-        at[6:, 6:] = np.eye(3)
-        bt = np.vstack([b, b[:3]])
+        bt = self._bt
+        bt[:6] = b
+        bt[6:] = b[:3]
         qt, rt = self._qt, self._rt
         if self._p_term is None:
             try:
@@ -318,8 +404,16 @@ class IncrementalMpc:
         p = self._p_term
         for _ in range(self.s.riccati_iterations):
             pb = p @ bt
-            k = np.linalg.solve(rt + bt.T @ pb, pb.T @ at)
-            p = qt + at.T @ p @ at - at.T @ pb @ k
+            # (R + B̃ᵀPB̃)⁻¹ of the 2 × 2 block in closed form (np.linalg.solve costs ~30 µs here);
+            # R is positive definite and P positive semidefinite, so det > 0
+            (s00, s01), (s10, s11) = bt.T @ pb + rt
+            det = s00 * s11 - s01 * s10
+            if not det > 0.0:
+                p = np.full_like(p, np.nan)
+                break
+            inv = np.array([[s11, -s01], [-s10, s00]]) / det
+            k = inv @ (pb.T @ at)
+            p = qt + at.T @ (p @ at - pb @ k)
             p = 0.5 * (p + p.T)
         if not np.all(np.isfinite(p)):
             p = qt.copy()
@@ -344,6 +438,7 @@ class IncrementalMpc:
         zeta = np.zeros((1, nz))
         zeta[0, -1] = 1.0
         rows = np.vstack([rate, upper, lower, zeta])
+        self._a_dense = rows
         self._a_mat = sp.csc_matrix(rows)
         # the ζ column (last) holds −L (upper rows), +L (lower rows) and 1 (its box), in order
         self._a_data = self._a_mat.data.copy()
@@ -395,6 +490,7 @@ class IncrementalMpc:
         """
         t0 = time.perf_counter()
         s = self.s
+        refine, refine_s = "off", 0.0
         ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate)
         r_d = ref_window[5]
         self.last_model = (a, b)
@@ -437,11 +533,11 @@ class IncrementalMpc:
         du_hi = (bounds.du_max / scale)[self._tile]
         mag_hi = (bounds.u_max - u_prev)[self._tile]
         mag_lo = (bounds.u_min - u_prev)[self._tile]
-        inf = np.full(2 * nc, np.inf)
+        inf = self._inf
         lo = np.concatenate([du_lo, -inf, mag_lo, [0.0]])
         hi = np.concatenate([du_hi, mag_hi, inf, [1.0]])
         span = np.asarray(bounds.slack_span, dtype=float)
-        if span.shape != (2,) or not np.all(span > 0) or not np.all(np.isfinite(span)):
+        if span.shape != (2,) or not (0.0 < span[0] < math.inf and 0.0 < span[1] < math.inf):
             raise ValueError(f"slack_span must be two positive finite numbers, got {span!r}")
         self._l_vec = span
         try:
@@ -463,6 +559,26 @@ class IncrementalMpc:
             res = self._prob.solve(raise_error=False)
             status = str(res.info.status)
             x_sol, iters, solve_s = res.x, int(res.info.iter), float(res.info.solve_time)
+            if s.refine_active_set and status == "solved":
+                t_ref = time.perf_counter()
+                ls = span[self._tile]
+                self._a_dense[2 * nc : 6 * nc, -1] = np.concatenate([-ls, ls])
+                refined, changes = refine_active_set(
+                    p_full, q, self._a_dense, lo, hi, res.x, res.y
+                )
+                refine_s = time.perf_counter() - t_ref
+                if refined is not None:
+                    x_sol, refine = refined, f"exact after {changes} changes"
+                else:
+                    # the estimate's active set failed the KKT check: finish with OSQP
+                    self._prob.update_settings(eps_abs=s.retry_eps, eps_rel=s.retry_eps)
+                    res = self._prob.solve(raise_error=False)
+                    self._prob.update_settings(eps_abs=s.eps_abs, eps_rel=s.eps_rel)
+                    status = str(res.info.status)
+                    x_sol = res.x
+                    iters += int(res.info.iter)
+                    solve_s += float(res.info.solve_time)
+                    refine = "retried"
         except (osqp.OSQPException, ValueError) as exc:
             # e.g. a numerically indefinite Hessian at setup: never raise in the loop; set the
             # problem up again next step
@@ -497,6 +613,8 @@ class IncrementalMpc:
             solver_status=status,
             iterations=iters,
             qp_solve_ms=solve_s * 1e3,
+            refine_ms=refine_s * 1e3,
             build_ms=build_ms,
             predicted_y=pred,
+            refinement=refine,
         )

@@ -93,6 +93,8 @@ class RbfDisturbanceObserver:
         self._prev: tuple[np.ndarray, np.ndarray] | None = None  # (X_{k−1}, U_{k−1})
         self._d_slow = np.zeros(2)
         self._inv_scale = 1.0 / np.asarray(settings.input_scale, dtype=float)
+        self._neg_half_inv_w2 = (-0.5 / settings.width_u**2, -0.5 / settings.width_r**2)
+        self._h_prev: tuple[np.ndarray, np.ndarray] | None = None  # bases at X_{k−1}
 
     @property
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
@@ -103,6 +105,14 @@ class RbfDisturbanceObserver:
         z = np.array([u, v, r]) * self._inv_scale
         d2 = np.sum((self._centres - z) ** 2, axis=1)
         return np.exp(-d2 / (2.0 * width * width))
+
+    def _bases(self, u: float, v: float, r: float) -> tuple[np.ndarray, np.ndarray]:
+        """(h_u, h_r) at one input: the distances are shared, only the widths differ."""
+        z = np.array([u, v, r]) * self._inv_scale
+        d2 = np.sum((self._centres - z) ** 2, axis=1)
+        hu = np.exp(d2 * self._neg_half_inv_w2[0])
+        hr = hu if self.s.width_r == self.s.width_u else np.exp(d2 * self._neg_half_inv_w2[1])
+        return hu, hr
 
     def _f(self, u: float, v: float, r: float) -> tuple[float, float]:
         p = self.hull
@@ -122,8 +132,7 @@ class RbfDisturbanceObserver:
         elif self._prev is not None:
             (up, vp, rp), tau = self._prev
             dt = s.period_s / s.substeps
-            hu = self.basis(up, vp, rp, s.width_u)
-            hr = self.basis(up, vp, rp, s.width_r)
+            hu, hr = self._h_prev if self._h_prev is not None else self._bases(up, vp, rp)
             du = float(self._w_u @ hu)
             dr = float(self._w_r @ hr)
             fu, fr = self._f(up, vp, rp)
@@ -139,8 +148,7 @@ class RbfDisturbanceObserver:
             self._u_hat, self._r_hat = uh, rh
         u_t = u - self._u_hat
         r_t = r - self._r_hat
-        hu = self.basis(u, v, r, s.width_u)
-        hr = self.basis(u, v, r, s.width_r)
+        hu, hr = self._bases(u, v, r)
         ts = s.period_s
         self._w_u += ts * s.gamma_u * (u_t * hu - s.sigma_u * self._w_u)
         self._w_r += ts * s.gamma_r * (r_t * hr - s.sigma_r * self._w_r)
@@ -151,6 +159,7 @@ class RbfDisturbanceObserver:
         else:
             self._d_slow = d
         self._prev = (np.array([u, v, r]), np.asarray(tau_prev, dtype=float).copy())
+        self._h_prev = (hu, hr)
         return ObserverOutput(
             t_s=float(t_s),
             d_hat_u_m_s2=float(d[0]),
@@ -159,6 +168,6 @@ class RbfDisturbanceObserver:
             d_slow_r_rad_s2=float(self._d_slow[1]),
             u_tilde_m_s=float(u_t),
             r_tilde_rad_s=float(r_t),
-            w_norm_u=float(np.linalg.norm(self._w_u)),
-            w_norm_r=float(np.linalg.norm(self._w_r)),
+            w_norm_u=math.sqrt(float(self._w_u @ self._w_u)),
+            w_norm_r=math.sqrt(float(self._w_r @ self._w_r)),
         )

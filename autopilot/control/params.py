@@ -49,6 +49,8 @@ class MpcParams(_S):
     osqp_eps_rel: float = Field(ge=0.0, le=1.0, **_F)
     osqp_max_iter: int = Field(ge=10, le=100000)
     osqp_polishing: bool
+    active_set_refinement: bool
+    osqp_retry_eps: float = Field(gt=0.0, le=1.0, **_F)
 
 
 class ObserverParams(_S):
@@ -125,6 +127,8 @@ def mpc_settings(p: MpcParams, rho_zeta: float | None = None) -> MpcSettings:
         eps_rel=p.osqp_eps_rel,
         max_iter=p.osqp_max_iter,
         polishing=p.osqp_polishing,
+        refine_active_set=p.active_set_refinement,
+        retry_eps=p.osqp_retry_eps,
     )
 
 

@@ -211,6 +211,8 @@ class RdoMpcController:
         self._last_model = self._mpc.last_model
         status.update(
             qp_solve_ms=sol.qp_solve_ms,
+            refine_ms=sol.refine_ms,
+            qp_refinement=sol.refinement,
             build_ms=sol.build_ms,
             observer_ms=obs_ms,
             step_ms=(time.perf_counter() - t0) * 1e3,
