@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import numpy as np
 import osqp
-import pytest
 import scipy.sparse as sp
 
 from autopilot.control.mpc import IncrementalMpc, refine_active_set
@@ -130,9 +129,10 @@ def test_refined_move_matches_a_tight_solve_on_random_mpc_states(cfg):
     """300 random MPC states (seed 11). Where the hard constraints can be met (the tight solve
     needs no slack) the refined first move equals OSQP's polished eps-1e-9 answer within
     0.5 N / 0.5 N·m (measured: 0.03 N / 0.13 N·m; these random states are far harder than a
-    closed loop's, and the reference is itself iterative). Where they cannot, ζ's weight (ρ_ζ in the units of Eq. 33) makes the
-    objective almost flat along ζ, so moves may differ; there the refined point must be feasible
-    and its objective no worse than the tight one's (relative 1e-9)."""
+    closed loop's, and the reference is itself iterative). Where they cannot, ζ's weight (ρ_ζ
+    in the units of Eq. 33) makes the objective almost flat along ζ, so moves may differ; there
+    the refined point must be feasible and its objective no worse than the tight one's
+    (relative 1e-9)."""
     from autopilot.control import mpc as mpc_mod
     from autopilot.trajectory import curvature_reference
     from tests.test_mpc import _bounds, _random_case
@@ -171,8 +171,8 @@ def test_refined_move_matches_a_tight_solve_on_random_mpc_states(cfg):
             p, q, a, lo, hi = captured["qp"]
             za = np.concatenate([(a_.plan / s_scale(ours)).ravel(), [a_.slack]])
             zb = np.concatenate([(b_.plan / s_scale(ours)).ravel(), [b_.slack]])
-            obj = lambda z: 0.5 * z @ p @ z + q @ z  # noqa: E731
-            assert obj(za) <= obj(zb) + 1e-9 * abs(obj(zb)), (obj(za), obj(zb))
+            fa, fb = (0.5 * z @ p @ z + q @ z for z in (za, zb))
+            assert fa <= fb + 1e-9 * abs(fb), (fa, fb)
             az = a @ za
             assert np.all(az >= lo - 1e-6) and np.all(az <= hi + 1e-6)
     finally:
