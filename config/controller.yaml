@@ -52,6 +52,7 @@ as_printed:
     sigma_u: 1.0e-4
     sigma_r: 2.5e-5
     lowpass_time_constant_s: 0.0   # no filter in the paper
+    estimate: rbf                  # d̂ = Ŵᵀh (Eq. 48)
   composite:
     compensation: true
     reconstruction: symmetric      # Eq. 54: τ_lim − |τ_comp| − U_safe
@@ -67,6 +68,8 @@ as_printed:
     # 30× under the default sea (its lag costs more than the wave motion), so it is off; the
     # observer's own low-pass (above) does the wave filtering for the compensation.
     residual_filter_time_constant_s: 0.0
+    wave_notch_period_s: 0.0       # no wave filter on the feedback in the paper
+    wave_notch_quality: 1.0        # (unused when the period is 0)
 
 ours:
   mpc:
@@ -140,6 +143,11 @@ ours:
     # The observer cannot and should not chase first-order wave forces (Notes): compensate only
     # the slowly varying part. 5 s is well below the ~0.4–6 rad/s wave band's periods' inverse.
     lowpass_time_constant_s: 5.0
+    # d̂ = Ŵᵀh as printed. "total" (Ŵᵀh + k_s tanh(βx̃) + k x̃, the whole correction) tracks the
+    # true slow yaw disturbance far better in calm-sea runs (rel. RMS 0.05–0.11 with a 2 s
+    # low-pass, against 0.24–0.35) but passes wave-frequency content to the compensation: Test 1
+    # with waves, 4 seeds, median J 1.4–1.5e8 against 8.0e7 (docs/controller.md). Not used.
+    estimate: rbf
   composite:
     compensation: true
     reconstruction: shifted         # exact bounds U_min − U_comp ≤ U_mpc ≤ U_max − U_comp
@@ -154,3 +162,10 @@ ours:
     # 30× under the default sea (its lag costs more than the wave motion), so it is off; the
     # observer's own low-pass (above) does the wave filtering for the compensation.
     residual_filter_time_constant_s: 0.0
+    # Notch wave filter on the fed-back (ψ_e, u, v, r) at the peak wave period (Fossen §11.3).
+    # Measured on Test 1, seeds 1–4, T_p = 3 s known (docs/controller.md): Q = 1 cuts the
+    # median J with waves from 8.0e7 to 3.4e7 but raises it in calm seas from 1.9e6 to 2.2e7;
+    # Q = 3 gives 4.8e7 / 2.3e6. The loop's bandwidth (open-loop-unstable yaw) overlaps the
+    # wave band, so no setting helps in both; off.
+    wave_notch_period_s: 0.0
+    wave_notch_quality: 1.0

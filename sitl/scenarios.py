@@ -122,6 +122,8 @@ class RunLog:
     ref_pose: list[tuple[float, float]] = field(default_factory=list)
     demand: list[tuple[float, float]] = field(default_factory=list)
     applied: list[tuple[float, float, float]] = field(default_factory=list)
+    # what the thrusters really delivered (lag included), mean over the step: [τ_u, τ_v, τ_r]
+    tau_actuator: list[np.ndarray] = field(default_factory=list)
     tau_env: list[np.ndarray] = field(default_factory=list)
     tau_env_slow: list[np.ndarray] = field(default_factory=list)
     status: list[dict] = field(default_factory=list)
@@ -210,6 +212,7 @@ def run_scenario(
         log.demand.append((d.tau_u_N, d.tau_r_Nm))
         log.applied.append((res.tau_u_N, res.tau_v_N, res.tau_r_Nm))
         log.tau_env.append(sample.tau_env_N)
+        log.tau_actuator.append(sample.tau_actuator_N)
         log.tau_env_slow.append(sample.tau_env_slow_N)
         log.status.append(dict(out.status))
         if not (math.isfinite(e[0]) and math.isfinite(e[1])) or math.hypot(e[0], e[1]) > 200.0:

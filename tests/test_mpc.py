@@ -263,3 +263,29 @@ def test_bad_move_blocks_rejected(ccfg):
     s = mpc_settings(ccfg.ours.mpc)
     with pytest.raises(ValueError, match="move_blocks"):
         type(s)(**{**{k: getattr(s, k) for k in s.__slots__}, "move_blocks": (2, 1)})
+
+
+def test_observer_total_estimate_includes_the_feedback_terms(hull, ccfg):
+    """With estimate = "total" the observer's d̂ is Ŵᵀh plus its correction terms, so one step
+    after a constant disturbance appears it already carries the k·x̃ part; "rbf" does not.
+    Bad values are rejected."""
+    from dataclasses import replace
+
+    base = observer_settings(ccfg.ours.observer, 0.1)
+    outs = {}
+    for est in ("rbf", "total"):
+        obs = RbfDisturbanceObserver(hull, replace(base, estimate=est))
+        u = 2.0
+        obs.step(0.0, np.array([u, 0.0, 0.0]), np.zeros(2))
+        # the boat accelerates 0.05 m/s² more than the model says (a constant push)
+        fu = (-hull.x_u_kg_s * u - hull.x_uu_kg_m * u * u) / hull.m11
+        u1 = u + 0.1 * (fu + 0.05)
+        outs[est] = obs.step(0.1, np.array([u1, 0.0, 0.0]), np.zeros(2))
+    o_rbf, o_tot = outs["rbf"], outs["total"]
+    assert o_tot.d_hat_u_m_s2 - o_rbf.d_hat_u_m_s2 == pytest.approx(
+        base.k_u * o_tot.u_tilde_m_s + base.k_s1 * np.tanh(base.beta1 * o_tot.u_tilde_m_s),
+        rel=1e-9,
+    )
+    assert o_tot.u_tilde_m_s > 0.0
+    with pytest.raises(ValueError, match="estimate"):
+        replace(base, estimate="both")

@@ -19,6 +19,9 @@ control input at the previous time step").
 against centres over ±5); ours normalises by the operating range so the basis functions are
 active (Notes: raw inputs give h ≈ 0.02–0.03 and the network barely adapts).
 
+``estimate`` = "total" (ours) reads d̂ as the observer's whole correction,
+Ŵᵀh + k_s tanh(β x̃) + k x̃, instead of the network's output alone (Eq. 48).
+
 An optional first-order low-pass on d̂ (``lowpass_time_constant_s``) gives the slowly varying
 estimate d̂_slow used for compensation (ours): first-order wave forces are filtered out.
 """
@@ -52,10 +55,16 @@ class ObserverSettings:
     sigma_u: float
     sigma_r: float
     lowpass_time_constant_s: float  # 0 = no filter
+    # What d̂ is: "rbf" = Ŵᵀh (Eq. 48, the paper); "total" = the whole correction the observer
+    # applies, Ŵᵀh + k_s tanh(β x̃) + k x̃ (ours: while the network has not learned a change, the
+    # feedback terms carry it, and they belong to the estimate as in any disturbance observer)
+    estimate: str = "rbf"
 
     def __post_init__(self) -> None:
         if self.substeps < 1 or self.period_s <= 0:
             raise ValueError("observer needs period_s > 0 and substeps >= 1")
+        if self.estimate not in ("rbf", "total"):
+            raise ValueError(f"estimate must be 'rbf' or 'total', got {self.estimate!r}")
         dt = self.period_s / self.substeps
         if max(self.k_u, self.k_r) * dt >= 2.0:
             raise ValueError(
@@ -67,7 +76,7 @@ class ObserverSettings:
 @dataclass(frozen=True, slots=True)
 class ObserverOutput:
     t_s: float
-    d_hat_u_m_s2: float  # raw d̂_u (surge acceleration)
+    d_hat_u_m_s2: float  # raw d̂_u (surge acceleration; Ŵᵀh, or the total correction)
     d_hat_r_rad_s2: float  # raw d̂_r (yaw acceleration)
     d_slow_u_m_s2: float  # low-passed d̂_u (= raw when no filter)
     d_slow_r_rad_s2: float
@@ -153,6 +162,9 @@ class RbfDisturbanceObserver:
         self._w_u += ts * s.gamma_u * (u_t * hu - s.sigma_u * self._w_u)
         self._w_r += ts * s.gamma_r * (r_t * hr - s.sigma_r * self._w_r)
         d = np.array([float(self._w_u @ hu), float(self._w_r @ hr)])
+        if s.estimate == "total":
+            d[0] += s.k_s1 * math.tanh(s.beta1 * u_t) + s.k_u * u_t
+            d[1] += s.k_s2 * math.tanh(s.beta2 * r_t) + s.k_r * r_t
         if s.lowpass_time_constant_s > 0.0:
             a = ts / (s.lowpass_time_constant_s + ts)
             self._d_slow += a * (d - self._d_slow)

@@ -73,6 +73,7 @@ class ObserverParams(_S):
     sigma_u: float = Field(ge=0.0, le=10.0, **_F)
     sigma_r: float = Field(ge=0.0, le=10.0, **_F)
     lowpass_time_constant_s: float = Field(ge=0.0, le=1000.0, **_F)
+    estimate: Literal["rbf", "total"]
 
 
 class CompositeParams(_S):
@@ -85,6 +86,8 @@ class CompositeParams(_S):
     rate_aware: bool
     project_total: bool
     residual_filter_time_constant_s: float = Field(ge=0.0, le=100.0, **_F)
+    wave_notch_period_s: float = Field(ge=0.0, le=60.0, **_F)
+    wave_notch_quality: float = Field(gt=0.0, le=100.0, **_F)
 
 
 class ControllerSet(_S):
@@ -151,6 +154,7 @@ def observer_settings(p: ObserverParams, period_s: float, k_override: float | No
         sigma_u=p.sigma_u,
         sigma_r=p.sigma_r,
         lowpass_time_constant_s=p.lowpass_time_constant_s,
+        estimate=p.estimate,
     )
 
 
@@ -168,7 +172,7 @@ def build_mpc_family(
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
     the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
-    residual instead of an observer."""
+    residual instead of an observer (and the feedback notch, when ours enables it)."""
     if name not in MPC_FAMILY:
         raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
     c = cset.composite
@@ -193,5 +197,9 @@ def build_mpc_family(
             if name == "mpc-wf"
             else 0.0
         ),
+        # the notch wave filter on the feedback is part of "the wave filter of ours": rdo-mpc
+        # and mpc-wf have it, plain mpc does not
+        wave_notch_period_s=c.wave_notch_period_s if name in ("rdo-mpc", "mpc-wf") else 0.0,
+        wave_notch_quality=c.wave_notch_quality,
     )
     return RdoMpcController(name, hull, limits, mpc_settings(cset.mpc, rho_zeta), comp, obs)

@@ -34,6 +34,7 @@ from autopilot.control.base import ControlOutput, InputLimits, tracking_error
 from autopilot.control.mpc import IncrementalMpc, MpcBounds, MpcSettings
 from autopilot.control.mpc_closed_loop import PrestabilisedMpc
 from autopilot.control.observer import ObserverSettings, RbfDisturbanceObserver
+from autopilot.control.wave_filter import NotchWaveFilter
 from autopilot.gnc import wrap_pi
 from autopilot.messages import VesselState, WrenchDemand
 from autopilot.trajectory import ReferencePoint, Trajectory
@@ -50,6 +51,9 @@ class CompositeSettings:
     rate_aware: bool  # shrink the MPC's rate bounds by the compensation's step
     project_total: bool  # project U_total onto the physical limits
     residual_filter_time_constant_s: float  # wave filter on the model residual; 0 = off
+    # notch wave filter on the fed-back (ψ_e, u, v, r) at the peak wave period; 0 = off
+    wave_notch_period_s: float = 0.0
+    wave_notch_quality: float = 1.0
 
     def __post_init__(self) -> None:
         if self.reconstruction not in ("none", "symmetric", "shifted"):
@@ -86,6 +90,12 @@ class RdoMpcController:
         else:
             self._mpc = IncrementalMpc(hull, mpc, self._du)
         self._obs = RbfDisturbanceObserver(hull, observer) if observer is not None else None
+        self._notch = (
+            NotchWaveFilter(ts, composite.wave_notch_period_s, composite.wave_notch_quality, 4)
+            if composite.wave_notch_period_s > 0.0
+            else None
+        )
+        self._psi_e_unwrapped: float | None = None
         self._x_prev: np.ndarray | None = None
         self._dx_used = np.zeros(6)
         self._resid_lp = np.zeros(6)
@@ -125,6 +135,17 @@ class RdoMpcController:
         ref_now = ReferencePoint(t_s, *(float(v) for v in window[:, 0]))
         xe, ye, pe = tracking_error(state, ref_now)
         x = np.array([xe, ye, pe, state.u_m_s, state.v_m_s, state.r_rad_s])
+        x_meas = x
+        if self._notch is not None:
+            # filter ψ_e continuously across ±π, then wrap back
+            if self._psi_e_unwrapped is None:
+                self._psi_e_unwrapped = pe
+            else:
+                self._psi_e_unwrapped += float(wrap_pi(pe - self._psi_e_unwrapped))
+            xf = self._notch.step(
+                np.array([self._psi_e_unwrapped, state.u_m_s, state.v_m_s, state.r_rad_s])
+            )
+            x = np.array([xe, ye, float(wrap_pi(xf[0])), xf[1], xf[2], xf[3]])
         u_total_prev = (
             np.array([applied_prev.tau_u_N, applied_prev.tau_r_Nm])
             if applied_prev is not None
@@ -155,7 +176,7 @@ class RdoMpcController:
         status: dict[str, float | int | bool | str] = {}
         u_comp = np.zeros(2)
         if self._obs is not None:
-            o = self._obs.step(t_s, x[3:], u_total_prev)
+            o = self._obs.step(t_s, x_meas[3:], u_total_prev)
             status.update(
                 d_hat_u_m_s2=o.d_hat_u_m_s2,
                 d_hat_r_rad_s2=o.d_hat_r_rad_s2,
