@@ -121,11 +121,8 @@ class CurrentConfig(_Section):
     speed_variation_m_s: float = _nonneg(le=2.0)
     direction_variation_deg: float = _nonneg(le=180.0)
     variation_time_constant_s: float = _pos(le=1e5)
-    coeff_x: float = _nonneg(le=10.0)
-    coeff_y: float = _nonneg(le=10.0)
-    coeff_n: float = _nonneg(le=10.0)
-    frontal_area_m2: float = _pos(le=1e3)  # underwater frontal projected area
-    lateral_area_m2: float = _pos(le=1e3)  # underwater lateral projected area
+    # no load coefficients: the current acts through the hull's own hydrodynamics in relative
+    # velocity (autopilot.vessel.current_load)
 
 
 class WindConfig(_Section):

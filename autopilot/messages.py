@@ -25,6 +25,10 @@ class VesselState:
     u_m_s: float  # surge, body
     v_m_s: float  # sway, body (positive to starboard)
     r_rad_s: float  # yaw rate, body (positive clockwise seen from above)
+    # Water current estimate (NED, the velocity the water moves with), from the navigation
+    # filter; 0 when it estimates none. u, v above are over ground.
+    current_n_m_s: float = 0.0
+    current_e_m_s: float = 0.0
 
     @property
     def eta(self) -> np.ndarray:

@@ -170,6 +170,32 @@ def nu_dot_decoupled(p: HullParams, nu: np.ndarray, tau: np.ndarray) -> np.ndarr
     return np.array([du, dv, dr])
 
 
+def current_load(
+    p: HullParams, u_c: float, v_c: float, u: float, v: float, r: float
+) -> tuple[float, float, float]:
+    """The load (X N, Y N, N N·m) that a water current puts on the hull, as an addition to the
+    calm-water model of :func:`nu_dot_matrix` evaluated at the ground velocity ν = (u, v, r).
+
+    Relative-velocity model (Fossen 2021, §10.3; irrotational current, constant in NED): the
+    rigid body moves with ν, the hydrodynamics (added mass and damping) act on ν_r = ν − ν_c,
+    ν_c = (u_c, v_c, 0) the current in body axes:
+
+        M_RB ν̇ + C_RB(ν)ν + M_A ν̇_r + C_A(ν_r)ν_r + D(ν_r)ν_r = τ,   ν̇_c = (r v_c, −r u_c, 0)
+
+    so the load is C_A(ν)ν + D(ν)ν − C_A(ν_r)ν_r − D(ν_r)ν_r + M_A ν̇_c. A hull drifting with
+    the water (ν_r = 0) feels exactly −(C_A(ν)ν + D(ν)ν) + M_A ν̇_c: the calm-water terms are
+    undone and its motion relative to the water is the calm-water motion.
+    """
+    a11, a22 = p.x_udot_kg, p.y_vdot_kg
+    ur, vr = u - u_c, v - v_c
+    x = (p.x_u_kg_s * u_c + p.x_uu_kg_m * (abs(u) * u - abs(ur) * ur)
+         + (a11 - a22) * r * v_c)
+    y = (p.y_v_kg_s * v_c + p.y_vv_kg_m * (abs(v) * v - abs(vr) * vr)
+         + (a11 - a22) * r * u_c)
+    n = (a22 - a11) * (u * v - ur * vr) + p.n_v_kg_m_s * v_c
+    return x, y, n
+
+
 def eta_dot(eta: np.ndarray, nu: np.ndarray) -> np.ndarray:
     """η̇ = R(ψ) ν."""
     c, s = math.cos(eta[2]), math.sin(eta[2])

@@ -13,6 +13,7 @@ as_printed:
     q_y_e: 1000.0
     q_psi_e: 5000.0
     q_r_error: 0.0         # outputs are [x_e, y_e, ψ_e] only (Eq. 30)
+    q_u_error: 0.0
     r_tau_u: 0.1           # Table 3, R = diag(0.1, 0.1) on ΔU in N and N·m
     r_tau_r: 0.1
     # ρ_ζ is not given in Table 3; Section 4.3 sweeps {0, 1, 10, 100} and calls the weight
@@ -70,6 +71,7 @@ as_printed:
     residual_filter_time_constant_s: 0.0
     wave_notch_period_s: 0.0       # no wave filter on the feedback in the paper
     wave_notch_quality: 1.0        # (unused when the period is 0)
+    current_aware: false           # the paper's model has no current
 
 ours:
   mpc:
@@ -87,6 +89,7 @@ ours:
     # Weight on the yaw-rate error r − r_d (rad/s), a fourth predicted output: damps the
     # open-loop-unstable sway–yaw mode before it needs more moment than the rate limit gives.
     q_r_error: 100000.0
+    q_u_error: 0.0
     r_tau_u: 0.1           # Table 3 (a lighter R, 1e-2 or 1e-3, chatters at the rate limit)
     r_tau_r: 0.1
     rho_zeta: 100.0
@@ -169,3 +172,4 @@ ours:
     # wave band, so no setting helps in both; off.
     wave_notch_period_s: 0.0
     wave_notch_quality: 1.0
+    current_aware: false

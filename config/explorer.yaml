@@ -71,10 +71,13 @@ environment:               # Eqs. 12–15; coefficients are ours (the paper give
   water_density_kg_m3: 1025.0   # sea water
   air_density_kg_m3: 1.225      # ISA sea level
   gravity_m_s2: 9.81
-  # Eq. 13 on the relative flow w (water velocity seen from the hull), less its still-water part
-  # (the hull's D(ν)ν already charges that): X = ½ρ_w C_X A_f |w|² cos γ, Y = ½ρ_w C_Y A_l |w|²
-  # sin γ, N = −½ρ_w C_N A_l L |w|² sin 2γ (turns the hull broadside, like the Munk moment).
-  # The paper prints ρ_a for the current too; water density is meant.
+  # The current acts through the hull's own hydrodynamics on the velocity relative to the water
+  # (Fossen 2021, §10.3, irrotational current: autopilot/vessel.py, current_load), so a hull
+  # drifting with the water feels nothing and a hull at rest in a beam current feels its own
+  # sway damping (Y_v v_c + Y_|v|v |v_c| v_c = 2.7 kN at 0.5 m/s). Eq. 13's ½ρ C A |V_rc|²
+  # patterns are not used: added to a hull whose damping acts on the ground velocity, they
+  # charge a hull that moves with the water (docs/vessel.md, "Current"). (The paper prints ρ_a
+  # in Eq. 13.)
   current:
     enabled: true
     speed_m_s: 0.5         # m/s; "constrained waters" (Notes, "Disturbances"), about 1 knot
@@ -82,14 +85,6 @@ environment:               # Eqs. 12–15; coefficients are ours (the paper give
     speed_variation_m_s: 0.05      # m/s; std of the slow Gauss–Markov speed drift (10 %)
     direction_variation_deg: 5.0   # deg; std of the slow direction drift (tidal veering)
     variation_time_constant_s: 300.0  # s; slow against any manoeuvre (quasi-constant, Sec. 2.1)
-    # Coefficients tied to the hull's own hydrodynamics, so the current acts on the relative
-    # velocity as the hull's damping would: ½ρ_w C_X A_f = 94.6 kg/m ≈ X_|u|u = 95,
-    # ½ρ_w C_Y A_l = 3800 kg/m = Y_|v|v, ½ρ_w C_N A_l L = 5200 kg ≈ (m22 − m11)/2 = 5241 (Munk).
-    coeff_x: 0.09          # -; surge (mostly skin friction on a slender hull)
-    coeff_y: 1.2           # -; cross-flow drag of a shallow-draft hull (flat plate ≈ 1.2–2)
-    coeff_n: 0.17          # -; yaw, moment arm C_N·L
-    frontal_area_m2: 2.05  # m²; beam × draft = 3.2 × 0.64
-    lateral_area_m2: 6.18  # m²; length × draft = 9.65 × 0.64
   # Eq. 14, same form on the relative wind (ρ_a); coefficients in Isherwood's (1972) range for a
   # small craft with a cabin. At 8 m/s on the beam: Y ≈ 0.5 kN; ahead: X ≈ 0.13 kN.
   wind:

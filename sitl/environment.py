@@ -4,20 +4,29 @@
 
 Sign and angle conventions (NED, body axes as in :mod:`autopilot.vessel`):
 
-* Current and wind (Eqs. 13–14) act through the *relative* flow w = V_flow,body − [u, v], the
-  velocity of the water (air) seen from the hull; γ = atan2(w_y, w_x) is the angle of that flow
-  to the bow ("flowing towards"). With K = ½ ρ C A the paper's patterns become
+* Current: the hull's own hydrodynamics act on the velocity relative to the water,
+  ν_r = ν − ν_c (Fossen 2021, §10.3, irrotational current constant in NED; the load is
+  :func:`autopilot.vessel.current_load`, applied by the plant with its own, possibly perturbed,
+  hull). A hull drifting with the water feels no current at all, and in a beam current at rest
+  the load is the hull's cross-flow drag. The paper's Eq. 13 (½ρ C A |V_rc|² patterns added to
+  a hull whose damping acts on the ground velocity) is not used: whatever still-water part is
+  subtracted, it charges a hull moving with the water: the form used before (F(w) − F(−ν))
+  put a 6.8 kN side force and a 3.7 kN·m yaw moment on a hull crabbing at 5 m/s with zero
+  sideslip relative to a 0.5 m/s beam current, where the physical load is zero
+  (docs/vessel.md, "Current").
+
+* Wind (Eq. 14) acts through the *relative* air flow w = V_wind,body − [u, v], the velocity of
+  the air seen from the hull; γ = atan2(w_y, w_x) is the angle of that flow to the bow
+  ("flowing towards"). With K = ½ ρ_a C A the paper's patterns become
 
       X = K_x |w|² cos γ = K_x |w| w_x
       Y = K_y |w|² sin γ = K_y |w| w_y
       N = −K_n L |w|² sin 2γ = −2 K_n L w_x w_y
 
-  The yaw moment turns the hull broadside to the relative flow, the direction of the Munk
-  moment and of Fossen's (2011, §8.1) wind moment; the paper lost its signs, so C_N is stored
-  positive and the sign is here. The hull's own damping D(ν)ν already charges the still-water
-  drag of moving at ν, so the environment applies only the *change* the flow makes:
-  τ_flow = F(w) − F(−[u, v]). A hull at rest feels exactly Eq. 13/14; with the flow switched off
-  the term is zero whatever the hull does, and the hull never pays its drag twice.
+  The yaw moment turns the hull broadside to the relative flow, as Fossen's (2011, §8.1) wind
+  moment does; the paper lost its signs, so C_N is stored positive and the sign is here. The
+  still-air drag of moving at ν belongs to the hull's identified damping (Table 1), so only the
+  change the wind makes is applied: τ_wind = F(w) − F(−[u, v]), zero in still air.
 
 * Waves (Eq. 15): a JONSWAP spectrum (H_s, T_p, γ) is split into N equal frequency bins with one
   component per bin at a seeded random frequency inside the bin (so the record never repeats)
@@ -56,6 +65,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.config import EnvironmentConfig, VesselConfig
+from autopilot.vessel import HullParams, current_load
 
 # JONSWAP peak-width parameters (Hasselmann et al. 1973).
 _SIGMA_LOW = 0.07
@@ -142,7 +152,7 @@ def relative_flow_load(
     k_x: float, k_y: float, k_nl: float, flow_n: float, flow_e: float,
     cpsi: float, spsi: float, u: float, v: float,
 ) -> tuple[float, float, float]:
-    """Eq. 13/14 load of a flow (current or wind) on a moving hull, less its still-water part.
+    """Eq. 14 load of the wind on a moving hull, less its still-air part.
 
     F(w) = (k_x |w| w_x, k_y |w| w_y, −2 k_nl w_x w_y) with w the flow velocity relative to the
     hull in body axes (k = ½ ρ C A, k_nl = ½ ρ C_N A L); returns F(w) − F(−[u, v]), which is
@@ -220,7 +230,8 @@ class Environment:
     """Current, wind and waves acting on one hull, seeded and deterministic.
 
     The plant calls :meth:`advance` once per internal step (it steps the slow random processes)
-    and then :meth:`wave_forces` and :meth:`flow_forces` inside that step. :meth:`sample` gives
+    and then :meth:`wave_forces` and :meth:`wind_forces` inside that step, and reads
+    :attr:`current_velocity_ned_m_s`. :meth:`sample` gives
     the separate components at one instant for tests and plots.
 
     Parameters
@@ -262,12 +273,11 @@ class Environment:
         length = vessel.length_m
         self._length = length
 
-        # --- current (Eq. 13): K = ½ ρ_w C A; the yaw term carries L.
+        # --- current: its velocity only; the load comes from the hull's own hydrodynamics in
+        # relative velocity (autopilot.vessel.current_load; the plant applies it with its hull)
         c = cfg.current
         rho_w = cfg.water_density_kg_m3
-        self._kc_x = 0.5 * rho_w * c.coeff_x * c.frontal_area_m2
-        self._kc_y = 0.5 * rho_w * c.coeff_y * c.lateral_area_m2
-        self._kc_n = 0.5 * rho_w * c.coeff_n * c.lateral_area_m2 * length
+        self._hull = HullParams.from_config(vessel)  # nominal hull, for :meth:`sample` only
         self._cur_speed0 = c.speed_m_s
         self._cur_dir0 = math.radians(c.direction_deg)  # flowing towards
         self._cur_dspeed = _GaussMarkov(rng_current, c.speed_variation_m_s,
@@ -390,30 +400,19 @@ class Environment:
         return (self._wind_n, self._wind_e)
 
     # ------------------------------------------------------------------ forces
-    def flow_forces(self, cpsi: float, spsi: float, u: float, v: float
+    def wind_forces(self, cpsi: float, spsi: float, u: float, v: float
                     ) -> tuple[float, float, float]:
-        """Current + wind load (X_N, Y_N, N_Nm) on a hull with heading (cos ψ, sin ψ) moving at
-        body velocity (u, v): :func:`relative_flow_load` for both flows, written out in scalar
-        maths because it runs at every RK4 stage (tests check it against the function)."""
-        x = y = nn = 0.0
+        """Wind load (X_N, Y_N, N_Nm) on a hull with heading (cos ψ, sin ψ) moving at body
+        velocity (u, v): :func:`relative_flow_load` written out in scalar maths because it runs
+        at every RK4 stage (tests check it against the function). The current's load is not
+        here: it acts through the hull's hydrodynamics (:func:`autopilot.vessel.current_load`)."""
+        fn, fe = self._wind_n, self._wind_e
+        wx = fn * cpsi + fe * spsi - u
+        wy = fe * cpsi - fn * spsi - v
+        w = math.sqrt(wx * wx + wy * wy)
         w0 = math.sqrt(u * u + v * v)
-        if self.current_on:
-            fn, fe = self._cur_n, self._cur_e
-            wx = fn * cpsi + fe * spsi - u
-            wy = fe * cpsi - fn * spsi - v
-            w = math.sqrt(wx * wx + wy * wy)
-            x = self._kc_x * (w * wx + w0 * u)
-            y = self._kc_y * (w * wy + w0 * v)
-            nn = -2.0 * self._kc_n * (wx * wy - u * v)
-        if self.wind_on:
-            fn, fe = self._wind_n, self._wind_e
-            wx = fn * cpsi + fe * spsi - u
-            wy = fe * cpsi - fn * spsi - v
-            w = math.sqrt(wx * wx + wy * wy)
-            x += self._kw_x * (w * wx + w0 * u)
-            y += self._kw_y * (w * wy + w0 * v)
-            nn -= 2.0 * self._kw_n * (wx * wy - u * v)
-        return x, y, nn
+        return (self._kw_x * (w * wx + w0 * u), self._kw_y * (w * wy + w0 * v),
+                -2.0 * self._kw_n * (wx * wy - u * v))
 
     def wave_forces(self, t_s: float, x_m: float, y_m: float, psi_rad: float
                     ) -> tuple[float, float, float, float, float, float]:
@@ -482,11 +481,12 @@ class Environment:
     def sample(self, t_s: float, eta: np.ndarray, nu: np.ndarray) -> EnvForces:
         """Every component separately for a hull at pose ``eta`` and velocity ``nu`` now."""
         x, y, psi = (float(q) for q in eta)
-        u, v = float(nu[0]), float(nu[1])
+        u, v, r = float(nu[0]), float(nu[1]), float(nu[2])
         c, sn = math.cos(psi), math.sin(psi)
         zero = (0.0, 0.0, 0.0)
-        cur = relative_flow_load(self._kc_x, self._kc_y, self._kc_n, self._cur_n, self._cur_e,
-                                 c, sn, u, v) if self.current_on else zero
+        cn, ce = self._cur_n, self._cur_e
+        cur = current_load(self._hull, cn * c + ce * sn, ce * c - cn * sn, u, v, r) \
+            if self.current_on else zero
         wind = relative_flow_load(self._kw_x, self._kw_y, self._kw_n, self._wind_n,
                                   self._wind_e, c, sn, u, v) if self.wind_on else zero
         w = self.wave_forces(t_s, x, y, psi)

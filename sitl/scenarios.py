@@ -154,9 +154,12 @@ def run_scenario(
     duration_s: float | None = None,
     alloc: Allocator | None = None,
     limits: InputLimits | None = None,
+    current_feed: str = "none",
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
     leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``."""
+    if current_feed not in ("none", "truth"):
+        raise ValueError(f"current_feed must be 'none' or 'truth', got {current_feed!r}")
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; choose one of {tuple(SCENARIOS)}")
     sc = SCENARIOS[scenario]
@@ -195,6 +198,10 @@ def run_scenario(
     for k in range(n):
         t = k * ts
         c0 = time.perf_counter()
+        if current_feed == "truth":
+            # diagnostic: the plant's true current, as a perfect navigation filter would give
+            cn, ce = plant.environment.current_velocity_ned_m_s
+            state = replace(state, current_n_m_s=cn, current_e_m_s=ce)
         out = ctrl.step(t, state, ref, applied)
         d = out.demand
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)

@@ -114,33 +114,89 @@ def test_all_off_gives_zero(cfg):
 
 
 # --------------------------------------------------------------------------- current and wind
-def test_current_on_a_hull_at_rest_has_the_eq13_patterns(raw_cfg):
+def test_current_on_a_hull_at_rest_is_the_hulls_own_cross_flow_drag(raw_cfg):
+    """At rest in a current the load is the hull's damping at ν_r = −ν_c (per heading, 1e-9)."""
+    from autopilot.vessel import HullParams
+
     cfg = _cfg_with(raw_cfg, current={"speed_variation_m_s": 0.0, "direction_variation_deg": 0.0})
     env = _env(cfg, toggles=EnvironmentToggles(wind=False, waves=False))
-    c, rho, L = cfg.environment.current, cfg.environment.water_density_kg_m3, cfg.vessel.length_m
-    q = 0.5 * rho * c.speed_m_s**2
+    p = HullParams.from_config(cfg.vessel)
+    c = cfg.environment.current
     chi = math.radians(c.direction_deg)
     for psi in np.linspace(-math.pi, math.pi, 13):
-        g = chi - psi  # flow direction relative to the bow
+        uc = c.speed_m_s * math.cos(chi - psi)
+        vc = c.speed_m_s * math.sin(chi - psi)
         s = env.sample(0.0, np.array([0.0, 0.0, psi]), np.zeros(3))
-        np.testing.assert_allclose(
-            s.current_N,
-            [q * c.coeff_x * c.frontal_area_m2 * math.cos(g),
-             q * c.coeff_y * c.lateral_area_m2 * math.sin(g),
-             -q * c.coeff_n * c.lateral_area_m2 * L * math.sin(2 * g)],
-            rtol=1e-12, atol=1e-9,
-        )
+        # −C_A(ν_r)ν_r − D(ν_r)ν_r at ν_r = −ν_c: drag along the flow, and the Munk moment
+        expected = [p.x_u_kg_s * uc + p.x_uu_kg_m * abs(uc) * uc,
+                    p.y_v_kg_s * vc + p.y_vv_kg_m * abs(vc) * vc,
+                    -(p.y_vdot_kg - p.x_udot_kg) * uc * vc + p.n_v_kg_m_s * vc]
+        np.testing.assert_allclose(s.current_N, expected, rtol=1e-12, atol=1e-9)
 
 
-def test_flow_load_uses_relative_velocity_and_vanishes_in_still_flow():
+def test_current_load_is_the_relative_velocity_model_in_matrix_form(cfg):
+    """current_load = C_A(ν)ν + D(ν)ν − C_A(ν_r)ν_r − D(ν_r)ν_r + M_A ν̇_c, from the matrices of
+    autopilot.vessel, over 200 random states (seed 4), within 1e-9 relative."""
+    from autopilot.vessel import HullParams, current_load, damping_matrix
+
+    p = HullParams.from_config(cfg.vessel)
+
+    def c_a(nu):
+        a13, a23 = -p.y_vdot_kg * nu[1], p.x_udot_kg * nu[0]
+        return np.array([[0.0, 0.0, a13], [0.0, 0.0, a23], [-a13, -a23, 0.0]])
+
+    m_a = np.diag([p.x_udot_kg, p.y_vdot_kg, p.n_rdot_kg_m2])
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        nu = rng.uniform([-2, -1, -0.5], [8, 1, 0.5])
+        nuc = np.array([*rng.uniform(-1, 1, 2), 0.0])
+        nur = nu - nuc
+        nuc_dot = np.array([nu[2] * nuc[1], -nu[2] * nuc[0], 0.0])
+        want = (c_a(nu) @ nu + damping_matrix(p, nu) @ nu - c_a(nur) @ nur
+                - damping_matrix(p, nur) @ nur + m_a @ nuc_dot)
+        got = current_load(p, nuc[0], nuc[1], *nu)
+        np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-6)
+
+
+def test_a_hull_in_a_uniform_current_moves_as_in_calm_water_plus_the_drift(raw_cfg):
+    """Galilean invariance: a constant, uniform current carries the whole motion along. A
+    manoeuvring hull (thrust and rudders changing) in a 0.5 m/s current ends where the calm-water
+    run ends plus V_c·t, with the same heading, within 1 mm and 1e-6 rad after 60 s."""
+    from autopilot.messages import ActuatorCommand
+    from sitl.plant import Plant
+
+    cfg = _cfg_with(raw_cfg, current={"speed_variation_m_s": 0.0, "direction_variation_deg": 0.0})
+    c = cfg.environment.current
+    chi = math.radians(c.direction_deg)
+    runs = {}
+    for on in (False, True):
+        # same motion relative to the water at the start: ν(0) = ν_r(0) + ν_c (heading 0)
+        drift = (c.speed_m_s * math.cos(chi), c.speed_m_s * math.sin(chi)) if on else (0.0, 0.0)
+        plant = Plant(cfg, seed=3, nu0=(2.0 + drift[0], drift[1], 0.0),
+                      toggles=EnvironmentToggles(current=on, wind=False, waves=False))
+        for k in range(600):
+            a = 0.4 * math.sin(0.02 * k)
+            port = 3000.0 + 1000.0 * math.sin(0.01 * k)
+            plant.step(ActuatorCommand(t_s=plant.t_s, thrust_port_N=port, thrust_stbd_N=2500.0,
+                                       rudder_port_rad=a, rudder_stbd_rad=a), 0.1)
+        runs[on] = (plant.state, plant.environment.current_velocity_ned_m_s, plant.t_s)
+    calm, (moved, (cn, ce), t) = runs[False][0], runs[True]
+    assert math.hypot(cn, ce) == pytest.approx(cfg.environment.current.speed_m_s)
+    assert moved.x_m == pytest.approx(calm.x_m + cn * t, abs=1e-3)
+    assert moved.y_m == pytest.approx(calm.y_m + ce * t, abs=1e-3)
+    assert moved.psi_rad == pytest.approx(calm.psi_rad, abs=1e-6)
+    assert moved.r_rad_s == pytest.approx(calm.r_rad_s, abs=1e-6)
+
+
+def test_wind_load_uses_relative_velocity_and_vanishes_in_still_air():
     k = (100.0, 3000.0, 5000.0)
-    # Still flow: zero whatever the hull does (the hull's D(ν)ν owns the still-water drag).
+    # Still air: zero whatever the hull does (the hull's identified damping owns that drag).
     for u, v in [(0.0, 0.0), (5.0, 0.3), (-1.0, 2.0)]:
         assert relative_flow_load(*k, 0.0, 0.0, 0.8, 0.6, u, v) == pytest.approx((0, 0, 0))
-    # Hull drifting with the current: relative flow zero, only the still-water part is removed.
+    # Hull moving with the wind: relative flow zero, only the still-air part is removed.
     x, y, n = relative_flow_load(*k, 0.5, 0.0, 1.0, 0.0, 0.5, 0.0)
     assert (x, y, n) == pytest.approx((k[0] * 0.25, 0.0, 0.0))
-    # Head current against a moving hull: more drag than in still water, by the Eq. 13 law.
+    # Head wind against a moving hull: more drag than in still air, by the Eq. 14 law.
     x, _, _ = relative_flow_load(*k, -0.5, 0.0, 1.0, 0.0, 2.0, 0.0)
     assert x == pytest.approx(-k[0] * (2.5**2 - 2.0**2))
 
@@ -250,10 +306,17 @@ def test_block_wave_evaluation_matches_direct_evaluation(cfg):
     assert worst < 2.0  # N against first-order loads of several kN
 
 
-def test_flow_forces_is_the_sum_of_the_flow_loads(cfg):
-    env = _env(cfg, toggles=EnvironmentToggles(waves=False))
+def test_plant_flow_load_is_wind_plus_current(cfg):
+    """The plant's fast scalar load equals the environment's wind plus vessel.current_load."""
+    from sitl.plant import Plant
+
+    plant = Plant(cfg, seed=2, toggles=EnvironmentToggles(waves=False))
+    env = plant.environment
     for _ in range(5):
         env.advance()
-    s = env.sample(0.0, np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.3, 0.0]))
-    got = env.flow_forces(math.cos(0.7), math.sin(0.7), 2.0, 0.3)
+    s = env.sample(0.0, np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.3, 0.05]))
+    got = plant._flow(math.cos(0.7), math.sin(0.7), 2.0, 0.3, 0.05)
     np.testing.assert_allclose(got, np.array(s.current_N) + np.array(s.wind_N), rtol=1e-12)
+    w = env.wind_forces(math.cos(0.7), math.sin(0.7), 2.0, 0.3)
+    np.testing.assert_allclose(w, s.wind_N, rtol=1e-12)
+

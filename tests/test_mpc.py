@@ -117,12 +117,16 @@ def test_first_move_matches_tight_reference_solve(cfg, hull, ccfg):
                        "polishing": True})
     lim = recorded[0][0][4].du_max
     ours, exact = IncrementalMpc(hull, s, lim), IncrementalMpc(hull, tight, lim)
-    errs = []
+    errs, unsolved_reference = [], 0
     for args, kw in recorded:
         a = ours.solve(*args, **kw)
         b = exact.solve(*args, **kw)
-        assert b.solved
+        assert a.solved
+        if not b.solved:  # the 1e-9 reference itself can hit its iteration cap
+            unsolved_reference += 1
+            continue
         errs.append(np.abs(a.delta_u - b.delta_u))
+    assert unsolved_reference <= 3, unsolved_reference
     errs = np.array(errs)
     # measured: ≤ 3e-4 N / N·m (OSQP at eps 1e-4 + the exact active-set refinement, none retried)
     assert errs[:, 0].max() <= 0.01 and errs[:, 1].max() <= 0.01, errs.max(axis=0)

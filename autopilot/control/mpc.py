@@ -55,6 +55,10 @@ class MpcSettings:
     # Optional weight on the yaw-rate error r − r_d as a fourth predicted output (ours: damps
     # the open-loop-unstable sway–yaw mode); 0 = the paper's outputs [x_e, y_e, ψ_e] only.
     q_r_error: float
+    # Optional weight on the surge-speed error u − u_d ((m/s)⁻²) as a further output (ours,
+    # option: keeps a catch-up from running into the speed range where the linearisation about
+    # the current state no longer holds); 0 = off.
+    q_u_error: float
     scale_variables: bool
     linearize_about: str  # "reference" | "state"
     # Terminal cost ξ_Nᵀ P ξ_N with P the LQR cost-to-go of the incremental model (Q on Y,
@@ -134,9 +138,21 @@ class MpcSolution:
 
 
 def error_jacobians(
-    hull: HullParams, x: np.ndarray, u_d: float, v_d: float, r_d: float
+    hull: HullParams,
+    x: np.ndarray,
+    u_d: float,
+    v_d: float,
+    r_d: float,
+    current_body: tuple[float, float] = (0.0, 0.0),
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Continuous-time A_c = ∂f/∂X and B_c = g of Eqs. 19–22 at the point X = ``x``."""
+    """Continuous-time A_c = ∂f/∂X and B_c = g of Eqs. 19–22 at the point X = ``x``.
+
+    ``current_body`` = (u_c, v_c), the water current in body axes. With a current, the state's
+    velocities are taken relative to the water (u_r, v_r) — the hull's dynamics are those of
+    Eq. 17 in ν_r (irrotational current, constant in NED; Fossen 2021, §10.3) — and the
+    kinematics gain u_c, v_c: ẋ_e = u_r + u_c − …, whose ψ-derivatives (∂u_c/∂ψ = v_c,
+    ∂v_c/∂ψ = −u_c) enter column 2. With (0, 0) this is the paper's model exactly.
+    """
     xe, ye, pe, u, v, r = (float(s) for s in x)
     m11, m22, m33 = hull.m11, hull.m22, hull.m33
     cp, sp_ = math.cos(pe), math.sin(pe)
@@ -153,6 +169,9 @@ def error_jacobians(
     a[1, 5] = -xe
     # ψ̇_e = r − r_d
     a[2, 5] = 1.0
+    uc, vc = current_body
+    a[0, 2] += vc
+    a[1, 2] -= uc
     # dynamics, Eq. 17 with the cross damping Y_r, N_v
     a[3, 3] = -(hull.x_u_kg_s + 2.0 * hull.x_uu_kg_m * abs(u)) / m11
     a[3, 4] = m22 * r / m11
@@ -169,14 +188,35 @@ def error_jacobians(
     return a, b
 
 
-def reference_drift(psi_e: float, u_d: np.ndarray, v_d: np.ndarray, r_d: np.ndarray) -> np.ndarray:
-    """The reference-driven part of Ẋ (Eq. 19) along the horizon: (len, 6)."""
+def reference_drift(
+    psi_e: float,
+    u_d: np.ndarray,
+    v_d: np.ndarray,
+    r_d: np.ndarray,
+    psi_d: np.ndarray | None = None,
+    current_ned: tuple[float, float] | None = None,
+) -> np.ndarray:
+    """The reference-driven part of Ẋ (Eq. 19) along the horizon: (len, 6). With a current
+    (NED), also its body-axis components at the heading ψ_d + ψ_e the reference will have."""
     cp, sp_ = math.cos(psi_e), math.sin(psi_e)
     out = np.zeros((u_d.size, 6))
     out[:, 0] = -u_d * cp - v_d * sp_
     out[:, 1] = u_d * sp_ - v_d * cp
     out[:, 2] = -r_d
+    if current_ned is not None and psi_d is not None:
+        cn, ce = current_ned
+        psi = psi_d + psi_e
+        c, s_ = np.cos(psi), np.sin(psi)
+        out[:, 0] += cn * c + ce * s_
+        out[:, 1] += -cn * s_ + ce * c
     return out
+
+
+def current_in_body(current_ned: tuple[float, float], psi_rad: float) -> tuple[float, float]:
+    """(u_c, v_c): a NED current in body axes at heading ψ."""
+    c, s_ = math.cos(psi_rad), math.sin(psi_rad)
+    cn, ce = current_ned
+    return (cn * c + ce * s_, -cn * s_ + ce * c)
 
 
 def step_model(
@@ -185,8 +225,12 @@ def step_model(
     x: np.ndarray,
     ref_window: np.ndarray,
     d_accel_rate: np.ndarray | None = None,
+    current_ned: tuple[float, float] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """This step's discrete model, shared by both MPC formulations.
+
+    With ``current_ned`` the state's velocities are relative to the water (see
+    :func:`error_jacobians`).
 
     Checks ``ref_window`` is (8, ≥ N_p + 1) and keeps its first N_p + 1 columns; linearises
     about the reference or the measured state (``s.linearize_about``); returns
@@ -204,9 +248,13 @@ def step_model(
         x_lin = np.array([0.0, 0.0, 0.0, u_d[0], v_d[0], r_d[0]])
     else:
         x_lin = x
-    ac, bc = error_jacobians(hull, x_lin, float(u_d[0]), float(v_d[0]), float(r_d[0]))
+    cb = (0.0, 0.0)
+    if current_ned is not None:
+        cb = current_in_body(current_ned, float(ref_window[2, 0] + x[2]))
+    ac, bc = error_jacobians(hull, x_lin, float(u_d[0]), float(v_d[0]), float(r_d[0]), cb)
     ts = s.period_s
-    dc = ts * np.diff(reference_drift(float(x[2]), u_d, v_d, r_d), axis=0)
+    drift = reference_drift(float(x[2]), u_d, v_d, r_d, ref_window[2], current_ned)
+    dc = ts * np.diff(drift, axis=0)
     if d_accel_rate is not None:
         dc = dc + ts * d_accel_rate
     return ref_window, np.eye(6) + ts * ac, ts * bc, dc
@@ -312,9 +360,19 @@ class IncrementalMpc:
         self._big = np.empty((self._nblk, 6, 6))
         self._big[0] = np.eye(6)
         self._inf = np.full(2 * nc, np.inf)
-        self._out = [0, 1, 2, 5] if settings.q_r_error > 0 else [0, 1, 2]
+        # outputs: x_e, y_e, ψ_e, then r − r_d and u − u_d when weighted
+        self._out = [0, 1, 2]
+        qy = list(settings.q_diag)
+        self._extra_out: list[tuple[int, int]] = []  # (output column, reference row)
+        if settings.q_r_error > 0:
+            self._extra_out.append((len(self._out), 5))
+            self._out.append(5)
+            qy.append(settings.q_r_error)
+        if settings.q_u_error > 0:
+            self._extra_out.append((len(self._out), 3))
+            self._out.append(3)
+            qy.append(settings.q_u_error)
         self._ny = len(self._out)
-        qy = list(settings.q_diag) + ([settings.q_r_error] if settings.q_r_error > 0 else [])
         self._qbar = np.tile(np.asarray(qy, dtype=float), npred)  # (ny Np,)
         self._r = np.asarray(settings.r_diag, dtype=float)
         self._scale = (
@@ -475,6 +533,7 @@ class IncrementalMpc:
         ref_window: np.ndarray,
         bounds: MpcBounds,
         d_accel_rate: np.ndarray | None = None,
+        current_ned: tuple[float, float] | None = None,
     ) -> MpcSolution:
         """One receding-horizon solve.
 
@@ -487,16 +546,17 @@ class IncrementalMpc:
         bounds : magnitude and per-step rate bounds for this solve.
         d_accel_rate : optional (N_p, 6) change per step of a disturbance acceleration along
             the horizon (an observer's predicted trend), added to Δc.
+        current_ned : optional water current (north, east) m/s; then x[3:5] and dx[3:5] are
+            velocities relative to the water (the current-aware model).
         """
         t0 = time.perf_counter()
         s = self.s
         refine, refine_s = "off", 0.0
-        ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate)
-        r_d = ref_window[5]
+        ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate, current_ned)
         self.last_model = (a, b)
         y_free, theta, dxn_free, phi = self._prediction(a, b, dx, x[self._out], dc)
-        if self._ny == 4:
-            y_free[:, 3] -= r_d[1:]  # the fourth output is r − r_d
+        for col, row in self._extra_out:
+            y_free[:, col] -= ref_window[row, 1:]  # r − r_d, u − u_d
 
         first = self._prob is None
         scale = self._scale
@@ -511,7 +571,8 @@ class IncrementalMpc:
             # ξ_N = [ΔX_N; Y_N], both affine in w
             ny = self._ny
             xi_free = np.concatenate([dxn_free, y_free[-1, :3]])
-            xi_w = np.vstack([phi, theta[-ny : -ny + 3] if ny == 4 else theta[-3:]])
+            last = (self._np - 1) * ny
+            xi_w = np.vstack([phi, theta[last : last + 3]])
             xi_w = xi_w * sfull[None, :]
             pw_ = p_t @ xi_w
             h += xi_w.T @ pw_

@@ -36,6 +36,7 @@ class MpcParams(_S):
     q_y_e: float = Field(ge=0.0, le=1e9, **_F)
     q_psi_e: float = Field(ge=0.0, le=1e9, **_F)
     q_r_error: float = Field(ge=0.0, le=1e12, **_F)
+    q_u_error: float = Field(ge=0.0, le=1e12, **_F)
     r_tau_u: float = Field(gt=0.0, le=1e9, **_F)
     r_tau_r: float = Field(gt=0.0, le=1e9, **_F)
     rho_zeta: float = Field(ge=0.0, le=1e12, **_F)
@@ -88,6 +89,7 @@ class CompositeParams(_S):
     residual_filter_time_constant_s: float = Field(ge=0.0, le=100.0, **_F)
     wave_notch_period_s: float = Field(ge=0.0, le=60.0, **_F)
     wave_notch_quality: float = Field(gt=0.0, le=100.0, **_F)
+    current_aware: bool
 
 
 class ControllerSet(_S):
@@ -120,6 +122,7 @@ def mpc_settings(p: MpcParams, rho_zeta: float | None = None) -> MpcSettings:
         r_diag=(p.r_tau_u, p.r_tau_r),
         rho_zeta=p.rho_zeta if rho_zeta is None else rho_zeta,
         q_r_error=p.q_r_error,
+        q_u_error=p.q_u_error,
         scale_variables=p.scale_variables,
         linearize_about=p.linearize_about,
         riccati_iterations=p.riccati_iterations,
@@ -201,5 +204,7 @@ def build_mpc_family(
         # and mpc-wf have it, plain mpc does not
         wave_notch_period_s=c.wave_notch_period_s if name in ("rdo-mpc", "mpc-wf") else 0.0,
         wave_notch_quality=c.wave_notch_quality,
+        # the current-aware model is part of the MPC (all three use it when enabled)
+        current_aware=c.current_aware,
     )
     return RdoMpcController(name, hull, limits, mpc_settings(cset.mpc, rho_zeta), comp, obs)

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from autopilot.control.base import ControlOutput, InputLimits, tracking_error
-from autopilot.control.mpc import IncrementalMpc, MpcBounds, MpcSettings
+from autopilot.control.mpc import IncrementalMpc, MpcBounds, MpcSettings, current_in_body
 from autopilot.control.mpc_closed_loop import PrestabilisedMpc
 from autopilot.control.observer import ObserverSettings, RbfDisturbanceObserver
 from autopilot.control.wave_filter import NotchWaveFilter
@@ -54,6 +54,9 @@ class CompositeSettings:
     # notch wave filter on the fed-back (ψ_e, u, v, r) at the peak wave period; 0 = off
     wave_notch_period_s: float = 0.0
     wave_notch_quality: float = 1.0
+    # current-aware model (ours, option): velocities relative to the water, from the current
+    # estimate in VesselState (autopilot/control/mpc.py, error_jacobians)
+    current_aware: bool = False
 
     def __post_init__(self) -> None:
         if self.reconstruction not in ("none", "symmetric", "shifted"):
@@ -134,7 +137,13 @@ class RdoMpcController:
         window = reference.sample_many(t_s + ts * np.arange(npred + 1))
         ref_now = ReferencePoint(t_s, *(float(v) for v in window[:, 0]))
         xe, ye, pe = tracking_error(state, ref_now)
-        x = np.array([xe, ye, pe, state.u_m_s, state.v_m_s, state.r_rad_s])
+        current = None
+        u_m_s, v_m_s = state.u_m_s, state.v_m_s
+        if self.cs.current_aware:
+            current = (state.current_n_m_s, state.current_e_m_s)
+            uc, vc = current_in_body(current, state.psi_rad)
+            u_m_s, v_m_s = u_m_s - uc, v_m_s - vc  # relative to the water
+        x = np.array([xe, ye, pe, u_m_s, v_m_s, state.r_rad_s])
         x_meas = x
         if self._notch is not None:
             # filter ψ_e continuously across ±π, then wrap back
@@ -143,7 +152,7 @@ class RdoMpcController:
             else:
                 self._psi_e_unwrapped += float(wrap_pi(pe - self._psi_e_unwrapped))
             xf = self._notch.step(
-                np.array([self._psi_e_unwrapped, state.u_m_s, state.v_m_s, state.r_rad_s])
+                np.array([self._psi_e_unwrapped, u_m_s, v_m_s, state.r_rad_s])
             )
             x = np.array([xe, ye, float(wrap_pi(xf[0])), xf[1], xf[2], xf[3]])
         u_total_prev = (
@@ -212,7 +221,10 @@ class RdoMpcController:
         bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max, slack_span=span)
 
         # 4. MPC and the total
-        sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds)
+        if current is not None:
+            sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds, current_ned=current)
+        else:
+            sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds)
         u_total = sol.u_mpc + u_comp
         projected = False
         if self.cs.project_total:
