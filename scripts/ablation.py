@@ -27,10 +27,10 @@ from autopilot.control.params import ControllerConfig, load_controller_config  #
 from sitl.scenarios import run_scenario  # noqa: E402
 
 MPC_STEPS = [
-    ("scaled QP variables, OSQP eps 1e-6", ["scale_variables", "osqp_eps_abs", "osqp_eps_rel",
-                                             "osqp_max_iter", "osqp_polishing"]),
+    ("scaled QP variables, OSQP eps 1e-4 + exact active-set refinement",
+     ["scale_variables", "osqp_eps_abs", "osqp_eps_rel", "osqp_max_iter", "osqp_polishing",
+      "active_set_refinement", "osqp_retry_eps"]),
     ("N_p = 60 and ramp move blocks", ["horizon_np", "move_blocks"]),
-    ("linearise about the measured state", ["linearize_about"]),
     ("LQR terminal cost (3 Riccati steps)", ["riccati_iterations"]),
     ("yaw-rate error weight", ["q_r_error"]),
 ]
