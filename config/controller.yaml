@@ -94,11 +94,11 @@ ours:
     r_tau_r: 0.1
     rho_zeta: 100.0
     scale_variables: true           # ΔU in units of the per-step rate limit: O(1) variables
-    # About the reference, as Section 2.4 prints. Measured with the relative-velocity current
-    # (5 seeds, docs/controller.md): linearising about the measured state instead costs 17 % more
-    # in Test 1 without waves and 32–53 % more with waves, and it loses calm-water Test 2 (when
-    # the boat accelerates to catch up, a model frozen at its present low speed does not see the
-    # sway–yaw instability it is running into).
+    # About the reference, as Section 2.4 prints. Measured (5 seeds, docs/controller.md):
+    # linearising about the measured state instead costs 21–24 % more in Test 1 / 1-perturbed
+    # without waves and 47–113 % more with waves, and it loses calm-water Test 2 (when the boat
+    # accelerates to catch up, a model frozen at its present low speed does not see the sway–yaw
+    # instability it is running into).
     linearize_about: reference
     # LQR terminal cost on ξ_N (Eq. 29 model, Q on Y, R on ΔU): the infinite-horizon tail an
     # open-loop-unstable plant needs; 3 Riccati steps per solve track the slowly varying P.
