@@ -400,6 +400,17 @@ class Environment:
         return (self._wind_n, self._wind_e)
 
     # ------------------------------------------------------------------ forces
+    @property
+    def flow_velocities_ned_m_s(self) -> tuple[float, float, float, float]:
+        """(current north, current east, wind north, wind east) now, 0 where switched off:
+        the plant reads them once per internal step."""
+        return (self._cur_n, self._cur_e, self._wind_n, self._wind_e)
+
+    @property
+    def wind_coefficients(self) -> tuple[float, float, float]:
+        """(K_X, K_Y, K_N L) of Eq. 14 for :func:`relative_flow_load`."""
+        return (self._kw_x, self._kw_y, self._kw_n)
+
     def wind_forces(self, cpsi: float, spsi: float, u: float, v: float
                     ) -> tuple[float, float, float]:
         """Wind load (X_N, Y_N, N_Nm) on a hull with heading (cos ψ, sin ψ) moving at body

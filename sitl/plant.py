@@ -228,6 +228,7 @@ class Plant:
                 a1 = thruster_wrench(geom, *act.actual)
             if env_flow:
                 env.advance()
+                fv = env.flow_velocities_ned_m_s
             # stage 1
             c, s = math.cos(psi), math.sin(psi)
             k1x, k1y = c * u - s * v, s * u + c * v
@@ -235,7 +236,7 @@ class Plant:
                 wx, wy, wn, dx, dy, dn = env.wave_forces_step(k0 + i, x, y, psi, k1x, k1y)
             ex, ey, en = wx + dx, wy + dy, wn + dn  # wave load held over the stages
             if env_flow:
-                fx1, fy1, fn1 = flow(c, s, u, v, r)
+                fx1, fy1, fn1 = flow(c, s, u, v, r, fv)
             else:
                 fx1 = fy1 = fn1 = 0.0
             k1u, k1v, k1r = nu_dot(u, v, r, a0[0] + ex + fx1, a0[1] + ey + fy1,
@@ -244,7 +245,7 @@ class Plant:
             u2, v2, r2, p2 = u + h2 * k1u, v + h2 * k1v, r + h2 * k1r, psi + h2 * r
             c, s = math.cos(p2), math.sin(p2)
             if env_flow:
-                fx2, fy2, fn2 = flow(c, s, u2, v2, r2)
+                fx2, fy2, fn2 = flow(c, s, u2, v2, r2, fv)
             else:
                 fx2 = fy2 = fn2 = 0.0
             k2u, k2v, k2r = nu_dot(u2, v2, r2, am[0] + ex + fx2, am[1] + ey + fy2,
@@ -254,7 +255,7 @@ class Plant:
             u3, v3, r3, p3 = u + h2 * k2u, v + h2 * k2v, r + h2 * k2r, psi + h2 * r2
             c, s = math.cos(p3), math.sin(p3)
             if env_flow:
-                fx3, fy3, fn3 = flow(c, s, u3, v3, r3)
+                fx3, fy3, fn3 = flow(c, s, u3, v3, r3, fv)
             else:
                 fx3 = fy3 = fn3 = 0.0
             k3u, k3v, k3r = nu_dot(u3, v3, r3, am[0] + ex + fx3, am[1] + ey + fy3,
@@ -264,7 +265,7 @@ class Plant:
             u4, v4, r4, p4 = u + h * k3u, v + h * k3v, r + h * k3r, psi + h * r3
             c, s = math.cos(p4), math.sin(p4)
             if env_flow:
-                fx4, fy4, fn4 = flow(c, s, u4, v4, r4)
+                fx4, fy4, fn4 = flow(c, s, u4, v4, r4, fv)
             else:
                 fx4 = fy4 = fn4 = 0.0
             k4u, k4v, k4r = nu_dot(u4, v4, r4, a1[0] + ex + fx4, a1[1] + ey + fy4,
@@ -304,7 +305,8 @@ class Plant:
                 f"(x, y, ψ, u, v, r = {x}, {y}, {psi}, {u}, {v}, {r})"
             )
         c, s = math.cos(psi), math.sin(psi)
-        fxe, fye, fne = flow(c, s, u, v, r) if env_flow else (0.0, 0.0, 0.0)
+        fxe, fye, fne = (flow(c, s, u, v, r, env.flow_velocities_ned_m_s) if env_flow
+                         else (0.0, 0.0, 0.0))
         nd = nu_dot(u, v, r, a0[0] + ex + fxe, a0[1] + ey + fye, a0[2] + en + fne)
         inv = 1.0 / n
         tp, ts, dp, ds = act.actual
@@ -323,18 +325,28 @@ class Plant:
 
 def _make_flow_load(p: HullParams, env: Environment):
     """Current + wind load (X N, Y N, N N·m) at heading (cos ψ, sin ψ) and ground velocity
-    (u, v, r): the wind's Eq. 14 load from the environment, and the current through the hull's
-    own hydrodynamics in relative velocity (:func:`autopilot.vessel.current_load`, written out
-    with local constants because it runs at every RK4 stage; a test checks the two agree)."""
+    (u, v, r), given ``fv`` = :attr:`Environment.flow_velocities_ned_m_s` of this step: the
+    wind's Eq. 14 load (:func:`sitl.environment.relative_flow_load`) and the current through
+    the hull's own hydrodynamics in relative velocity (:func:`autopilot.vessel.current_load`),
+    written out with local constants because it runs at every RK4 stage (a test checks both)."""
     a11, a22 = p.x_udot_kg, p.y_vdot_kg
     xu, xuu, yv, yvv, nv = p.x_u_kg_s, p.x_uu_kg_m, p.y_v_kg_s, p.y_vv_kg_m, p.n_v_kg_m_s
     dm = a11 - a22
-    wind, current_on, wind_on = env.wind_forces, env.current_on, env.wind_on
+    kx, ky, kn = env.wind_coefficients
+    current_on, wind_on = env.current_on, env.wind_on
+    sqrt = math.sqrt
 
-    def flow(c: float, s: float, u: float, v: float, r: float) -> tuple[float, float, float]:
-        x, y, n = wind(c, s, u, v) if wind_on else (0.0, 0.0, 0.0)
+    def flow(c: float, s: float, u: float, v: float, r: float,
+             fv: tuple[float, float, float, float]) -> tuple[float, float, float]:
+        cn, ce, wn, we = fv
+        x = y = n = 0.0
+        if wind_on:
+            wx, wy = wn * c + we * s - u, we * c - wn * s - v
+            w, w0 = sqrt(wx * wx + wy * wy), sqrt(u * u + v * v)
+            x = kx * (w * wx + w0 * u)
+            y = ky * (w * wy + w0 * v)
+            n = -2.0 * kn * (wx * wy - u * v)
         if current_on:
-            cn, ce = env.current_velocity_ned_m_s
             uc, vc = cn * c + ce * s, ce * c - cn * s
             ur, vr = u - uc, v - vc
             x += xu * uc + xuu * (abs(u) * u - abs(ur) * ur) + dm * r * vc
