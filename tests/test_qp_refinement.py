@@ -129,8 +129,9 @@ def test_refined_move_matches_a_tight_solve_on_random_mpc_states(cfg):
     """300 random MPC states (seed 11). Where the hard constraints can be met (the tight solve
     needs no slack) the refined first move equals OSQP's polished eps-1e-9 answer within
     0.5 N / 0.5 N·m (measured: 0.025 N / 3e-6 N·m on the 6 such states; the reference is
-    itself iterative). ζ > 0 is the common case here (200 states). Where they cannot, ζ's weight (ρ_ζ
-    in the units of Eq. 33) makes the objective almost flat along ζ, so moves may differ; there
+    itself iterative). ζ > 0 is the common case here (200 states). Where the hard constraints
+    cannot be met, ζ's weight (ρ_ζ in the units of Eq. 33) makes the objective almost flat along
+    ζ, so moves may differ; there
     the refined point must be feasible and its objective no worse than the tight one's
     (relative 1e-7: the KKT check is relative 1e-9 and the plan is clipped to its bounds)."""
     from autopilot.control import mpc as mpc_mod
