@@ -263,6 +263,39 @@ def test_bad_controller_config_names_key(tmp_path):
     assert "'as_printed.observer.k_u'" in msg and "greater than 0" in msg
 
 
+@pytest.mark.parametrize(
+    ("section", "key", "value", "says"),
+    [
+        ("observer", "estimate", "both", "'ours.observer.estimate'"),
+        ("composite", "wave_notch_quality", 0.0, "'ours.composite.wave_notch_quality'"),
+        ("composite", "wave_notch_period_s", -1.0, "'ours.composite.wave_notch_period_s'"),
+        ("composite", "current_aware", "yes", "'ours.composite.current_aware'"),
+        ("mpc", "osqp_retry_eps", 0.0, "'ours.mpc.osqp_retry_eps'"),
+        ("mpc", "q_u_error", -1.0, "'ours.mpc.q_u_error'"),
+        ("mpc", "active_set_refinement", 1, "'ours.mpc.active_set_refinement'"),
+    ],
+)
+def test_bad_new_controller_keys_are_named(tmp_path, section, key, value, says):
+    import yaml
+
+    from autopilot.control.params import DEFAULT_CONTROLLER_CONFIG
+
+    data = yaml.safe_load(DEFAULT_CONTROLLER_CONFIG.read_text())
+    data["ours"][section][key] = value
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(data))
+    with pytest.raises(ConfigError) as info:
+        load_controller_config(p)
+    assert says in str(info.value)
+
+
+def test_run_scenario_rejects_an_unknown_current_feed(cfg):
+    from sitl.scenarios import run_scenario
+
+    with pytest.raises(ValueError, match="current_feed must be 'none' or 'truth'"):
+        run_scenario(cfg, "test1", "mpc", current_feed="oracle")
+
+
 def test_bad_move_blocks_rejected(ccfg):
     s = mpc_settings(ccfg.ours.mpc)
     with pytest.raises(ValueError, match="move_blocks"):

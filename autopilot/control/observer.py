@@ -109,14 +109,9 @@ class RbfDisturbanceObserver:
     def weights(self) -> tuple[np.ndarray, np.ndarray]:
         return self._w_u.copy(), self._w_r.copy()
 
-    def basis(self, u: float, v: float, r: float, width: float) -> np.ndarray:
-        """h(X_in) for one network."""
-        z = np.array([u, v, r]) * self._inv_scale
-        d2 = np.sum((self._centres - z) ** 2, axis=1)
-        return np.exp(-d2 / (2.0 * width * width))
-
     def _bases(self, u: float, v: float, r: float) -> tuple[np.ndarray, np.ndarray]:
-        """(h_u, h_r) at one input: the distances are shared, only the widths differ."""
+        """(h_u, h_r) = h(X_in) of both networks at one input, h_j = exp(−‖X_in − c_j‖² / 2b²):
+        the distances are shared, only the widths b differ."""
         z = np.array([u, v, r]) * self._inv_scale
         d2 = np.sum((self._centres - z) ** 2, axis=1)
         hu = np.exp(d2 * self._neg_half_inv_w2[0])
