@@ -230,8 +230,8 @@ class Environment:
     """Current, wind and waves acting on one hull, seeded and deterministic.
 
     The plant calls :meth:`advance` once per internal step (it steps the slow random processes)
-    and then :meth:`wave_forces` and :meth:`wind_forces` inside that step, and reads
-    :attr:`current_velocity_ned_m_s`. :meth:`sample` gives
+    and then :meth:`wave_forces` inside that step, and reads :attr:`flow_velocities_ned_m_s`
+    and :attr:`wind_coefficients` for the plant's current and wind loads. :meth:`sample` gives
     the separate components at one instant for tests and plots.
 
     Parameters
@@ -410,20 +410,6 @@ class Environment:
     def wind_coefficients(self) -> tuple[float, float, float]:
         """(K_X, K_Y, K_N L) of Eq. 14 for :func:`relative_flow_load`."""
         return (self._kw_x, self._kw_y, self._kw_n)
-
-    def wind_forces(self, cpsi: float, spsi: float, u: float, v: float
-                    ) -> tuple[float, float, float]:
-        """Wind load (X_N, Y_N, N_Nm) on a hull with heading (cos ψ, sin ψ) moving at body
-        velocity (u, v): :func:`relative_flow_load` written out in scalar maths because it runs
-        at every RK4 stage (tests check it against the function). The current's load is not
-        here: it acts through the hull's hydrodynamics (:func:`autopilot.vessel.current_load`)."""
-        fn, fe = self._wind_n, self._wind_e
-        wx = fn * cpsi + fe * spsi - u
-        wy = fe * cpsi - fn * spsi - v
-        w = math.sqrt(wx * wx + wy * wy)
-        w0 = math.sqrt(u * u + v * v)
-        return (self._kw_x * (w * wx + w0 * u), self._kw_y * (w * wy + w0 * v),
-                -2.0 * self._kw_n * (wx * wy - u * v))
 
     def wave_forces(self, t_s: float, x_m: float, y_m: float, psi_rad: float
                     ) -> tuple[float, float, float, float, float, float]:

@@ -317,6 +317,4 @@ def test_plant_flow_load_is_wind_plus_current(cfg):
     s = env.sample(0.0, np.array([0.0, 0.0, 0.7]), np.array([2.0, 0.3, 0.05]))
     got = plant._flow(math.cos(0.7), math.sin(0.7), 2.0, 0.3, 0.05, env.flow_velocities_ned_m_s)
     np.testing.assert_allclose(got, np.array(s.current_N) + np.array(s.wind_N), rtol=1e-12)
-    w = env.wind_forces(math.cos(0.7), math.sin(0.7), 2.0, 0.3)
-    np.testing.assert_allclose(w, s.wind_N, rtol=1e-12)
 

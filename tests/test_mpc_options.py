@@ -99,3 +99,22 @@ def test_speed_error_weight_slows_an_overspeeding_boat(cfg):
         mpc = IncrementalMpc(hull, replace(base, q_u_error=q), du)
         moves[q] = mpc.solve(x, np.zeros(6), np.array([3000.0, 0.0]), win, b).delta_u[0]
     assert moves[1e6] < moves[0.0] - 1.0, moves
+
+
+def test_current_aware_works_with_both_mpc_formulations(cfg):
+    """current_aware with the pre-stabilised MPC as well as the plain one: 5 s of Test 2 with
+    the true current fed in, no exception, every QP solved or flagged, moves within the rate
+    limit (the combination used to raise a TypeError)."""
+    from autopilot.control.params import load_controller_config
+    from sitl.scenarios import run_scenario
+
+    cc = load_controller_config()
+    for prestabilise in (False, True):
+        mpc = cc.ours.mpc.model_copy(update={"prestabilise": prestabilise})
+        comp = cc.ours.composite.model_copy(update={"current_aware": True})
+        ours = cc.ours.model_copy(update={"mpc": mpc, "composite": comp})
+        res = run_scenario(cfg, "test2", "rdo-mpc", seed=1, duration_s=5.0,
+                           controller_cfg=cc.model_copy(update={"ours": ours}),
+                           current_feed="truth")
+        assert len(res.log.t_s) == 50
+        assert res.metrics["actuator_violations"] == {"magnitude": 0, "rate": 0}

@@ -13,7 +13,7 @@ def test_notch_passes_dc_and_removes_the_peak_wave_frequency():
     its amplitude after 60 s; one at 10 × the period passes within 10 %."""
     ts, tp = 0.1, 3.0
     f = NotchWaveFilter(ts, tp, 1.0, 1)
-    h = f.frequency_response(np.array([0.0, 2 * np.pi / tp]), ts)
+    h = f.frequency_response(np.array([0.0, 2 * np.pi / tp]))
     assert abs(h[0] - 1.0) < 1e-9
     assert abs(h[1]) < 1e-6
     t = np.arange(0.0, 120.0, ts)

@@ -109,11 +109,12 @@ class PrestabilisedMpc:
         ref_window: np.ndarray,
         bounds: MpcBounds,
         d_accel_rate: np.ndarray | None = None,
+        current_ned: tuple[float, float] | None = None,
     ) -> MpcSolution:
         t0 = time.perf_counter()
         s = self.s
         npred, nc, ncon, nz = self._np, self._nc, self._ncon, self._nz
-        ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate)
+        ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, d_accel_rate, current_ned)
         self.last_model = (a, b)
         at = np.zeros((9, 9))
         at[:6, :6] = a

@@ -221,10 +221,7 @@ class RdoMpcController:
         bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max, slack_span=span)
 
         # 4. MPC and the total
-        if current is not None:
-            sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds, current_ned=current)
-        else:
-            sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds)
+        sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds, current_ned=current)
         u_total = sol.u_mpc + u_comp
         projected = False
         if self.cs.project_total:

@@ -35,6 +35,7 @@ class NotchWaveFilter:
         if channels < 1:
             raise ValueError(f"channels must be >= 1, got {channels}")
         b, a = scipy.signal.iirnotch(1.0 / peak_period_s, quality, fs=1.0 / period_s)
+        self._period_s = float(period_s)
         self._b = b / a[0]
         self._a = a / a[0]
         self._zi_unit = scipy.signal.lfilter_zi(self._b, self._a)  # steady state for input 1
@@ -50,7 +51,8 @@ class NotchWaveFilter:
         z[1] = b[2] * x - a[2] * y
         return y
 
-    def frequency_response(self, omega_rad_s: np.ndarray, period_s: float) -> np.ndarray:
+    def frequency_response(self, omega_rad_s: np.ndarray) -> np.ndarray:
         """Complex gain at the given angular frequencies (for docs and tests)."""
-        _, h = scipy.signal.freqz(self._b, self._a, worN=np.asarray(omega_rad_s) * period_s)
+        w = np.asarray(omega_rad_s, dtype=float) * self._period_s
+        _, h = scipy.signal.freqz(self._b, self._a, worN=w)
         return h
