@@ -23,14 +23,12 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from autopilot.allocation import (  # noqa: E402
-    Allocator,
-    ThrusterGeometry,
+from autopilot.allocation import Allocator, ThrusterGeometry, thruster_wrench  # noqa: E402
+from autopilot.attainable_set import (  # noqa: E402
     controller_limits,
     differential_polygon,
     min_side_force_N,
     rudder_boundary,
-    thruster_wrench,
 )
 from autopilot.config import load_config  # noqa: E402
 from autopilot.messages import ActuatorCommand  # noqa: E402

@@ -21,7 +21,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from autopilot.allocation import Allocator, ThrusterGeometry, controller_limits
+from autopilot.allocation import Allocator, ThrusterGeometry
+from autopilot.attainable_set import controller_limits
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import InputLimits, TrackingController, tracking_error
 from autopilot.control.baselines import BASELINE_NAMES, load_baselines_config, make_baseline

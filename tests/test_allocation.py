@@ -13,15 +13,12 @@ import numpy as np
 import pytest
 from scipy.optimize import minimize, minimize_scalar
 
-from autopilot.allocation import (
-    LIMIT_NAMES,
-    Allocator,
-    ThrusterGeometry,
+from autopilot.allocation import LIMIT_NAMES, Allocator, ThrusterGeometry, thruster_wrench
+from autopilot.attainable_set import (
     controller_limits,
     differential_polygon,
     min_side_force_N,
     rudder_boundary,
-    thruster_wrench,
 )
 from autopilot.messages import ActuatorCommand
 
