@@ -1,50 +1,54 @@
-"""``usv-autopilot``: the vehicle process — MAVLink links, vehicle logic, optional in-process SITL.
+"""``usv-autopilot``: the vehicle process — the control tick, MAVLink links, the hardware.
 
 ::
 
-    usv-autopilot [--config FILE] [--mavlink URL]... [--inprocess-sitl] [--state-dir DIR]
-                  [--tlog FILE] [--signing-key FILE] [--rate-hz HZ] [--sitl-seed N]
-                  [--sitl-calm]
+    usv-autopilot [--config FILE] [--mavlink URL]... [--state-dir DIR] [--tlog FILE]
+                  [--signing-key FILE] [--rate-hz HZ]
 
-Runs until SIGINT/SIGTERM, then closes the links, flushes the tlog and exits 0. Bad arguments
-or configuration exit 2 with a message naming what was wrong.
+Runs until SIGINT/SIGTERM, then commands the drives to zero, closes the links, flushes the tlog
+and exits 0. Bad arguments or configuration exit 2 with a message naming what was wrong.
 
-This is the real-time wrapper, the one place under ``autopilot/`` that reads the clock
-(``time.monotonic`` for the loop, the drivers' Unix time for signing and the tlog); every
-component it drives takes the time as an argument. ``sitl.inprocess`` is imported lazily, by
-module name, only with ``--inprocess-sitl``: the boat runs without ``sitl/``.
+This is the real-time wrapper: :class:`VehicleRunner` reads the clock of its
+:class:`~autopilot.hardware.VehicleIO` (the monotonic clock on the boat, the plant's simulation
+time in SITL), serves the MAVLink links, and runs the control tick
+(:class:`autopilot.autopilot.Autopilot`) whenever it is due. Every component it drives takes the
+time as an argument. Nothing here knows the simulator: a SITL launcher in ``sitl/`` builds the
+runner with its own ``io`` and ``estimator`` (``python -m sitl.inprocess`` runs the plant in
+this same loop).
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
 import math
 import os
 import signal
 import sys
 import threading
-import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 from pydantic import BaseModel
 
+from autopilot.autopilot import Autopilot, Estimator, MissionController
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, ExplorerConfig, load_config
-from autopilot.messages import VesselState
+from autopilot.hardware import NoEstimate, NoHardware, VehicleIO
+from autopilot.messages import ActuatorCommand
 from autopilot.vehicle.mission_glue import MissionGlue, make_mission_protocol
 from autopilot.vehicle.param_table import ConfigParamSource, ParamTable, explorer_source
 from autopilot.vehicle.signing import SigningPolicy
 from autopilot.vehicle.vehicle import Vehicle
-from autopilot.waypoint_nav import NavStatus, WaypointNav
+from autopilot.waypoint_nav import WaypointNav
 from drivers.mavlink_link import LinkError, LinkSet
 from drivers.mavlink_signing import Signer, SigningKeyError, load_key_file
 from mission.params import ParamProtocol, ParamStore
 from mission.storage import atomic_write_bytes
 
 DEFAULT_LINK = "udpout:127.0.0.1:14550"  # where QGroundControl and Mission Planner listen
-DEFAULT_RATE_HZ = 50.0
+DEFAULT_RATE_HZ = 50.0  # control tick (LOS + PID); the links are served at least this often
+MAX_WAIT_S = 0.02  # the loop serves the links at least every 20 ms of the clock in use
+OVERRUN_LOG_INTERVAL_S = 10.0  # at most one "tick overran" log line per interval
 SIGNING_KEY_FILE = "signing.key"  # in the state dir, written by SETUP_SIGNING (mode 0600)
 PARAMS_FILE = "params.json"
 
@@ -65,32 +69,50 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mavlink", action="append", metavar="URL", default=None,
                    help="add a link: udpout:HOST:PORT, udpin:HOST:PORT, tcp:HOST:PORT, "
                         f"tcpin:HOST:PORT, serial:DEV[:BAUD] (repeatable; default {DEFAULT_LINK})")
-    p.add_argument("--inprocess-sitl", action="store_true",
-                   help="simulate the boat in this process in real time")
     p.add_argument("--state-dir", type=Path, default=None,
                    help=f"missions, parameters, signing key (default {default_state_dir()})")
     p.add_argument("--tlog", type=Path, default=None, help="write a MAVLink telemetry log")
     p.add_argument("--signing-key", type=Path, default=None,
                    help="MAVLink 2 signing key file: 32 raw bytes, 64 hex digits or a passphrase")
     p.add_argument("--rate-hz", type=float, default=DEFAULT_RATE_HZ,
-                   help="main loop rate (default 50 Hz)")
-    p.add_argument("--sitl-seed", type=int, default=None, help="environment seed of the SITL")
-    p.add_argument("--sitl-calm", action="store_true", help="SITL without current/wind/waves")
+                   help="control tick rate (default 50 Hz)")
     return p
 
 
 class VehicleRunner:
     """Everything the process runs, built from parsed arguments; :meth:`run` is the loop.
 
+    Parameters
+    ----------
+    args
+        Parsed :func:`build_parser` arguments.
+    io
+        The hardware (clock, sensors, drives); default :class:`~autopilot.hardware.NoHardware`.
+    estimator
+        Sensor messages → estimate; default: none (no sensors, no estimate).
+    controller
+        The mission controller; default the LOS + PID waypoint navigation.
+    log
+        Where log lines go (default stderr).
+
     Tests run it in a thread (``run(stop_event.is_set)``) with a ``udpin:127.0.0.1:0`` link and
     read the bound port from :attr:`links`.
     """
 
-    def __init__(self, args: argparse.Namespace, *, log: Callable[[str], None] | None = None):
+    def __init__(
+        self,
+        args: argparse.Namespace,
+        *,
+        io: VehicleIO | None = None,
+        estimator: Estimator | None = None,
+        controller: MissionController | None = None,
+        log: Callable[[str], None] | None = None,
+    ):
         self.log = log or (lambda s: print(s, file=sys.stderr, flush=True))
         if not (math.isfinite(args.rate_hz) and 1.0 <= args.rate_hz <= 500.0):
             raise ValueError(f"--rate-hz {args.rate_hz}: allowed 1 … 500 Hz")
         self.period_s = 1.0 / args.rate_hz
+        self.io: VehicleIO = io if io is not None else NoHardware()
         self.state_dir = Path(args.state_dir) if args.state_dir else default_state_dir()
         self.state_dir.mkdir(parents=True, exist_ok=True)
         cfg = load_config(args.config)
@@ -142,30 +164,27 @@ class VehicleRunner:
         )
         vehicle_box.append(self.vehicle)
         self.param_table.on_change.append(self._config_changed)
-        self.nav = WaypointNav(self.cfg)
-        self.nav_status: NavStatus | None = None
-        self.sitl: Any = None
-        if args.inprocess_sitl:
-            inprocess = importlib.import_module("sitl.inprocess")
-            self.sitl = inprocess.InProcessSitl(
-                self.cfg, seed=args.sitl_seed, env_enabled=not args.sitl_calm,
-                step_s=inprocess.DEFAULT_STEP_S,
-            )
+        self.autopilot = Autopilot(
+            self.cfg, vehicle=self.vehicle,
+            estimator=estimator if estimator is not None else NoEstimate(),
+            controller=controller if controller is not None else WaypointNav(self.cfg),
+            period_s=self.period_s,
+        )
         for n in notices:
             self.log(f"usv-autopilot: {n}")
             self.vehicle.notify(4, n)  # MAV_SEVERITY_WARNING
         self.handle_errors = 0
-        self._t0 = time.monotonic()
+        self._pending: list[Any] = []  # measurements received since the last tick
+        self._overruns_logged = 0
+        self._last_overrun_log = -math.inf
+        self.last_output = None
 
     # ------------------------------------------------------------------ callbacks
     def _config_changed(self, source: ConfigParamSource, model: BaseModel) -> None:
         if not isinstance(model, ExplorerConfig):
             return
         self.cfg = model
-        self.vehicle.configure(model)
-        self.nav.configure(model)
-        if self.sitl is not None:
-            self.sitl.reconfigure(model)
+        self.autopilot.configure(model)  # vehicle, controller and allocation
 
     def _setup_signing(self, key: bytes, initial_timestamp: int) -> None:
         self.signer.set_key(key, initial_timestamp)
@@ -180,19 +199,17 @@ class VehicleRunner:
 
     # ------------------------------------------------------------------ loop
     def now(self) -> float:
-        return time.monotonic() - self._t0
-
-    def _demand(self, t_s: float, state: VesselState, dt_s: float) -> tuple[float, float]:
-        req = self.vehicle.nav_request(t_s)
-        w, self.nav_status = self.nav.update(t_s, state, req, dt_s)
-        return w.tau_u_N, w.tau_r_Nm
+        """The clock the autopilot runs on (the io's)."""
+        return self.io.now()
 
     def step_once(self) -> None:
-        t = self.now()
+        """Serve the links, collect sensor messages, and run the tick if it is due."""
+        t = self.io.now()
+        self._pending.extend(self.io.poll())
         for inb in self.links.poll():
             try:
-                replies = self.vehicle.handle(t, inb.msg, signature=inb.signature,
-                                              loopback=inb.loopback, link=inb.link)
+                replies = self.autopilot.handle(t, inb.msg, signature=inb.signature,
+                                                loopback=inb.loopback, link=inb.link)
             except Exception as exc:  # one bad message must not stop the boat: log, go on
                 self.handle_errors += 1
                 self.log(f"usv-autopilot: error handling {inb.msg.get_type()} from "
@@ -200,30 +217,46 @@ class VehicleRunner:
                 continue
             for m in replies:
                 self.links.send(m, inb.link)
-        nav_state = None
-        actuators = None
-        if self.sitl is not None:
-            nav_state = self.sitl.run_until(t, self._demand)
-            actuators = self.sitl.command
-        for m in self.vehicle.step(t, nav_state, actuators, self.nav_status):
+        if not self.autopilot.due(t):
+            return
+        pending, self._pending = self._pending, []
+        out = self.autopilot.step(t, pending)
+        self.io.send(out.t_s, out.command, out.armed)
+        for m in out.mavlink:
             self.links.send(m)
+        self.last_output = out
+        st = out.status
+        if (st.overruns > self._overruns_logged
+                and t - self._last_overrun_log >= OVERRUN_LOG_INTERVAL_S):
+            self.log(f"usv-autopilot: control tick overran its deadline {st.overruns} time(s) "
+                     f"({st.missed_periods_total} period(s) missed of {st.tick} ticks)")
+            self._overruns_logged, self._last_overrun_log = st.overruns, t
 
     def run(self, should_stop: Callable[[], bool]) -> None:
-        next_t = time.monotonic()
+        """The loop until ``should_stop()``; then :meth:`close`."""
         try:
             while not should_stop():
                 self.step_once()
-                next_t += self.period_s
-                delay = next_t - time.monotonic()
-                if delay > 0:
-                    time.sleep(delay)
-                else:
-                    next_t = time.monotonic()  # overran: do not try to make up the lost ticks
+                delay = self.autopilot.schedule.next_due_s - self.io.now()
+                self.io.wait(min(max(delay, 0.0), MAX_WAIT_S))
         finally:
             self.close()
 
+    def tick_report(self) -> str:
+        s = self.autopilot.schedule
+        return (f"{s.ticks} control ticks at {1.0 / s.period_s:g} Hz on the {self.io.clock_name} "
+                f"clock, {s.overruns} overrun(s), {s.missed_periods_total} period(s) missed")
+
     def close(self) -> None:
-        self.links.close()
+        """Drives to zero and disabled, hardware released, links closed (tlog flushed)."""
+        try:
+            zero = ActuatorCommand(self.io.now(), 0.0, 0.0, 0.0, 0.0)
+            self.io.send(zero.t_s, zero, False)
+        finally:
+            try:
+                self.io.close()
+            finally:
+                self.links.close()
 
 
 def _origin(cfg: ExplorerConfig):
@@ -240,6 +273,11 @@ def main(argv: list[str] | None = None) -> int:
     except (ConfigError, LinkError, SigningKeyError, ValueError, OSError) as exc:
         print(f"usv-autopilot: {exc}", file=sys.stderr)
         return 2
+    return run_until_signal(runner)
+
+
+def run_until_signal(runner: VehicleRunner) -> int:
+    """Run ``runner`` until SIGINT/SIGTERM; exit status 0 after a clean stop."""
     stop = threading.Event()
 
     def on_signal(signum, _frame):
@@ -247,8 +285,10 @@ def main(argv: list[str] | None = None) -> int:
 
     signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
-    runner.log("usv-autopilot: running" + (" with in-process SITL" if runner.sitl else ""))
+    runner.log(f"usv-autopilot: running on the {runner.io.clock_name} clock, control tick "
+               f"{1.0 / runner.period_s:g} Hz, controller {runner.autopilot.controller.name}")
     runner.run(stop.is_set)
+    runner.log(f"usv-autopilot: {runner.tick_report()}")
     runner.log("usv-autopilot: stopped cleanly")
     return 0
 

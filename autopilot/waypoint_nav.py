@@ -1,8 +1,9 @@
 """Simple waypoint navigation: LOS guidance and speed/heading PID → (τ_u, τ_r).
 
-This is how the vehicle drives the in-process plant until the RDO-MPC and its trajectory
-pipeline are wired to the mission (a later issue). Like ArduPilot's navigation library it only
-turns a target into a demand; it never touches thrusters (allocation does).
+This is the mission controller of the autopilot's tick (``autopilot/autopilot.py``) until the
+RDO-MPC and its trajectory pipeline are wired to the mission (a later issue). Like ArduPilot's
+navigation library it only turns a target into a demand; it never touches thrusters (allocation
+does).
 
 Guidance (Fossen's line-of-sight law): on the path P0 → P1 with course α and cross-track error
 e (positive to starboard of the path), the desired heading is ψ_d = α − atan(e / Δ) with the
@@ -95,7 +96,13 @@ def los_geometry(
 
 
 class WaypointNav:
-    """Stateful PID around :func:`los_geometry`; one instance per vehicle."""
+    """Stateful PID around :func:`los_geometry`; one instance per vehicle.
+
+    A :class:`autopilot.autopilot.MissionController`: the tick calls :meth:`update` once per
+    control period.
+    """
+
+    name = "waypoint-los-pid"
 
     def __init__(self, cfg: ExplorerConfig) -> None:
         self.configure(cfg)

@@ -12,22 +12,27 @@ from __future__ import annotations
 import argparse
 import math
 
+from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import load_config
+from autopilot.messages import ActuatorCommand
 from autopilot.waypoint_nav import NavKind, NavRequest, WaypointNav
-from sitl.inprocess import InProcessSitl
+from sitl.plant import Plant
 
 SQUARE = [(0.0, 0.0), (200.0, 0.0), (200.0, 200.0), (0.0, 200.0), (0.0, 0.0)]
 
 
 def run(cfg, *, seed: int, env: bool, speed: float, t_max_s: float = 600.0):
-    sim = InProcessSitl(cfg, env_enabled=env, step_s=0.1, seed=seed)
+    plant = Plant(cfg, env_enabled=env, seed=seed)
+    alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
+    cmd = ActuatorCommand(0.0, 0.0, 0.0, 0.0, 0.0)
     nav = WaypointNav(cfg)
     i, xte, reached = 1, [], []
-    while sim.t_s < t_max_s and i < len(SQUARE):
-        s = sim.state
+    while plant.t_s < t_max_s and i < len(SQUARE):
+        s = plant.state
         req = NavRequest(s.t_s, NavKind.GOTO, *SQUARE[i], *SQUARE[i - 1], speed_m_s=speed)
         w, st = nav.update(s.t_s, s, req, 0.1)
-        sim.step(w.tau_u_N, w.tau_r_Nm)
+        cmd = alloc.allocate(s.t_s, w.tau_u_N, w.tau_r_Nm, cmd, 0.1).command
+        plant.step(cmd, 0.1)
         px, py = SQUARE[i - 1]
         if st.distance_m > 50 and math.hypot(s.x_m - px, s.y_m - py) > 80:
             xte.append(abs(st.cross_track_m))

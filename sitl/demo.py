@@ -2,13 +2,15 @@
 
     python -m sitl.demo [--timeout-s S] [--tlog FILE] [--keep-state DIR]
 
-Starts ``usv-autopilot --inprocess-sitl`` on a private UDP port on 127.0.0.1, then acts as a
-ground station with pymavlink, exactly as QGroundControl would: waits for the heartbeat, uploads
-a four-leg survey mission around the configured home (MISSION_COUNT → MISSION_REQUEST_INT →
-MISSION_ITEM_INT → MISSION_ACK), reads it back, arms, switches to AUTO and follows the
-mission until the last waypoint is reached (MISSION_ITEM_REACHED), printing the boat's position,
-speed and cross-track error. Then it stops the autopilot with SIGINT and checks it exited 0.
-Exit status 0 = the mission was flown to the end.
+Starts the autopilot with the SITL plant in its process (``python -m sitl.inprocess``: the
+autopilot's own loop and control tick, the plant as its hardware) on a private UDP port on
+127.0.0.1, then acts as a ground station with pymavlink, exactly as QGroundControl would: waits
+for the heartbeat, uploads a four-leg survey mission around the configured home
+(MISSION_COUNT → MISSION_REQUEST_INT → MISSION_ITEM_INT → MISSION_ACK), reads it back, arms,
+switches to AUTO and follows the mission until the last waypoint is reached
+(MISSION_ITEM_REACHED), printing the boat's position, speed and cross-track error. Then it
+stops the autopilot with SIGINT and checks it exited 0. Exit status 0 = the mission was flown
+to the end.
 
 The boat runs in real time, so the demo takes about as long as the mission (≈ 2–3 min).
 The later CAN and two-process SITL issues replace the in-process plant; the ground-station
@@ -55,7 +57,7 @@ def _forward(stream) -> None:
 
 
 def _start_autopilot(state_dir: Path, tlog: Path | None) -> tuple[subprocess.Popen, int]:
-    cmd = [sys.executable, "-m", "autopilot.main", "--inprocess-sitl", "--sitl-seed", "1",
+    cmd = [sys.executable, "-m", "sitl.inprocess", "--seed", "1",
            "--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(state_dir)]
     if tlog is not None:
         cmd += ["--tlog", str(tlog)]

@@ -138,8 +138,8 @@ def test_serial_link_over_a_pty():
 
 
 # ------------------------------------------------------------------------------ the process
-def _start(tmp_path, *extra):
-    cmd = [sys.executable, "-m", "autopilot.main", "--mavlink", "udpin:127.0.0.1:0",
+def _start(tmp_path, *extra, module="autopilot.main"):
+    cmd = [sys.executable, "-m", module, "--mavlink", "udpin:127.0.0.1:0",
            "--state-dir", str(tmp_path / "state"), *extra]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     line = ""
@@ -158,7 +158,7 @@ def _start(tmp_path, *extra):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_process_exits_cleanly_on_signal(tmp_path, sig):
     tlog = tmp_path / "run.tlog"
-    p, port = _start(tmp_path, "--inprocess-sitl", "--sitl-calm", "--tlog", str(tlog))
+    p, port = _start(tmp_path, "--calm", "--tlog", str(tlog), module="sitl.inprocess")
     st = Station(port)
     try:
         ack = st.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)

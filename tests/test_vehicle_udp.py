@@ -1,6 +1,7 @@
 """The vehicle over a real UDP socket on 127.0.0.1, driven by pymavlink as a ground station.
 
-The vehicle (``autopilot.main.VehicleRunner`` with the in-process SITL, calm water) runs in a
+The vehicle (``autopilot.main.VehicleRunner`` with the in-process SITL plant as its hardware,
+``sitl.inprocess.make_runner``, calm water) runs in a
 thread on a ``udpin:127.0.0.1:0`` link; each test talks to it with ``mavutil`` from station
 255/190 and checks the replies and the vehicle's state (stored mission, mode, arming, params).
 Timeouts only bound how long a test waits; no wall-clock figure is asserted.
@@ -20,6 +21,7 @@ from pymavlink import mavutil
 from pymavlink.dialects.v20 import all as mav_all
 
 from autopilot.main import VehicleRunner, build_parser
+from sitl.inprocess import build_launcher_parser, make_runner
 
 M = mav_all
 GCS_SYS, GCS_COMP = 255, 190
@@ -33,11 +35,13 @@ class VehicleThread:
 
     def __init__(self, tmp: Path, *extra: str, sitl: bool = True) -> None:
         args = ["--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(tmp / "state")]
-        if sitl:
-            args += ["--inprocess-sitl", "--sitl-calm"]
-        self.args = build_parser().parse_args(args + list(extra))
         self.logs: list[str] = []
-        self.runner = VehicleRunner(self.args, log=self.logs.append)
+        if sitl:
+            self.args = build_launcher_parser().parse_args([*args, "--calm", *extra])
+            self.runner = make_runner(self.args, log=self.logs.append)
+        else:
+            self.args = build_parser().parse_args(args + list(extra))
+            self.runner = VehicleRunner(self.args, log=self.logs.append)
         link = next(iter(self.runner.links.links.values()))
         self.port = link.local_address[1]
         self.stop = threading.Event()

@@ -116,17 +116,22 @@ def test_waypoint_nav_outputs_respect_limits_and_signs(cfg):
 
 def test_waypoint_nav_reaches_a_point_in_the_plant(cfg):
     """Closed loop on the plant (calm water): the boat gets within 5 m of a point 150 m away."""
-    from sitl.inprocess import InProcessSitl
+    from autopilot.allocation import Allocator, ThrusterGeometry
+    from autopilot.messages import ActuatorCommand
+    from sitl.plant import Plant
 
-    sim = InProcessSitl(cfg, env_enabled=False, step_s=0.1)
+    plant = Plant(cfg, env_enabled=False)
+    alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
+    cmd = ActuatorCommand(0.0, 0.0, 0.0, 0.0, 0.0)
     nav = WaypointNav(cfg)
     target = (100.0, 110.0)
     best = math.inf
     for k in range(1200):  # 120 s
-        s = sim.state
+        s = plant.state
         req = NavRequest(s.t_s, NavKind.GOTO, *target, speed_m_s=3.0, stop_at_target=True)
         w, st = nav.update(s.t_s, s, req, 0.1)
-        sim.step(w.tau_u_N, w.tau_r_Nm)
+        cmd = alloc.allocate(s.t_s, w.tau_u_N, w.tau_r_Nm, cmd, 0.1).command
+        plant.step(cmd, 0.1)
         best = min(best, st.distance_m)
         if k > 0 and st.distance_m < 5.0:
             break
