@@ -55,22 +55,46 @@ def _random_case(rng, ref):
     return x, dx, u_prev, ref.sample_many(t + 0.1 * np.arange(61))
 
 
+# The QP's own first move may exceed a rate bound by the solver's tolerance only: measured
+# ≤ 0.17 % of the limit (ours, OSQP at 1e-4), ≤ 0.002 % (as printed, OSQP at 1e-3 in newtons).
+QP_RATE_TOL = 5e-3  # share of the rate limit
+
+
+def _check_qp_move(sol, u_prev, b, where):
+    """The QP's solution itself (before the post-solve clip) within its rate and magnitude
+    bounds; returns whether a rate bound was active (within 0.1 %)."""
+    assert sol.solved and sol.qp_delta_u is not None, f"{where}: {sol.solver_status}"
+    du = sol.qp_delta_u
+    tol = QP_RATE_TOL * DU
+    assert np.all(du <= b.du_max + tol) and np.all(du >= b.du_min - tol), (
+        f"{where}: QP move {du} outside the rate bounds ±{DU}"
+    )
+    assert 0.0 <= sol.slack <= 1.0
+    lo = b.u_min - sol.slack * b.slack_span - 1.0
+    hi = b.u_max + sol.slack * b.slack_span + 1.0
+    u = u_prev + du
+    assert np.all(u >= lo) and np.all(u <= hi), (where, u, sol.slack)
+    # and the clip after the solve only removes the solver's tolerance
+    np.testing.assert_allclose(sol.delta_u, du, rtol=0, atol=QP_RATE_TOL * DU.max())
+    return bool(np.any(np.abs(du) >= (1 - 1e-3) * DU))
+
+
 @pytest.mark.parametrize("which", ["as_printed", "ours"])
 def test_first_move_never_breaks_rate_or_magnitude(hull, ccfg, which):
-    """Over 300 random states the applied move respects the hard rate limits and the magnitude
-    bounds (relaxed by at most ζ·L, with ζ ∈ [0, 1]); seed 11."""
+    """Over 300 random states the QP's own first move (before the post-solve clip) respects the
+    hard rate limits within 0.5 % of the limit and the magnitude bounds (relaxed by at most ζ·L,
+    with ζ ∈ [0, 1]); seed 11. At least 40 of the 300 moves sit on a rate bound, so a QP that
+    lost or loosened its rate rows would be caught."""
     rng = np.random.default_rng(11)
     ref = curvature_reference(200.0)
     mpc = IncrementalMpc(hull, mpc_settings(getattr(ccfg, which).mpc), DU)
     b = _bounds()
-    for _ in range(300):
+    at_limit = 0
+    for k in range(300):
         x, dx, u_prev, win = _random_case(rng, ref)
         sol = mpc.solve(x, dx, u_prev, win, b)
-        assert np.all(np.abs(sol.delta_u) <= DU + 1e-3 * DU)
-        assert 0.0 <= sol.slack <= 1.0
-        lo = b.u_min - sol.slack * b.slack_span - 1.0
-        hi = b.u_max + sol.slack * b.slack_span + 1.0
-        assert np.all(sol.u_mpc >= lo) and np.all(sol.u_mpc <= hi), (sol.u_mpc, sol.slack)
+        at_limit += _check_qp_move(sol, u_prev, b, f"seed 11 case {k}")
+    assert at_limit >= 40, at_limit  # measured: 55 (as printed), 204 (ours)
 
 
 def test_slack_zero_when_feasible_and_positive_when_not(hull, ccfg):
@@ -180,15 +204,21 @@ def test_prediction_matches_nonlinear_hull_over_one_second(hull, ccfg):
 
 
 def test_prestabilised_mpc_respects_rate_limits(hull, ccfg):
+    """The pre-stabilised QP's own first move (feedback + the QP's correction, before the clip)
+    within the rate and magnitude bounds over 100 random states (seed 3); ≥ 20 on a rate
+    bound."""
     rng = np.random.default_rng(3)
     ref = curvature_reference(200.0)
     s = mpc_settings(ccfg.ours.mpc)
     s = type(s)(**{**{k: getattr(s, k) for k in s.__slots__}, "prestabilise": True})
     mpc = PrestabilisedMpc(hull, s, DU)
-    for _ in range(100):
+    b = _bounds()
+    at_limit = 0
+    for k in range(100):
         x, dx, u_prev, win = _random_case(rng, ref)
-        sol = mpc.solve(x, dx, u_prev, win, _bounds())
-        assert np.all(np.abs(sol.delta_u) <= DU * (1 + 1e-3) + 1e-6)
+        sol = mpc.solve(x, dx, u_prev, win, b)
+        at_limit += _check_qp_move(sol, u_prev, b, f"seed 3 case {k}")
+    assert at_limit >= 20, at_limit  # measured: 68
 
 
 def test_observer_learns_constant_disturbance(hull, ccfg):

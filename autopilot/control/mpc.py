@@ -135,6 +135,9 @@ class MpcSolution:
     # (OSQP finished the solve at retry_eps)
     refinement: str = "off"
     refine_ms: float = 0.0  # wall time of the refinement (qp_solve_ms is OSQP's own solve time)
+    # (2,) the QP's own first move, before the post-solve clip to the rate bounds; None when the
+    # QP was not solved (the fallback was used). Tests check it against the QP's bounds.
+    qp_delta_u: np.ndarray | None = None
 
 
 def error_jacobians(
@@ -660,6 +663,7 @@ class IncrementalMpc:
             first_u = np.clip(u_prev + plan[0], bounds.u_min, bounds.u_max)
             plan[0] = np.clip(first_u - u_prev, bounds.du_min, bounds.du_max)
             slack = 0.0
+        qp_du0 = plan[0].copy() if solved else None
         # the rate limit is physical: remove what the solver's tolerance left (≤ eps)
         plan[0] = np.clip(plan[0], bounds.du_min, bounds.du_max)
         self._prev_plan = plan
@@ -678,4 +682,5 @@ class IncrementalMpc:
             build_ms=build_ms,
             predicted_y=pred,
             refinement=refine,
+            qp_delta_u=qp_du0,
         )

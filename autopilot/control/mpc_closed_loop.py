@@ -214,6 +214,7 @@ class PrestabilisedMpc:
         coef = np.concatenate([[1.0], w])
         du_seq = dus @ coef
         du0 = du_seq[0].copy()
+        qp_du0 = du0.copy() if solved else None
         if not solved:
             du0 = np.clip(u_prev + du0, bounds.u_min, bounds.u_max) - u_prev
         # the rate limit is physical: remove what the solver's tolerance left (≤ eps)
@@ -229,4 +230,5 @@ class PrestabilisedMpc:
             qp_solve_ms=solve_s * 1e3,
             build_ms=build_ms,
             predicted_y=ys @ coef,
+            qp_delta_u=qp_du0,
         )
