@@ -218,3 +218,54 @@ def test_nan_params_survive_storage(tmp_path):
     MissionStore(tmp_path).replace(MISSION, [item])
     got = MissionStore(tmp_path).items(MISSION)[0]
     assert got == item and math.isnan(got.param2)
+
+
+# --- MissionStore.replace is atomic (direct tests; the slow crash test covers kill -9) ---------
+
+
+def test_replace_swaps_the_file_whole_a_reader_of_the_old_one_keeps_it(tmp_path):
+    """An atomic replace puts a new file in place by rename: a reader that opened the old
+    ``mission.json`` before the replace still reads the complete old bytes, and the path now
+    names a different file. A store writing in place (truncate + write into the same file)
+    would hand that reader new or torn bytes."""
+    s = MissionStore(tmp_path)
+    s.replace(MISSION, sample_mission(2))
+    main = tmp_path / "mission.json"
+    old_bytes = main.read_bytes()
+    with open(main, "rb") as reader:
+        old_inode = os.fstat(reader.fileno()).st_ino
+        s.replace(MISSION, sample_mission(6))
+        assert reader.read() == old_bytes
+    assert main.stat().st_ino != old_inode
+    assert decode_plan(main.read_bytes(), MISSION, "x") == tuple(sample_mission(6))
+    assert (tmp_path / "mission.prev.json").read_bytes() == old_bytes
+
+
+@pytest.mark.skipif(not os.path.isdir("/proc/self/fd"), reason="needs /proc to name an fd")
+def test_replace_failing_mid_write_leaves_the_old_file_untouched(tmp_path, monkeypatch):
+    """The disk fails while the new mission is being flushed (fsync of any file whose name is
+    mission.json's, temporary or not, raises EIO): replace raises, and mission.json on disk is
+    byte for byte the old one, memory keeps the old plan, no temporary is left behind."""
+    s = MissionStore(tmp_path)
+    s.replace(MISSION, sample_mission(2))
+    main = tmp_path / "mission.json"
+    before = main.read_bytes()
+    real = os.fsync
+    failed = []
+
+    def failing_fsync(fd):
+        name = os.path.basename(os.readlink(f"/proc/self/fd/{fd}"))
+        if "mission.json" in name and "prev" not in name:
+            failed.append(name)
+            raise OSError(5, "Input/output error")
+        real(fd)
+
+    monkeypatch.setattr(storage.os, "fsync", failing_fsync)
+    with pytest.raises(OSError, match="Input/output"):
+        s.replace(MISSION, sample_mission(6))
+    monkeypatch.undo()
+    assert failed, "the new mission was never flushed"
+    assert main.read_bytes() == before
+    assert s.items(MISSION) == tuple(sample_mission(2))
+    assert MissionStore(tmp_path).items(MISSION) == tuple(sample_mission(2))
+    assert not list(tmp_path.glob(".*.tmp"))
