@@ -186,6 +186,89 @@ def test_gcs_failsafe_holds_in_guided_but_auto_continues(veh):
     assert not veh.failsafe_active and "cleared" in _texts(out)
 
 
+def _from_gcs(m):
+    m._header.srcSystem, m._header.srcComponent = 255, 190
+    return m
+
+
+def _upload(veh, items) -> int:
+    """A whole mission upload through Vehicle.handle; the final MISSION_ACK's type."""
+    from mission.items import item_to_message
+
+    out = veh.handle(0.0, _from_gcs(_E.mission_count_encode(1, 1, len(items), 0)))
+    for _ in range(len(items) + 1):
+        acks = [m for m in out if m.get_type() == "MISSION_ACK"]
+        if acks:
+            return acks[-1].type
+        req = [m for m in out if m.get_type() == "MISSION_REQUEST_INT"][-1]
+        out = veh.handle(0.0, _from_gcs(item_to_message(items[req.seq], 1, 1)))
+    raise AssertionError("upload did not finish")
+
+
+def _vehicle_with_failsafe_action(cfg, tmp_path, action: int) -> Vehicle:
+    fs = cfg.vehicle.failsafe.model_copy(update={"gcs_action": action})
+    cfg = cfg.model_copy(update={"vehicle": cfg.vehicle.model_copy(update={"failsafe": fs})})
+    holder: list[Vehicle] = []
+    proto = make_mission_protocol(tmp_path, cfg.vehicle)
+    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
+    v = Vehicle(cfg, mission=glue)
+    holder.append(v)
+    return v
+
+
+@pytest.mark.parametrize("mode", ["MANUAL", "GUIDED", "LOITER"])
+@pytest.mark.parametrize(("action", "expected"), [(0, "HOLD"), (1, "RTL")])
+def test_gcs_failsafe_action_from_each_mode(cfg, tmp_path, mode, action, expected):
+    """FS_GCS_ACTION 0 → HOLD, 1 → RTL, from every mode it applies to; RTL then steers home
+    and stops there. Not before the timeout (5 s), and only once."""
+    veh = _vehicle_with_failsafe_action(cfg, tmp_path, action)
+    veh.step(0.0, _state(0.0, 40.0, -30.0))
+    veh.handle(0.0, _gcs_hb())
+    assert veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))[0].result == 0
+    # home is where the boat was armed: move it so RTL has somewhere to go
+    veh.handle(0.0, _cmd(M.MAV_CMD_DO_SET_HOME, 0, 0, 0, 0, 31.2, 120.2, 0))
+    assert veh.set_mode(getattr(type(veh.mode), mode)) is None
+    veh.step(4.9, _state(4.9, 40.0, -30.0))
+    assert not veh.failsafe_active and veh.mode.name == mode
+    out = veh.step(5.1, _state(5.1, 40.0, -30.0))
+    assert veh.failsafe_active and veh.mode.name == expected
+    assert f"Mode {expected} (GCS failsafe)" in _texts(out)
+    req = veh.nav_request(5.1)
+    if expected == "RTL":
+        assert req.kind is NavKind.GOTO and req.stop_at_target
+        assert (req.x_m, req.y_m) == pytest.approx((0.0, 0.0), abs=1e-6)  # home
+    else:
+        assert req.kind is NavKind.STOP
+    assert veh.handle(5.2, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 0))[0].result == 0
+    assert "Arm: GCS failsafe active" in _texts(
+        veh.handle(5.3, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))
+    )
+
+
+@pytest.mark.parametrize("action", [0, 1])
+def test_gcs_failsafe_in_auto_carries_on_with_the_mission(cfg, tmp_path, action):
+    """In AUTO the failsafe fires (CRITICAL notice, system status CRITICAL) but the boat
+    keeps its mode and keeps sailing the mission (ArduPilot's FS_GCS_ENABLE = 2)."""
+    from tests.mission_helpers import sample_mission
+
+    veh = _vehicle_with_failsafe_action(cfg, tmp_path, action)
+    veh.step(0.0, _state(0.0))
+    assert _upload(veh, sample_mission(3, lat0=31.2, lon0=120.2)) == M.MAV_MISSION_ACCEPTED
+    veh.handle(0.0, _gcs_hb())
+    assert veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))[0].result == 0
+    assert veh.handle(0.0, _cmd(M.MAV_CMD_MISSION_START, 0, 0))[0].result == 0
+    assert veh.mode.name == "AUTO"
+    before = veh.nav_request(0.0)
+    assert before.kind is NavKind.GOTO
+    out = veh.step(5.5, _state(5.5))
+    assert veh.failsafe_active and "GCS failsafe" in _texts(out)
+    assert veh.heartbeat().system_status == M.MAV_STATE_CRITICAL
+    assert veh.mode.name == "AUTO" and veh.armed
+    after = veh.nav_request(5.5)
+    assert after.kind is NavKind.GOTO and (after.x_m, after.y_m) == (before.x_m, before.y_m)
+    assert after.x_m == pytest.approx(50.0, abs=1.0)  # waypoint 1, 0.00045° north
+
+
 def test_unsigned_heartbeat_does_not_feed_the_failsafe_when_signing(veh):
     veh.signing = SigningPolicy(enabled=True)
     veh.step(0.0, _state(0.0))
