@@ -96,6 +96,11 @@ def test_sigkill_during_uploads_and_param_saves_never_leaves_a_mix(tmp_path):
                     done += 1
                     writes = 0  # count the writes of the cycle now running
                     recent_cycles_s.append(float(words[1]))
+                    assert done <= whole + 3, (
+                        f"seed {SEED} kill {k}: the writer finished {done} cycles without "
+                        f"announcing write {aim_write + 1} of a cycle (not every write goes "
+                        "through atomic_write_bytes?)"
+                    )
                 else:
                     pytest.fail(f"seed {SEED} kill {k}: worker said {words!r}")
             if aim_write < 0:
