@@ -19,11 +19,18 @@ from drivers.mavlink_signing import (
     load_key_file,
     parse_key,
 )
-from tests.test_vehicle_udp import M, Station, VehicleThread, square_mission, upload, wait_for
+from tests.test_vehicle_udp import (
+    M,
+    Station,
+    VehicleThread,
+    square_mission,
+    texts_of,
+    upload,
+)
 
 KEY = bytes(range(32))
 WRONG = bytes(reversed(range(32)))
-QUIET_S = 0.8  # how long we listen for an answer that must not come
+BARRIER_PARAM = b"FS_GCS_TIMEOUT"  # read by barrier(); nothing else in these tests touches it
 
 
 def signed_station(port: int, key: bytes, sysid: int = 255) -> Station:
@@ -34,8 +41,40 @@ def signed_station(port: int, key: bytes, sysid: int = 255) -> Station:
     return st
 
 
+def barrier(st: Station) -> list:
+    """Every message from the vehicle up to the answer of a PARAM_REQUEST_READ sent now.
+
+    The positive sign that the vehicle has processed whatever ``st`` sent before: the link
+    handles one station's packets in order and replies in order, and reads are answered
+    whatever their signature. So an answer that "must not come" to an earlier packet is
+    absent from this list only if the vehicle really refused it (not merely not yet read it).
+    """
+    st.mav.param_request_read_send(1, 1, BARRIER_PARAM, -1)
+    seen = []
+    end = time.monotonic() + 10.0
+    while time.monotonic() < end:
+        m = st.c.recv_match(blocking=True, timeout=0.2)
+        if m is None or m.get_srcSystem() != 1:
+            continue
+        seen.append(m)
+        if m.get_type() == "PARAM_VALUE" and m.param_id == BARRIER_PARAM.decode():
+            return seen
+    raise AssertionError("the vehicle did not answer the barrier PARAM_REQUEST_READ")
+
+
+def answered(msgs: list, kind: str, st: Station, cond=lambda m: True) -> bool:
+    """Did ``msgs`` hold a ``kind`` addressed to ``st`` (or to everyone) satisfying ``cond``?"""
+    return any(
+        m.get_type() == kind and getattr(m, "target_system", 0) in (0, st.sysid) and cond(m)
+        for m in msgs
+    )
+
+
 def no_ack(st: Station, cmd: int, *params: float) -> bool:
-    return st.command(cmd, *params, timeout=QUIET_S) is None
+    """Send COMMAND_LONG ``cmd``; True if the vehicle processed it without acknowledging."""
+    p = list(params) + [0.0] * (7 - len(params))
+    st.mav.command_long_send(1, 1, cmd, 0, *p)
+    return not answered(barrier(st), "COMMAND_ACK", st, lambda m: m.command == cmd)
 
 
 @pytest.fixture()
@@ -72,8 +111,11 @@ def test_unsigned_commands_refused_on_every_link_reads_allowed(sveh):
             st.mav.param_set_send(1, 1, b"WP_SPEED", 2.5, M.MAV_PARAM_TYPE_REAL32)
             st.mav.set_mode_send(1, M.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, 15)
             st.mav.mission_count_send(1, 1, 3, 0)
-            assert st.wait("MISSION_REQUEST_INT", timeout=QUIET_S) is None
-            assert wait_for(lambda n0=n0: rejected(sveh, "unsigned") >= n0 + 4)
+            after = barrier(st)
+            assert not answered(after, "MISSION_REQUEST_INT", st)
+            assert not answered(after, "PARAM_VALUE", st, lambda m: m.param_id == "WP_SPEED")
+            assert not answered(after, "HEARTBEAT", st, lambda m: m.custom_mode == 15)
+            assert rejected(sveh, "unsigned") == n0 + 4  # ARM, PARAM_SET, SET_MODE, COUNT
             assert sveh.runner.cfg.vehicle.navigation.cruise_speed_m_s == 2.0
             assert sveh.vehicle.mode == 4
             assert sveh.stored() == ()
@@ -92,8 +134,9 @@ def test_wrong_key_refused_right_key_works_replay_refused(sveh):
     bad = signed_station(sveh.port, WRONG, sysid=254)
     good = signed_station(sveh.port, KEY, sysid=255)
     try:
+        n_bad = rejected(sveh, "bad")
         assert no_ack(bad, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
-        assert not sveh.vehicle.armed and rejected(sveh, "bad") >= 1
+        assert not sveh.vehicle.armed and rejected(sveh, "bad") == n_bad + 1
 
         # Right key: accepted; the vehicle's answers are signed too.
         arm = good.mav.command_long_encode(1, 1, M.MAV_CMD_COMPONENT_ARM_DISARM, 0,
@@ -111,12 +154,12 @@ def test_wrong_key_refused_right_key_works_replay_refused(sveh):
         # Replay of the captured ARM: refused, counted, the boat stays disarmed.
         n0 = rejected(sveh, "replay")
         good.c.write(raw)
-        assert good.wait("COMMAND_ACK", timeout=QUIET_S) is None
-        assert wait_for(lambda: rejected(sveh, "replay") == n0 + 1)
+        assert not answered(barrier(good), "COMMAND_ACK", good)
+        assert rejected(sveh, "replay") == n0 + 1
         assert not sveh.vehicle.armed
 
         # A badly signed packet does not poison the stream: the right key still works after it.
-        bad.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1, timeout=0.2)
+        assert no_ack(bad, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert good.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
         # Mission upload and PARAM_SET work signed.
         assert upload(good, square_mission(2)).type == M.MAV_MISSION_ACCEPTED
@@ -139,8 +182,10 @@ def test_loopback_exemption_is_a_setting(tmp_path, keyfile):
         assert st.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
         assert st.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 0).result == M.MAV_RESULT_ACCEPTED
         # Exempt means "unsigned is fine", not "any signature is fine".
+        n_bad = v.vehicle.signing.rejected_by_reason().get("bad", 0)
         assert no_ack(bad, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)
         assert not v.vehicle.armed
+        assert v.vehicle.signing.rejected_by_reason().get("bad", 0) == n_bad + 1
     finally:
         st.close()
         bad.close()
@@ -157,12 +202,15 @@ def test_setup_signing_sets_and_persists_the_key(tmp_path):
         assert v.runner.signer.key == KEY
         assert (v.runner.state_dir / "signing.key").read_bytes() == KEY
         assert no_ack(st, M.MAV_CMD_COMPONENT_ARM_DISARM, 1)  # now unsigned is refused
+        assert not v.vehicle.armed
         st.c.setup_signing(KEY, sign_outgoing=True)
         assert st.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1).result == M.MAV_RESULT_ACCEPTED
         # An unsigned SETUP_SIGNING cannot take the key away or replace it.
         st.c.disable_signing()
+        n0 = v.vehicle.signing.rejected_by_reason().get("unsigned", 0)
         st.mav.setup_signing_send(1, 1, [0] * 32, 0)
-        time.sleep(QUIET_S)
+        assert not any("Signing key" in t for t in texts_of(barrier(st)))
+        assert v.vehicle.signing.rejected_by_reason().get("unsigned", 0) == n0 + 1
         assert v.runner.signer.key == KEY
     finally:
         st.close()
