@@ -118,3 +118,13 @@ def test_current_aware_works_with_both_mpc_formulations(cfg):
                            current_feed="truth")
         assert len(res.log.t_s) == 50
         assert res.metrics["actuator_violations"] == {"magnitude": 0, "rate": 0}
+        # every QP solved or flagged: each step reports its QP; a step whose QP was not solved
+        # says so (qp_solved False, with the solver's status) and the count agrees
+        statuses = res.log.status
+        assert len(statuses) == 50 and all("qp_solved" in s for s in statuses)
+        unsolved = [s for s in statuses if not s["qp_solved"]]
+        assert all(s["qp_status"] != "solved" for s in unsolved), unsolved
+        assert all(s["qp_status"] == "solved" for s in statuses if s["qp_solved"])
+        assert res.metrics["qp"]["solves"] == 50
+        assert res.metrics["qp"]["not_solved"] == len(unsolved)
+        assert len(unsolved) <= 2, f"prestabilise={prestabilise}: {len(unsolved)} unsolved"

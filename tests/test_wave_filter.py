@@ -48,10 +48,26 @@ def test_notch_rejects_bad_settings(args, match):
         NotchWaveFilter(*args)
 
 
-def test_rdo_mpc_with_the_notch_runs_and_filters_the_feedback(cfg):
-    """rdo-mpc with the feedback notch enabled (the measured option, off by default) completes
-    20 s of Test 1 in waves without losing track or breaking an actuator limit."""
+def _amplitude(t_s: np.ndarray, x: np.ndarray, period_s: float) -> float:
+    """Amplitude of ``x`` at ``period_s`` (Hann-windowed single-bin DFT, mean removed)."""
+    w = np.hanning(len(x))
+    z = np.sum(w * (x - x.mean()) * np.exp(-2j * np.pi * t_s / period_s))
+    return float(2 * abs(z) / np.sum(w))
+
+
+def test_rdo_mpc_with_the_notch_filters_the_feedback(cfg, monkeypatch):
+    """rdo-mpc with the feedback notch (T_p = 3 s, Q = 1; the measured option, off by default)
+    over 20 s of Test 1 in waves (T_p = 3 s):
+
+    * the (u, v, r) the MPC is fed are exactly the notch of the measured (u, v, r) — an
+      independent NotchWaveFilter run on the recorded measurements, within 1e-9;
+    * in the loop, the yaw rate fed back carries at most 30 % of the measured yaw rate's
+      amplitude at the wave period (measured: 16 %), so the filter acts on the real signal;
+    * the boat stays on track within the actuator limits.
+    """
+    from autopilot.control.mpc import IncrementalMpc
     from autopilot.control.params import load_controller_config
+    from autopilot.control.rdo_mpc import RdoMpcController
     from sitl.scenarios import run_scenario
 
     cc = load_controller_config()
@@ -59,8 +75,31 @@ def test_rdo_mpc_with_the_notch_runs_and_filters_the_feedback(cfg):
                                                 "wave_notch_quality": 1.0})
     ours = cc.ours.model_copy(update={"composite": comp})
     cc = cc.model_copy(update={"ours": ours})
+    measured, fed = [], []
+    real_step, real_solve = RdoMpcController.step, IncrementalMpc.solve
+
+    def recording_step(self, t_s, state, *args, **kw):
+        measured.append((t_s, state.u_m_s, state.v_m_s, state.r_rad_s))
+        return real_step(self, t_s, state, *args, **kw)
+
+    def recording_solve(self, x, *args, **kw):
+        fed.append(np.array(x[3:6]))
+        return real_solve(self, x, *args, **kw)
+
+    monkeypatch.setattr(RdoMpcController, "step", recording_step)
+    monkeypatch.setattr(IncrementalMpc, "solve", recording_solve)
     res = run_scenario(cfg, "test1", "rdo-mpc", seed=1, duration_s=20.0, controller_cfg=cc)
+    monkeypatch.undo()
     assert not res.metrics["lost_track"]
     assert res.metrics["actuator_violations"] == {"magnitude": 0, "rate": 0}
-    plain = run_scenario(cfg, "test1", "rdo-mpc", seed=1, duration_s=20.0)
-    assert res.metrics["cumulative_cost"] != plain.metrics["cumulative_cost"]
+    m, f = np.array(measured), np.array(fed)
+    assert len(m) == len(f) == 200
+    notch = NotchWaveFilter(0.1, 3.0, 1.0, 3)
+    expected = np.array([notch.step(row) for row in m[:, 1:]])
+    np.testing.assert_allclose(f, expected, rtol=0, atol=1e-9)
+    t = m[:, 0]
+    tail = t >= 5.0
+    wave_meas = _amplitude(t[tail], m[tail, 3], 3.0)
+    wave_fed = _amplitude(t[tail], f[tail, 2], 3.0)
+    assert wave_meas > 0.02, f"no wave motion to filter: {wave_meas:.4f} rad/s"
+    assert wave_fed <= 0.3 * wave_meas, (wave_fed, wave_meas)
