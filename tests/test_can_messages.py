@@ -370,3 +370,29 @@ def test_can_system_time_epoch_and_range(db):
     assert f["time"].raw_value == pytest.approx(0.5)
     with pytest.raises(ValueError, match=r"one step carries one time of validity"):
         enc.step_frames(1.0, [HeadingMeasurement(t_s=0.9, heading_rad=0, sigma_rad=1)])
+
+
+def test_can_nav_sid_ties_measurement_to_its_own_system_time(db):
+    """A measurement that arrives after a later System Time keeps its own step's time."""
+    enc = NavCanEncoder(db)
+    drv = NavCanDriver(NavCanConfig(time_base="system_time"), db)
+    hd = HeadingMeasurement(t_s=2.0, heading_rad=0.3, sigma_rad=0.01)
+    step1 = enc.step_frames(2.0, [hd])  # System Time(2.0, SID 0), heading SID 0
+    step2 = enc.step_frames(2.1, [])  # System Time(2.1, SID 1)
+    drv.handle(step1[0], 0.0)
+    drv.handle(step2[0], 0.0)
+    (m,) = drv.handle(step1[1], 0.0)
+    assert m.t_s == pytest.approx(2.0, abs=1e-9)
+    assert drv.clock.now_s == pytest.approx(2.1, abs=1e-9)
+
+
+def test_can_nav_cog_sog_older_than_window_is_not_paired(db):
+    enc = NavCanEncoder(db)
+    drv = NavCanDriver(NavCanConfig(time_base="receiver", cog_sog_window_s=0.3), db)
+    fix = _fix(0.0, 10.0, 20.0, 1.0, 0.5)
+    assert drv.handle(enc.cog_sog(fix, 3), now_s=5.0) == []
+    assert drv.handle(enc.position(fix), now_s=5.31) == []  # 0.31 s apart: no fix
+    assert drv.counts.unpaired == 1
+    assert drv.handle(enc.cog_sog(fix, 4), now_s=6.0) == []
+    (got,) = drv.handle(enc.position(fix), now_s=6.29)
+    assert got.t_s == pytest.approx(6.29) and got.sog_m_s == pytest.approx(1.0)
