@@ -82,13 +82,12 @@ def _pace(bus: can.BusABC, phase: int, n: int, rate_hz: float | None,
     t_start = time.monotonic_ns()
     for i in range(n):
         if period_ns is not None:
-            due = t_start + i * period_ns
-            while True:
-                now = time.monotonic_ns()
-                if now >= due:
-                    break
-                if due - now > 2_000_000:
-                    time.sleep((due - now - 1_000_000) / 1e9)
+            # Sleep, never spin: a spinning sender steals the CPU the gateway and the receiver
+            # need on a small machine and shows up as their latency. Late wake-ups only shift
+            # the send time, which is what is stamped.
+            delay_ns = t_start + i * period_ns - time.monotonic_ns()
+            if delay_ns > 0:
+                time.sleep(delay_ns / 1e9)
         seq = seq0 + i
         msg = can.Message(arbitration_id=BENCH_ID, is_extended_id=True,
                           data=_PAYLOAD.pack(seq, phase))
