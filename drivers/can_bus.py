@@ -219,6 +219,7 @@ def open_bus(config: BusConfig) -> can.BusABC:
             sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         return bus
     if isinstance(config, UdpMulticastBusConfig):
+        # Sends out of the default interface unless the multicast route points at lo.
         return can.Bus(interface="udp_multicast", channel=config.group, port=config.port,
                        hop_limit=config.hop_limit, receive_own_messages=False)
     raise BusConfigError(f"unsupported bus config {config!r}")

@@ -3,7 +3,8 @@
 Runs :class:`sitl.can_drives.SimulatedDrives` on its own monotonic clock: reads commands,
 applies the watchdog, and reports the applied setpoints as the delivered values (an ideal
 actuator) until it is terminated or ``--run-s`` passes.
-Usage: python -m tests.can_drives_worker PORT [--run-s 60]
+Usage: python -m tests.can_drives_worker PORT [--run-s 60]   (remote gateway on 127.0.0.1:PORT)
+       python -m tests.can_drives_worker vcan0 [--run-s 60]  (SocketCAN interface)
 """
 
 from __future__ import annotations
@@ -12,18 +13,22 @@ import argparse
 import sys
 import time
 
-from drivers.can_bus import CanEndpoint, RemoteBusConfig, open_bus
+from drivers.can_bus import CanEndpoint, RemoteBusConfig, SocketCanBusConfig, open_bus
 from drivers.can_dbc import load_database
 from sitl.can_drives import SimDrivesConfig, SimulatedDrives
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser()
-    parser.add_argument("port", type=int)
+    parser.add_argument("bus", help="gateway port on 127.0.0.1, or a SocketCAN interface")
     parser.add_argument("--run-s", type=float, default=60.0)
     args = parser.parse_args(argv)
     db = load_database()
-    ep = CanEndpoint(open_bus(RemoteBusConfig(interface="remote", port=args.port)))
+    if args.bus.isdigit():
+        cfg = RemoteBusConfig(interface="remote", port=int(args.bus))
+    else:
+        cfg = SocketCanBusConfig(interface="socketcan", channel=args.bus)
+    ep = CanEndpoint(open_bus(cfg))
     t0 = time.monotonic()
     drives = SimulatedDrives(SimDrivesConfig(watchdog_period_s=0.25), db, ep.send, start_s=0.0)
     print("drives ready", flush=True)

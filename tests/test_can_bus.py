@@ -183,55 +183,102 @@ def test_bus_remote_without_gateway_says_how_to_start_one():
 
 
 # ----------------------------------------------------------- two processes, gateway
+def _two_process_link_loss(bus_config, worker_bus_arg):
+    """Autopilot-side driver here, simulated drives in a child process: status follows the
+    commands; when commands stop the drives' watchdog trips and thrust is zero; commands
+    return and the drives follow; when the drives die the driver reports stale status."""
+    db = load_database()
+    child = subprocess.Popen([sys.executable, "-m", "tests.can_drives_worker",
+                              worker_bus_arg, "--run-s", "120"], env=_env(), cwd=ROOT,
+                             stdout=subprocess.PIPE, text=True)
+    ep = CanEndpoint(open_bus(bus_config))
+    try:
+        assert child.stdout.readline().strip() == "drives ready"
+        t0 = time.monotonic()
+        driver = ThrusterDriver(ThrusterDriverConfig(), db, ep.send, start_s=0.0)
+
+        def run_until(cond, timeout_s, send=True, thrust=2500.0):
+            deadline = time.monotonic() + timeout_s
+            while time.monotonic() < deadline:
+                now = time.monotonic() - t0
+                if send:
+                    driver.tick(now, thrust, thrust, 0.2, 0.2, True)
+                for m in ep.poll(timeout_s=0.005):
+                    driver.handle(m, time.monotonic() - t0)
+                if cond(time.monotonic() - t0):
+                    return True
+            return False
+
+        def following(now):
+            st = [driver.status(d) for d in ("port", "stbd")]
+            return all(s is not None and s.thrust_N == 2500.0 and not s.watchdog_tripped
+                       for s in st) and driver.health(now).ok
+
+        assert run_until(following, 30.0), driver.health(time.monotonic() - t0)
+        assert run_until(lambda now: all(
+            driver.status(d).watchdog_tripped and driver.status(d).thrust_N == 0.0
+            for d in ("port", "stbd")), 30.0, send=False)
+        assert "watchdog_tripped" in driver.health(time.monotonic() - t0).reasons["port"]
+        assert run_until(following, 30.0)
+        child.terminate()
+        child.wait(30)
+        assert run_until(lambda now: driver.health(now).reasons["port"] == ("stale",), 30.0)
+        assert driver.e2e_counts("port").rejected == 0
+    finally:
+        ep.close()
+        if child.poll() is None:
+            child.kill()
+            child.wait()
+        child.stdout.close()
+
+
 @pytest.mark.slow
 def test_bus_gateway_two_processes_commands_status_and_watchdog():
-    """Autopilot-side driver here, simulated drives in a child process, on the gateway:
-    status follows the commands; when commands stop the drives' watchdog trips and thrust
-    is zero; when the drives die the driver reports stale status."""
-    db = load_database()
+    """Two processes on the local gateway (python-can-remote on 127.0.0.1)."""
     with GatewayProcess() as gw:
-        child = subprocess.Popen([sys.executable, "-m", "tests.can_drives_worker",
-                                  str(gw.port), "--run-s", "120"], env=_env(), cwd=ROOT,
-                                 stdout=subprocess.PIPE, text=True)
-        ep = CanEndpoint(open_bus(gw.bus_config))
-        try:
-            assert child.stdout.readline().strip() == "drives ready"
-            t0 = time.monotonic()
-            driver = ThrusterDriver(ThrusterDriverConfig(), db, ep.send, start_s=0.0)
+        _two_process_link_loss(gw.bus_config, str(gw.port))
 
-            def run_until(cond, timeout_s, send=True, thrust=2500.0):
-                deadline = time.monotonic() + timeout_s
-                while time.monotonic() < deadline:
-                    now = time.monotonic() - t0
-                    if send:
-                        driver.tick(now, thrust, thrust, 0.2, 0.2, True)
-                    for m in ep.poll(timeout_s=0.005):
-                        driver.handle(m, time.monotonic() - t0)
-                    if cond(time.monotonic() - t0):
-                        return True
-                return False
 
-            def following(now):
-                st = [driver.status(d) for d in ("port", "stbd")]
-                return all(s is not None and s.thrust_N == 2500.0 and not s.watchdog_tripped
-                           for s in st) and driver.health(now).ok
+@pytest.mark.slow
+def test_bus_socketcan_vcan_two_processes_commands_status_and_watchdog():
+    """The same on vcan0, where the kernel has SocketCAN (CI runs it in a qemu guest)."""
+    ok, why = socketcan_available("vcan0")
+    if not ok:
+        pytest.skip(f"SocketCAN/vcan0 not available here: {why}")
+    _two_process_link_loss(SocketCanBusConfig(interface="socketcan", channel="vcan0"), "vcan0")
 
-            assert run_until(following, 30.0), driver.health(time.monotonic() - t0)
-            # Commands stop: the child's watchdog trips, thrust goes to zero, status says so.
-            assert run_until(lambda now: all(
-                driver.status(d).watchdog_tripped and driver.status(d).thrust_N == 0.0
-                for d in ("port", "stbd")), 30.0, send=False)
-            assert "watchdog_tripped" in driver.health(time.monotonic() - t0).reasons["port"]
-            # Commands return: the drives follow again.
-            assert run_until(following, 30.0)
-            # The drives die: status goes stale.
-            child.terminate()
-            child.wait(30)
-            assert run_until(lambda now: driver.health(now).reasons["port"] == ("stale",), 30.0)
-            assert driver.e2e_counts("port").rejected == 0
-        finally:
-            ep.close()
-            if child.poll() is None:
-                child.kill()
-                child.wait()
-            child.stdout.close()
+
+_UDP_CHILD = """
+import time, can
+from drivers.can_bus import UdpMulticastBusConfig, open_bus
+cfg = UdpMulticastBusConfig(interface="udp_multicast")
+a, b = open_bus(cfg), open_bus(cfg)
+try:
+    a.send(can.Message(arbitration_id=0x08FF1020, is_extended_id=True, data=b"\\x01\\x02"))
+    deadline = time.monotonic() + 10
+    msg = None
+    while msg is None and time.monotonic() < deadline:
+        msg = b.recv(0.5)
+    print("got", hex(msg.arbitration_id), bytes(msg.data).hex())
+finally:
+    a.shutdown()
+    b.shutdown()
+"""
+
+
+@pytest.mark.slow
+def test_bus_udp_multicast_only_inside_a_private_network_namespace():
+    """udp_multicast leaves through the default interface, so it runs only in `unshare -n`
+    (a namespace with nothing but lo, the multicast route pointing at it)."""
+    unshare = shutil.which("unshare")
+    if unshare is None:
+        pytest.skip("no unshare(1) here to make a private network namespace")
+    probe = subprocess.run([unshare, "-n", "true"], capture_output=True, timeout=30)
+    if probe.returncode != 0:
+        pytest.skip(f"cannot create a network namespace: {probe.stderr.decode().strip()}")
+    script = ("ip link set lo up && ip route add 224.0.0.0/4 dev lo && "
+              f"exec {sys.executable} -c \"$CHILD\"")
+    out = subprocess.run([unshare, "-n", "sh", "-c", script], capture_output=True, text=True,
+                         env={**_env(), "CHILD": _UDP_CHILD}, cwd=ROOT, timeout=120)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "got 0x8ff1020 0102"
