@@ -229,6 +229,11 @@ class MissionSequencer:
         return self._speed_m_s
 
     @property
+    def jump_counts(self) -> dict[int, int]:
+        """DO_JUMP item seq → jumps done so far (a copy), so a planner can look ahead."""
+        return dict(self._jumps)
+
+    @property
     def home(self) -> tuple[float, float] | None:
         """(lat_deg, lon_deg) used by RTL, or None."""
         return self._home

@@ -1,0 +1,120 @@
+"""Guidance parameters (``config/guidance.yaml``), typed and validated.
+
+Like every config of this project: each key is required, an unknown key is an error, values are
+range-checked, and :class:`~autopilot.config.ConfigError` names file, dotted key and the rule.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from autopilot.config import ConfigError, format_validation_error, load_yaml_mapping
+
+DEFAULT_GUIDANCE_CONFIG = Path(__file__).resolve().parents[2] / "config" / "guidance.yaml"
+
+
+class _S(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, frozen=True)
+
+
+def _f(lo: float, hi: float, *, open_lo: bool = False):
+    if open_lo:
+        return Field(gt=lo, le=hi, allow_inf_nan=False)
+    return Field(ge=lo, le=hi, allow_inf_nan=False)
+
+
+class TurningParams(_S):
+    yaw_moment_fraction: float = _f(0.0, 1.0, open_lo=True)
+    min_radius_m: float = _f(0.0, 1000.0, open_lo=True)
+    max_yaw_rate_rad_s: float = _f(0.0, 2.0, open_lo=True)
+    max_lateral_accel_m_s2: float = _f(0.0, 10.0, open_lo=True)
+    max_sideslip_deg: float = _f(0.0, 45.0, open_lo=True)
+    sideslip_feedforward: bool
+    sideslip_smoothing_s: float = _f(0.0, 60.0)
+
+
+class SpeedParams(_S):
+    min_speed_m_s: float = _f(0.0, 5.0, open_lo=True)
+    max_speed_m_s: float = _f(0.0, 15.0, open_lo=True)
+    accel_force_fraction: float = _f(0.0, 1.0, open_lo=True)
+    decel_force_fraction: float = _f(0.0, 1.0, open_lo=True)
+    emergency_decel_m_s2: float = _f(0.0, 5.0, open_lo=True)
+
+    @model_validator(mode="after")
+    def _order(self) -> SpeedParams:
+        if self.min_speed_m_s >= self.max_speed_m_s:
+            raise ValueError(
+                f"min_speed_m_s ({self.min_speed_m_s}) must be below max_speed_m_s "
+                f"({self.max_speed_m_s})"
+            )
+        return self
+
+
+class PathParams(_S):
+    grid_step_m: float = _f(0.01, 5.0)
+    max_lookahead_items: int = Field(ge=2, le=1000)
+
+
+class ReferenceParams(_S):
+    window_s: float = _f(1.0, 120.0)
+    step_s: float = _f(0.01, 1.0)
+    wait_start_m: float = _f(0.0, 1000.0)
+    wait_span_m: float = _f(0.0, 1000.0, open_lo=True)
+
+
+class RejoinParams(_S):
+    replan_distance_m: float = _f(0.0, 1000.0, open_lo=True)
+    replan_heading_deg: float = _f(0.0, 180.0, open_lo=True)
+    far_distance_m: float = _f(0.0, 10000.0, open_lo=True)
+    min_join_distance_m: float = _f(0.0, 1000.0, open_lo=True)
+    along_track_weight: float = _f(0.0, 0.99)
+
+    @property
+    def replan_heading_rad(self) -> float:
+        return math.radians(self.replan_heading_deg)
+
+    @model_validator(mode="after")
+    def _far(self) -> RejoinParams:
+        if self.far_distance_m < self.replan_distance_m:
+            raise ValueError(
+                f"far_distance_m ({self.far_distance_m}) must be at least replan_distance_m "
+                f"({self.replan_distance_m}), or a rejoin would start from the reference"
+            )
+        return self
+
+
+class StationKeepingParams(_S):
+    heading_gain_per_s: float = _f(0.0, 10.0, open_lo=True)
+    max_turn_rate_rad_s: float = _f(0.0, 1.0, open_lo=True)
+    force_filter_time_s: float = _f(0.0, 600.0)
+    min_force_N: float = _f(0.0, 1e5)
+
+
+class GuidanceConfig(_S):
+    """All guidance parameters (``config/guidance.yaml``)."""
+
+    turning: TurningParams
+    speed: SpeedParams
+    path: PathParams
+    reference: ReferenceParams
+    rejoin: RejoinParams
+    station_keeping: StationKeepingParams
+
+
+def load_guidance_config(path: str | Path | None = None) -> GuidanceConfig:
+    """Load and validate ``path`` (default ``config/guidance.yaml``).
+
+    Raises
+    ------
+    ConfigError
+        Unreadable file, unknown or missing key, or a value out of range (names file and key).
+    """
+    path = Path(path) if path is not None else DEFAULT_GUIDANCE_CONFIG
+    data = load_yaml_mapping(path)
+    try:
+        return GuidanceConfig.model_validate(data)
+    except ValidationError as exc:
+        raise ConfigError(format_validation_error(path, exc)) from None

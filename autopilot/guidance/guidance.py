@@ -1,0 +1,678 @@
+"""Guidance: from the mission (or a GUIDED/RTL/HOLD/LOITER target) to the reference vessel.
+
+One object, one verb, time passed in, no transport::
+
+    out = guidance.update(t_s, nav_state, request, mission)
+
+``out.reference`` is a short :class:`~autopilot.trajectory.Trajectory` window (from ``t_s``,
+``reference.window_s`` long) of the virtual reference vessel (x_d, y_d, ψ_d, u_d, v_d, r_d) —
+what the RDO-MPC samples over its horizon and the LOS + PID fallback samples at ``t_s``, so both
+controllers take the same reference. ``out.status`` is for logs and telemetry; ``out.events``
+says when a plan was (re)built or station keeping began.
+
+Progress stays where it is today: the caller feeds the boat's position to the
+:class:`~mission.sequencer.MissionSequencer` (``MissionGlue.update`` on the vehicle), which emits
+MISSION_CURRENT / MISSION_ITEM_REACHED; guidance only *reads* it through :class:`MissionView`
+and plans ahead from the current item, unrolling DO_JUMPs with the sequencer's jump counters
+and applying DO_CHANGE_SPEED items to the legs after them.
+
+The reference vessel moves along the plan at the planned speed v(s), and waits for a boat that
+lags: ṡ = g v(s), g = clip(1 − (lag − wait_start)/wait_span, 0, 1), lag the arc length between
+the reference and the boat's projection. Every new plan starts at the reference's own state
+(pose, sideslip, speed), so the reference is continuous across replans; only a boat that is far
+from the reference (start, after RTL or a failsafe) gets a plan from its own pose, and then the
+reference starts at the boat — also without a jump for the controller.
+"""
+
+from __future__ import annotations
+
+import enum
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Protocol
+
+import numpy as np
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.allocation import Allocator
+from autopilot.control.base import InputLimits
+from autopilot.gnc import wrap_pi
+from autopilot.guidance.config import GuidanceConfig, load_guidance_config
+from autopilot.guidance.plan import Plan, PlanWaypoint, StartState, accel_limits, build_plan
+from autopilot.guidance.station import Weathervane, current_force_ned
+from autopilot.guidance.turning import TurnTable
+from autopilot.messages import VesselState
+from autopilot.trajectory import Trajectory
+from autopilot.vessel import HullParams
+from mission.items import MissionItem, position_deg
+from mission.sequencer import NavTarget
+
+_WAYPOINT = mavlink2.MAV_CMD_NAV_WAYPOINT
+_LOITER_UNLIM = mavlink2.MAV_CMD_NAV_LOITER_UNLIM
+_LOITER_TIME = mavlink2.MAV_CMD_NAV_LOITER_TIME
+_RTL = mavlink2.MAV_CMD_NAV_RETURN_TO_LAUNCH
+_DO_JUMP = mavlink2.MAV_CMD_DO_JUMP
+_DO_CHANGE_SPEED = mavlink2.MAV_CMD_DO_CHANGE_SPEED
+_NAV = frozenset({_WAYPOINT, _LOITER_UNLIM, _LOITER_TIME, _RTL})
+_ACTIVE = (mavlink2.MISSION_STATE_ACTIVE, mavlink2.MISSION_STATE_PAUSED)
+_STOPPED_M_S = 0.05  # a reference slower than this at its plan's end has arrived
+
+
+class GuidanceMode(enum.Enum):
+    IDLE = "idle"  # no reference (disarmed, MANUAL)
+    AUTO = "auto"  # the mission
+    GUIDED = "guided"  # go to ``target_ned_m`` and hold there
+    RTL = "rtl"  # go to home or the nearest rally point and hold there
+    HOLD = "hold"  # stop (straight ahead, at the planned deceleration) and hold that point
+    LOITER = "loiter"  # hold ``target_ned_m`` (None: stop and hold, as HOLD)
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceRequest:
+    """What the vehicle asks of guidance this tick (positions local NED, metres)."""
+
+    t_s: float
+    mode: GuidanceMode
+    cruise_speed_m_s: float  # the cruise-speed parameter (used when nothing else sets a speed)
+    speed_override_m_s: float | None = None  # DO_CHANGE_SPEED sent as a command (None: none)
+    target_ned_m: tuple[float, float] | None = None  # GUIDED goto / LOITER point (north, east)
+    home_ned_m: tuple[float, float] | None = None  # RTL home (north, east)
+    rally_ned_m: tuple[tuple[float, float], ...] = ()  # rally points (north, east)
+    # resultant environmental force on the hull (N, NED); None: from the current estimate in
+    # the navigation state (current_force_ned)
+    disturbance_ned_N: tuple[float, float] | None = None
+
+
+class MissionView(Protocol):
+    """What guidance reads of the mission (a :class:`~mission.sequencer.MissionSequencer`)."""
+
+    @property
+    def state(self) -> int: ...  # MISSION_STATE_*
+
+    @property
+    def current_seq(self) -> int: ...
+
+    @property
+    def target(self) -> NavTarget | None: ...
+
+    @property
+    def items(self) -> tuple[MissionItem, ...]: ...
+
+    @property
+    def speed_m_s(self) -> float | None: ...
+
+    @property
+    def home(self) -> tuple[float, float] | None: ...  # (lat_deg, lon_deg)
+
+    @property
+    def jump_counts(self) -> Mapping[int, int]: ...
+
+
+class LocalFrame(Protocol):
+    """lat/lon → local NED (e.g. :class:`~autopilot.vehicle.geo.GeoOrigin`)."""
+
+    def to_ned(self, lat_deg: float, lon_deg: float) -> tuple[float, float]: ...
+
+
+@dataclass(frozen=True, slots=True)
+class GuidanceStatus:
+    """For logs and telemetry; consumed by no controller."""
+
+    t_s: float
+    mode: str  # GuidanceMode value
+    phase: str  # "idle" | "path" | "station"
+    plan_count: int  # plans built so far
+    s_m: float  # reference arc length on the current plan
+    plan_length_m: float
+    target_seq: int  # mission item the plan is heading for (-1: none / not a mission)
+    cross_track_m: float  # boat's distance from the planned path, positive to starboard
+    along_track_lag_m: float  # reference ahead of the boat's projection (m)
+    wait_factor: float  # g: 1 = the reference runs at the planned speed, 0 = it waits
+    reference_speed_m_s: float
+    hold_heading_rad: float  # station keeping: the weathervane heading (NaN otherwise)
+    hold_x_m: float  # station-keeping point (NaN otherwise)
+    hold_y_m: float
+
+
+@dataclass(frozen=True, slots=True)
+class Replanned:
+    t_s: float
+    reason: str  # why a new plan was built
+    start: str  # "reference" (continuous) or "boat" (rejoin from the boat's pose)
+    plan_length_m: float
+    first_seq: int  # first mission item planned (-1: not a mission)
+
+
+@dataclass(frozen=True, slots=True)
+class StationKeepingStarted:
+    t_s: float
+    x_m: float  # hold point, north
+    y_m: float  # east
+    heading_rad: float  # initial hold heading
+
+
+GuidanceEvent = Replanned | StationKeepingStarted
+
+
+@dataclass(frozen=True)
+class GuidanceOutput:
+    reference: Trajectory | None
+    status: GuidanceStatus
+    events: tuple[GuidanceEvent, ...] = field(default_factory=tuple)
+
+
+def _is_stop_item(item: MissionItem) -> bool:
+    if item.command in (_RTL, _LOITER_UNLIM, _LOITER_TIME):
+        return True
+    return item.command == _WAYPOINT and math.isfinite(item.param1) and item.param1 > 0.0
+
+
+def upcoming_waypoints(
+    mission: MissionView,
+    frame: LocalFrame,
+    default_speed_m_s: float,
+    override_m_s: float | None,
+    max_items: int,
+    home_seq0: bool = True,
+) -> tuple[list[PlanWaypoint], tuple[float, float] | None]:
+    """The current navigation target and the ones after it, as planned waypoints.
+
+    Walks the items like the sequencer does (DO_JUMP with a copy of its jump counters,
+    DO_CHANGE_SPEED applying to the legs after it) up to the first stop (hold time, loiter,
+    RTL, the last item) or ``max_items``. Returns (waypoints, leg origin in NED or ``None``).
+    """
+    tgt = mission.target
+    if tgt is None:
+        return [], None
+    items = mission.items
+    first = 1 if home_seq0 else 0
+    speed = override_m_s if override_m_s is not None else (
+        mission.speed_m_s if mission.speed_m_s is not None else default_speed_m_s)
+    x, y = frame.to_ned(tgt.lat_deg, tgt.lon_deg)
+    item = items[tgt.seq]
+    stop = tgt.loiter or _is_stop_item(item)
+    out = [PlanWaypoint(tgt.seq, x, y, speed, stop)]
+    origin = None
+    if tgt.origin_lat_deg is not None and tgt.origin_lon_deg is not None:
+        origin = frame.to_ned(tgt.origin_lat_deg, tgt.origin_lon_deg)
+    if stop:
+        return out, origin
+    jumps = dict(mission.jump_counts)
+    i = tgt.seq + 1
+    steps = 0
+    while len(out) < max_items and steps < 10_000:
+        steps += 1
+        if i >= len(items):
+            break
+        it = items[i]
+        if it.command == _DO_JUMP:
+            repeat, done = int(it.param2), jumps.get(i, 0)
+            if repeat == -1 or done < repeat:
+                jumps[i] = done + 1
+                i = max(int(it.param1), first)
+            else:
+                i += 1
+            continue
+        if it.command == _DO_CHANGE_SPEED:
+            if it.param2 == -2.0:
+                speed = default_speed_m_s
+            elif it.param2 > 0:
+                speed = float(it.param2)
+            i += 1
+            continue
+        if it.command in _NAV:
+            if it.command == _RTL:
+                if mission.home is None:
+                    break
+                px, py = frame.to_ned(*mission.home)
+            else:
+                px, py = frame.to_ned(*position_deg(it))
+            st = _is_stop_item(it)
+            out.append(PlanWaypoint(i, px, py, speed, st))
+            if st:
+                return out, origin
+        i += 1
+    else:
+        return out, origin  # look-ahead limit: the plan is truncated
+    last = out[-1]
+    out[-1] = PlanWaypoint(last.seq, last.x_m, last.y_m, last.speed_m_s, True)
+    return out, origin
+
+
+class Guidance:
+    """Mission → reference vessel (see the module docstring).
+
+    Parameters
+    ----------
+    hull : the controller's nominal hull (turn table, sideslip, accelerations).
+    limits : the controller's box on (τ_u, τ_r).
+    frame : lat/lon → local NED.
+    cfg : guidance parameters (default ``config/guidance.yaml``).
+    alloc : the thrusters' allocator (tightens the turn table to the exact attainable yaw).
+    home_seq0 : the mission's seq-0-is-home convention (ArduPilot).
+    """
+
+    def __init__(
+        self,
+        hull: HullParams,
+        limits: InputLimits,
+        frame: LocalFrame,
+        cfg: GuidanceConfig | None = None,
+        alloc: Allocator | None = None,
+        home_seq0: bool = True,
+    ) -> None:
+        self.cfg = cfg or load_guidance_config()
+        self.hull = hull
+        self.limits = limits
+        self.frame = frame
+        self.home_seq0 = home_seq0
+        self.table = TurnTable.build(hull, limits, self.cfg.turning, self.cfg.speed, alloc)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every plan (the next update starts from the boat)."""
+        self._plan: Plan | None = None
+        self._tt: np.ndarray | None = None  # nominal time along the plan, per grid point
+        self._acc = np.zeros(0)  # nominal acceleration in each grid cell
+        self._s = 0.0
+        self._g = 1.0
+        self._t_prev: float | None = None
+        self._wp_index = 0
+        self._key: tuple | None = None
+        self._mode: GuidanceMode | None = None
+        self._sk: Weathervane | None = None
+        self._sk_point: tuple[float, float] | None = None
+        self._plan_count = 0
+        self._last_ref: tuple[float, float, float, float, float] | None = None
+        self._last_window: Trajectory | None = None
+        self._fresh = False
+        self._last_rejoin_t: float | None = None
+        self._xt = math.nan  # boat's cross-track / along-track lag on the plan (status)
+        self._lag = math.nan
+        self._mission_id: int | None = None
+
+    @property
+    def plan(self) -> Plan | None:
+        return self._plan
+
+    # ------------------------------------------------------------------ helpers
+    def _speed_for(self, req: GuidanceRequest, mission_speed: float | None = None) -> float:
+        if req.speed_override_m_s is not None:
+            return req.speed_override_m_s
+        return mission_speed if mission_speed is not None else req.cruise_speed_m_s
+
+    def _start_state(self, nav: VesselState) -> tuple[StartState, str]:
+        """Start from the reference (where the last window puts it now) when the boat is near
+        it, else from the boat."""
+        rj = self.cfg.rejoin
+        if self._last_window is not None:
+            r = self._last_window.sample(nav.t_s if self._t_prev is None else self._t_prev)
+            speed = math.hypot(r.u_m_s, r.v_m_s)
+            beta = math.atan2(r.v_m_s, r.u_m_s) if speed > 1e-6 else 0.0
+            x, y, psi = r.x_m, r.y_m, r.psi_rad
+            d = math.hypot(nav.x_m - x, nav.y_m - y)
+            dpsi = abs(float(wrap_pi(nav.psi_rad - psi)))
+            if d <= rj.replan_distance_m and dpsi <= rj.replan_heading_rad:
+                return StartState(x, y, psi, beta, speed), "reference"
+        u, v = nav.u_m_s, nav.v_m_s
+        ground = math.hypot(u, v)
+        if u <= 0.0 or ground < 0.3:
+            return StartState(nav.x_m, nav.y_m, nav.psi_rad, 0.0, max(u, 0.0)), "boat"
+        return StartState(nav.x_m, nav.y_m, nav.psi_rad, math.atan2(v, u), ground), "boat"
+
+    def _new_plan(
+        self, t_s: float, nav: VesselState, wps: list[PlanWaypoint],
+        origin: tuple[float, float] | None, reason: str, events: list[GuidanceEvent],
+    ) -> None:
+        start, kind = self._start_state(nav)
+        if kind == "boat":
+            origin = None if origin is None else origin
+        plan = build_plan(start, origin, wps, self.table, self.hull, self.limits, self.cfg)
+        self._set_plan(plan)
+        events.append(Replanned(t_s, reason, kind, plan.length_m, wps[0].seq if wps else -1))
+
+    def _set_plan(self, plan: Plan) -> None:
+        self._plan = plan
+        v = plan.speed_m_s
+        # constant acceleration in each grid cell: the time through it is 2 Δs / (v_i + v_i+1)
+        vm = np.maximum(0.5 * (v[1:] + v[:-1]), 1e-3)
+        self._tt = np.concatenate([[0.0], np.cumsum(np.diff(plan.s_m) / vm)])
+        self._acc = (v[1:] ** 2 - v[:-1] ** 2) / (2.0 * np.maximum(np.diff(plan.s_m), 1e-12))
+        self._s = 0.0
+        self._g = 1.0
+        self._wp_index = 0
+        self._sk = None
+        self._sk_point = None
+        self._plan_count += 1
+        self._fresh = True  # the plan starts at this tick's reference: do not advance it now
+
+    def _at_time(self, tau_s: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(s, v) of the nominal motion along the plan at nominal times ``tau_s``: within a cell
+        the reference accelerates uniformly, so s(τ) is exact (no step in speed at a stop)."""
+        plan, tt = self._plan, self._tt
+        assert plan is not None and tt is not None
+        tau = np.clip(np.asarray(tau_s, dtype=float), 0.0, tt[-1])
+        i = np.clip(np.searchsorted(tt, tau, side="right") - 1, 0, tt.size - 2)
+        dt = tau - tt[i]
+        v0 = plan.speed_m_s[i]
+        a = self._acc[i]
+        v = np.maximum(v0 + a * dt, 0.0)
+        s = np.minimum(plan.s_m[i] + v0 * dt + 0.5 * a * dt * dt, plan.s_m[i + 1])
+        return s, v
+
+    def _time_at(self, s_m: float) -> float:
+        """Inverse of :meth:`_at_time` for one arc length."""
+        plan, tt = self._plan, self._tt
+        assert plan is not None and tt is not None
+        i = min(max(int(np.searchsorted(plan.s_m, s_m, side="right")) - 1, 0), tt.size - 2)
+        ds = s_m - float(plan.s_m[i])
+        v0, a = float(plan.speed_m_s[i]), float(self._acc[i])
+        if abs(a) < 1e-9:
+            dt = ds / max(v0, 1e-3)
+        else:
+            disc = max(v0 * v0 + 2.0 * a * ds, 0.0)
+            dt = (math.sqrt(disc) - v0) / a
+        return float(tt[i]) + min(max(dt, 0.0), float(tt[i + 1] - tt[i]))
+
+    def _stop_point(self, nav: VesselState) -> list[PlanWaypoint]:
+        """A single stop straight ahead of the reference (or boat) at the planned deceleration.
+        """
+        start, _kind = self._start_state(nav)
+        u = start.speed_m_s
+        _a, d = accel_limits(self.hull, self.limits, self.cfg, np.array([u]))
+        dist = max(u * u / (2.0 * float(d[0])) * 1.3, 2.0)
+        chi = start.psi_rad + start.beta_rad
+        return [PlanWaypoint(-1, start.x_m + dist * math.cos(chi),
+                             start.y_m + dist * math.sin(chi), max(u, 0.5), True)]
+
+    def _start_station(self, t_s: float, x: float, y: float, psi: float,
+                       events: list[GuidanceEvent]) -> None:
+        self._sk = Weathervane(self.cfg.station_keeping, psi)
+        self._sk_point = (x, y)
+        events.append(StationKeepingStarted(t_s, x, y, psi))
+
+    def _station_here(self, t_s: float, nav: VesselState, events: list[GuidanceEvent]) -> None:
+        start, _k = self._start_state(nav)
+        self._plan = None
+        self._start_station(t_s, start.x_m, start.y_m, start.psi_rad, events)
+
+    # ------------------------------------------------------------------ the step
+    def update(
+        self,
+        t_s: float,
+        nav: VesselState,
+        request: GuidanceRequest,
+        mission: MissionView | None = None,
+    ) -> GuidanceOutput:
+        """One guidance step at time ``t_s`` (s, the caller's clock).
+
+        Parameters
+        ----------
+        t_s : now; must not go backwards.
+        nav : the navigation state (estimate or truth), local NED.
+        request : mode and targets.
+        mission : the mission (needed in AUTO).
+
+        Returns
+        -------
+        GuidanceOutput with the reference window (``None`` in IDLE), status and events.
+        """
+        if not math.isfinite(t_s):
+            raise ValueError(f"t_s must be finite, got {t_s!r}")
+        if self._t_prev is not None and t_s < self._t_prev - 1e-9:
+            raise ValueError(f"time went backwards: {t_s} after {self._t_prev}")
+        if not isinstance(request.mode, GuidanceMode):
+            raise TypeError(f"request.mode must be a GuidanceMode, got {request.mode!r}")
+        if not (math.isfinite(request.cruise_speed_m_s) and request.cruise_speed_m_s > 0):
+            raise ValueError(
+                f"cruise_speed_m_s must be a finite number > 0, got {request.cruise_speed_m_s!r}")
+        dt = 0.0 if self._t_prev is None else t_s - self._t_prev
+        self._t_prev = t_s
+        events: list[GuidanceEvent] = []
+        mode = request.mode
+        mode_changed = mode != self._mode
+        self._mode = mode
+        if mode is GuidanceMode.IDLE:
+            self._plan = None
+            self._sk = None
+            self._last_ref = None
+            self._last_window = None
+            self._key = None
+            return GuidanceOutput(None, self._status(t_s, nav, "idle"), ())
+
+        if mode is GuidanceMode.AUTO:
+            self._update_auto(t_s, nav, request, mission, mode_changed, events)
+        elif mode is GuidanceMode.GUIDED:
+            if request.target_ned_m is None:
+                raise ValueError("GUIDED needs request.target_ned_m (north, east)")
+            key = ("guided", request.target_ned_m, self._speed_for(request))
+            if key != self._key:
+                self._key = key
+                tx, ty = request.target_ned_m
+                self._new_plan(t_s, nav, [PlanWaypoint(-1, tx, ty, self._speed_for(request),
+                                                       True)], None, "guided target", events)
+        elif mode is GuidanceMode.RTL:
+            if mode_changed or self._key is None or self._key[0] != "rtl":
+                pts = ([request.home_ned_m] if request.home_ned_m is not None else []) + list(
+                    request.rally_ned_m)
+                if not pts:
+                    raise ValueError("RTL needs request.home_ned_m or a rally point")
+                best = min(pts, key=lambda p: math.hypot(p[0] - nav.x_m, p[1] - nav.y_m))
+                self._key = ("rtl", best)
+                self._new_plan(t_s, nav, [PlanWaypoint(-1, best[0], best[1],
+                                                       self._speed_for(request), True)],
+                               None, "rtl", events)
+        else:  # HOLD / LOITER
+            point = request.target_ned_m if mode is GuidanceMode.LOITER else None
+            key = (mode.value, point)
+            if mode_changed or key != self._key:
+                self._key = key
+                self._hold(t_s, nav, point, events)
+
+        if not events:
+            self._rejoin_if_far(t_s, nav, request, mission, events)
+        return self._advance_and_window(t_s, dt, nav, request, events)
+
+    def _rejoin_if_far(
+        self, t_s: float, nav: VesselState, req: GuidanceRequest, mission: MissionView | None,
+        events: list[GuidanceEvent],
+    ) -> None:
+        """A boat far from the reference (pushed off, a controller that lost it) gets a new
+        plan from its own pose back onto the same path or hold point; at most every 5 s."""
+        if self._last_window is None:
+            return
+        r = self._last_window.sample(t_s)
+        if math.hypot(nav.x_m - r.x_m, nav.y_m - r.y_m) <= self.cfg.rejoin.far_distance_m:
+            return
+        if self._last_rejoin_t is not None and t_s - self._last_rejoin_t < 5.0:
+            return
+        self._last_rejoin_t = t_s
+        reason = "rejoin: boat far from the reference"
+        if self._sk is not None and self._sk_point is not None:
+            px, py = self._sk_point
+            speed = max(min(self.cfg.speed.max_speed_m_s, 2.0), self.cfg.speed.min_speed_m_s)
+            self._new_plan(t_s, nav, [PlanWaypoint(-1, px, py, speed, True)], None, reason,
+                           events)
+            return
+        plan = self._plan
+        if plan is None:
+            return
+        if self._mode is GuidanceMode.AUTO and mission is not None and mission.target is not None:
+            wps, origin = upcoming_waypoints(mission, self.frame, req.cruise_speed_m_s,
+                                             req.speed_override_m_s,
+                                             self.cfg.path.max_lookahead_items, self.home_seq0)
+        else:
+            wps, origin = list(plan.waypoints[self._wp_index:]), None
+        if wps:
+            self._new_plan(t_s, nav, wps, origin, reason, events)
+
+    def _hold(self, t_s: float, nav: VesselState, point: tuple[float, float] | None,
+              events: list[GuidanceEvent]) -> None:
+        start, _k = self._start_state(nav)
+        if point is None:
+            if start.speed_m_s < 0.3:
+                self._station_here(t_s, nav, events)
+                return
+            self._new_plan(t_s, nav, self._stop_point(nav), None, "hold: stop ahead", events)
+            return
+        if math.hypot(point[0] - start.x_m, point[1] - start.y_m) < 2.0 and start.speed_m_s < 0.3:
+            self._plan = None
+            self._start_station(t_s, point[0], point[1], start.psi_rad, events)
+            return
+        speed = max(min(self.cfg.speed.max_speed_m_s, 2.0), self.cfg.speed.min_speed_m_s)
+        self._new_plan(t_s, nav, [PlanWaypoint(-1, point[0], point[1], speed, True)], None,
+                       "loiter point", events)
+
+    def _update_auto(
+        self, t_s: float, nav: VesselState, req: GuidanceRequest, mission: MissionView | None,
+        mode_changed: bool, events: list[GuidanceEvent],
+    ) -> None:
+        if mission is None:
+            raise ValueError("AUTO needs the mission view")
+        tgt = mission.target
+        if tgt is None or mission.state not in _ACTIVE:
+            # mission complete or not running: hold where the reference ends up
+            if self._key is None or self._key[0] != "auto-done":
+                self._key = ("auto-done",)
+                if self._plan is None and self._sk is None:
+                    self._station_here(t_s, nav, events)
+            return
+        speed = self._speed_for(req, mission.speed_m_s)
+        tx, ty = self.frame.to_ned(tgt.lat_deg, tgt.lon_deg)
+        key = ("auto", id(mission.items), tgt.seq, round(tx, 2), round(ty, 2), speed, tgt.loiter)
+        if key == self._key and not mode_changed:
+            return
+        old = self._key
+        self._key = key
+        plan = self._plan
+        reason = "mode auto" if mode_changed else "new target"
+        if plan is not None and not mode_changed and old is not None and old[0] == "auto" \
+                and old[1] == id(mission.items):
+            # progression along the plan: the new target is a later planned waypoint
+            for j in range(self._wp_index, len(plan.waypoints)):
+                w = plan.waypoints[j]
+                if w.seq == tgt.seq and math.hypot(w.x_m - tx, w.y_m - ty) < 0.5 and abs(
+                        w.speed_m_s - speed) < 1e-6:
+                    near_end = j >= len(plan.waypoints) - 2 and plan.truncated and not (
+                        j == len(plan.waypoints) - 1)
+                    if not near_end:
+                        self._wp_index = j
+                        return
+                    reason = "look-ahead extended"
+                    break
+            else:
+                reason = "target not in plan" if old[2] != tgt.seq else "speed changed"
+        wps, origin = upcoming_waypoints(mission, self.frame, req.cruise_speed_m_s,
+                                         req.speed_override_m_s, self.cfg.path.max_lookahead_items,
+                                         self.home_seq0)
+        if not wps:
+            return
+        self._new_plan(t_s, nav, wps, origin, reason, events)
+
+    def _advance_and_window(
+        self, t_s: float, dt: float, nav: VesselState, req: GuidanceRequest,
+        events: list[GuidanceEvent],
+    ) -> GuidanceOutput:
+        rc = self.cfg.reference
+        k = round(rc.window_s / rc.step_s) + 1
+        times = np.arange(k) * rc.step_s
+        plan = self._plan
+        if self._fresh:
+            dt, self._fresh = 0.0, False
+        if plan is not None and self._sk is None:
+            # wait for a lagging boat
+            s_boat, self._xt = plan.nearest_s(nav.x_m, nav.y_m, self._s - 60.0, self._s + 20.0)
+            lag = self._lag = self._s - s_boat
+            self._g = float(np.clip(1.0 - (lag - rc.wait_start_m) / rc.wait_span_m, 0.0, 1.0))
+            tau = self._time_at(self._s) + self._g * dt
+            self._s = float(self._at_time(np.array([tau]))[0][0])
+            if self._s >= plan.length_m - 1e-6:
+                self._s = plan.length_m
+                xe, ye = float(plan.x_m[-1]), float(plan.y_m[-1])
+                self._start_station(t_s, xe, ye, float(plan.psi_rad[-1]), events)
+        if self._sk is not None:
+            force = req.disturbance_ned_N
+            if force is None:
+                force = current_force_ned(self.hull, self._sk.psi_rad, nav.current_n_m_s,
+                                          nav.current_e_m_s)
+            self._sk.step(dt, force)
+            psi, rate = self._sk.predict(times)
+            sx, sy = self._sk_point if self._sk_point is not None else (nav.x_m, nav.y_m)
+            arrays = {
+                "x_m": np.full(k, sx), "y_m": np.full(k, sy), "psi_rad": psi,
+                "u_m_s": np.zeros(k), "v_m_s": np.zeros(k), "r_rad_s": rate,
+                "u_dot_m_s2": np.zeros(k), "r_dot_rad_s2": _rate_of(rate, rc.step_s),
+            }
+            self._last_ref = (sx, sy, float(psi[0]), 0.0, 0.0)
+            ref = Trajectory(t_s + times, arrays, "guidance-station")
+            self._last_window = ref
+            return GuidanceOutput(ref, self._status(t_s, nav, "station"), tuple(events))
+        assert plan is not None and self._tt is not None
+        s, v_nom = self._at_time(self._time_at(self._s) + self._g * times)
+        v = self._g * v_nom
+        beta = np.interp(s, plan.s_m, plan.beta_rad)
+        psi = np.interp(s, plan.s_m, plan.psi_rad)
+        r = np.interp(s, plan.s_m, plan.dpsi_ds_per_m) * v
+        u_d = v * np.cos(beta)
+        arrays = {
+            "x_m": np.interp(s, plan.s_m, plan.x_m), "y_m": np.interp(s, plan.s_m, plan.y_m),
+            "psi_rad": psi, "u_m_s": u_d, "v_m_s": v * np.sin(beta), "r_rad_s": r,
+            "u_dot_m_s2": _rate_of(u_d, rc.step_s), "r_dot_rad_s2": _rate_of(r, rc.step_s),
+        }
+        self._last_ref = (float(arrays["x_m"][0]), float(arrays["y_m"][0]), float(psi[0]),
+                          float(beta[0]), float(v[0]))
+        ref = Trajectory(t_s + times, arrays, "guidance-path")
+        self._last_window = ref
+        return GuidanceOutput(ref, self._status(t_s, nav, "path"), tuple(events))
+
+    def _status(self, t_s: float, nav: VesselState, phase: str) -> GuidanceStatus:
+        plan = self._plan
+        nan = math.nan
+        xt = lag = nan
+        seq = -1
+        if plan is not None:
+            xt, lag = self._xt, self._lag
+            if self._wp_index < len(plan.waypoints):
+                seq = plan.waypoints[self._wp_index].seq
+        sk = self._sk
+        hx, hy = self._sk_point if (sk is not None and self._sk_point is not None) else (nan, nan)
+        return GuidanceStatus(
+            t_s=t_s,
+            mode=self._mode.value if self._mode is not None else "idle",
+            phase=phase,
+            plan_count=self._plan_count,
+            s_m=self._s if plan is not None else nan,
+            plan_length_m=plan.length_m if plan is not None else nan,
+            target_seq=seq,
+            cross_track_m=xt,
+            along_track_lag_m=lag,
+            wait_factor=self._g,
+            reference_speed_m_s=self._last_ref[4] if self._last_ref is not None else 0.0,
+            hold_heading_rad=sk.psi_rad if sk is not None else nan,
+            hold_x_m=hx,
+            hold_y_m=hy,
+        )
+
+
+def _rate_of(y: np.ndarray, dt_s: float) -> np.ndarray:
+    """Time derivative on a uniform grid (central inside, one-sided at the ends)."""
+    d = np.empty_like(y)
+    if y.size < 2:
+        d[:] = 0.0
+        return d
+    d[1:-1] = (y[2:] - y[:-2]) / (2.0 * dt_s)
+    d[0] = (y[1] - y[0]) / dt_s
+    d[-1] = (y[-1] - y[-2]) / dt_s
+    return d
+
+
+def nearest_rally(
+    x_m: float, y_m: float, home: tuple[float, float] | None,
+    rally: Sequence[tuple[float, float]],
+) -> tuple[float, float]:
+    """The RTL destination: the nearest of home and the rally points to (x, y)."""
+    pts = ([home] if home is not None else []) + list(rally)
+    if not pts:
+        raise ValueError("no home and no rally point to return to")
+    return min(pts, key=lambda p: math.hypot(p[0] - x_m, p[1] - y_m))

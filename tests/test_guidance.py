@@ -1,0 +1,389 @@
+"""Guidance: turn radius, speed profile, continuity on rejoin, DO_JUMP, RTL, hold, weathervane."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.allocation import Allocator, ThrusterGeometry
+from autopilot.config import ConfigError
+from autopilot.gnc import wrap_pi
+from autopilot.guidance import (
+    Guidance,
+    GuidanceMode,
+    GuidanceRequest,
+    PlanWaypoint,
+    Replanned,
+    StartState,
+    StationKeepingStarted,
+    build_plan,
+    load_guidance_config,
+    nearest_rally,
+    steady_turn,
+    upcoming_waypoints,
+)
+from autopilot.guidance.path import Path, dubins_csc
+from autopilot.guidance.plan import accel_limits
+from autopilot.guidance.station import Weathervane, current_force_ned, weathervane_heading_rad
+from autopilot.messages import VesselState
+from autopilot.vehicle.geo import GeoOrigin
+from autopilot.vessel import HullParams, nu_dot_decoupled
+from mission.items import make_item
+from mission.sequencer import ItemReached, ItemStarted, MissionSequencer
+from sitl.scenarios import input_limits
+
+ORIGIN = GeoOrigin(31.2, 120.2)
+WP = mavlink2.MAV_CMD_NAV_WAYPOINT
+
+
+@pytest.fixture(scope="module")
+def setup(cfg):
+    hull = HullParams.from_config(cfg.vessel)
+    alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
+    limits = input_limits(cfg, alloc)
+    gcfg = load_guidance_config()
+    return hull, alloc, limits, gcfg
+
+
+def _guidance(setup) -> Guidance:
+    hull, alloc, limits, gcfg = setup
+    return Guidance(hull, limits, ORIGIN, gcfg, alloc=alloc)
+
+
+def _mission(points_ne, holds=None, extra=None):
+    """Home + waypoints at local (north, east); ``extra`` = {index: item} inserted after it."""
+    items = [make_item(0, WP, lat_deg=31.2, lon_deg=120.2, frame=mavlink2.MAV_FRAME_GLOBAL)]
+    holds = holds or {}
+    for n, e in points_ne:
+        lat, lon = ORIGIN.to_geodetic(n, e)
+        k = len(items)
+        items.append(make_item(k, WP, lat_deg=lat, lon_deg=lon, params=(holds.get(k, 0.0), 0, 0,
+                                                                         0)))
+        if extra and k in extra:
+            for it in extra[k]:
+                items.append(make_item(len(items), it[0], params=it[1]))
+    return tuple(items)
+
+
+def _follow(g: Guidance, seq: MissionSequencer | None, modes, t_end_s: float, dt: float = 0.1,
+            nav0: VesselState | None = None, cruise: float = 3.0, jump_at=None):
+    """Fly a perfect follower (the boat is where the reference is). ``modes(t) -> request``."""
+    nav = nav0 or VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    refs, events, seq_events = [], [], []
+    t = 0.0
+    while t <= t_end_s + 1e-9:
+        if jump_at is not None and abs(t - jump_at[0]) < dt / 2:
+            nav = jump_at[1]
+        if seq is not None:
+            lat, lon = ORIGIN.to_geodetic(nav.x_m, nav.y_m)
+            seq_events += [(t, e) for e in seq.update(t, lat, lon)]
+        out = g.update(t, nav, modes(t), seq)
+        events += [(t, e) for e in out.events]
+        r = out.reference.sample(t)
+        refs.append((t, r.x_m, r.y_m, r.psi_rad, r.u_m_s, r.v_m_s, r.r_rad_s))
+        r1 = out.reference.sample(t + dt)
+        nav = VesselState(t + dt, r1.x_m, r1.y_m, float(wrap_pi(r1.psi_rad)), r1.u_m_s, r1.v_m_s,
+                          r1.r_rad_s)
+        t = round(t + dt, 6)
+    return np.array(refs), events, seq_events
+
+
+# ---------------------------------------------------------------------------- turning
+def test_steady_turn_is_an_equilibrium_of_the_hull_model(setup):
+    hull = setup[0]
+    for u, r in [(2.0, 0.1), (3.0, -0.08), (4.0, 0.03), (1.0, 0.3)]:
+        v, tu, tr = steady_turn(hull, u, r)
+        nd = nu_dot_decoupled(hull, np.array([u, float(v), r]), np.array([float(tu), 0.0,
+                                                                          float(tr)]))
+        assert np.max(np.abs(nd)) < 1e-9, (u, r, nd)
+
+
+def test_min_radius_respects_the_yaw_budget_and_grows_with_speed(setup):
+    hull, _alloc, _limits, gcfg = setup
+    g = _guidance(setup)
+    tt = g.table
+    assert np.all(np.diff(tt.min_radius_table_m) >= -1e-12)
+    for i, u in enumerate(tt.speeds_m_s):
+        r = u / tt.min_radius_table_m[i]
+        _v, _tu, tr = steady_turn(hull, u, r)
+        assert abs(float(tr)) <= tt.yaw_moment_budget_Nm[i] + 1.0, (u, r, tr)
+        assert u * u / tt.min_radius_table_m[i] <= gcfg.turning.max_lateral_accel_m_s2 + 1e-9
+        v, _tu, _tr = steady_turn(hull, u, r)
+        assert abs(math.degrees(math.atan2(float(v), u))) <= gcfg.turning.max_sideslip_deg + 1e-9
+    # at 4 m/s the yaw budget binds: a 10 % tighter turn needs more than the budget
+    i4 = int(np.argmin(np.abs(tt.speeds_m_s - 4.0)))
+    _v, _tu, tr = steady_turn(hull, 4.0, 1.1 * 4.0 / tt.min_radius_table_m[i4])
+    assert abs(float(tr)) > tt.yaw_moment_budget_Nm[i4]
+    # at 3 m/s the sideslip bound binds: 10 % tighter slips more than 8°
+    i3 = int(np.argmin(np.abs(tt.speeds_m_s - 3.0)))
+    v3, _tu, _tr = steady_turn(hull, 3.0, 1.1 * 3.0 / tt.min_radius_table_m[i3])
+    assert abs(math.degrees(math.atan2(float(v3), 3.0))) > gcfg.turning.max_sideslip_deg
+
+
+def test_dubins_reaches_the_goal_pose():
+    rng = np.random.default_rng(7)
+    for _ in range(300):
+        start = (0.0, 0.0, float(rng.uniform(-3, 3)))
+        goal = (float(rng.uniform(-80, 80)), float(rng.uniform(-80, 80)), float(rng.uniform(-3, 3)))
+        rho = float(rng.uniform(5, 25))
+        res = dubins_csc(start, goal, rho)
+        assert res is not None
+        prims, length = res
+        if length < 1e-6:
+            continue
+        x, y, c = Path(prims).end_pose()
+        assert math.hypot(x - goal[0], y - goal[1]) < 1e-6
+        assert abs(float(wrap_pi(c - goal[2]))) < 1e-6
+        assert all(abs(p.kappa_per_m) <= 1 / rho + 1e-12 for p in prims)
+
+
+# ---------------------------------------------------------------------------- plan geometry
+def _plan(setup, points, speed=3.0, start=None, stop_last=True):
+    hull, _alloc, limits, gcfg = setup
+    g = _guidance(setup)
+    wps = [PlanWaypoint(i + 1, x, y, speed, stop_last and i == len(points) - 1)
+           for i, (x, y) in enumerate(points)]
+    st = start or StartState(0.0, 0.0, 0.0, 0.0, 0.0)
+    return build_plan(st, None, wps, g.table, hull, limits, gcfg), g
+
+
+SQUAREISH = [(200.0, 0.0), (300.0, 160.0), (220.0, 330.0), (300.0, 500.0), (180.0, 620.0)]
+SHORT = [(100.0, 0.0), (160.0, 80.0), (110.0, 170.0), (160.0, 250.0), (100.0, 320.0)]
+
+
+@pytest.mark.parametrize("speed", [2.0, 3.0, 4.0])
+def test_turn_radius_respected_at_the_planned_speed(setup, speed):
+    plan, g = _plan(setup, SQUAREISH, speed)
+    assert plan.waypoints[-1].seq == 5  # every corner fits (no pivot stop)
+    k = np.abs(plan.kappa_per_m)
+    curved = k > 1e-9
+    assert curved.any()
+    radius = 1.0 / k[curved]
+    need = np.array([g.table.min_radius_m(v) for v in plan.speed_m_s[curved]])
+    assert np.all(radius >= need - 1e-6)
+    # the corners were planned at R_min(cruise) where the legs allow it (never tighter)
+    assert min(plan.corner_radii_m) >= g.table.min_radius_m(g.cfg.speed.min_speed_m_s)
+
+
+def test_plan_is_continuous(setup):
+    plan, _g = _plan(setup, SQUAREISH, 3.0)
+    step = np.hypot(np.diff(plan.x_m), np.diff(plan.y_m))
+    ds = np.diff(plan.s_m)
+    assert np.all(step <= ds + 1e-6)
+    assert np.max(np.abs(np.diff(plan.chi_rad))) <= np.max(ds) * np.max(np.abs(
+        plan.kappa_per_m)) + 1e-6
+    assert np.max(np.abs(np.diff(plan.psi_rad))) < 0.02
+    # v(s) = √(2 a s) near a stop: continuous in v², i.e. in time (the closed-loop tests)
+    assert np.max(np.abs(np.diff(plan.speed_m_s**2))) < 0.2
+
+
+def test_speed_profile_limits(setup):
+    hull, _alloc, limits, gcfg = setup
+    plan, g = _plan(setup, SQUAREISH, 4.0)
+    v, s = plan.speed_m_s, plan.s_m
+    assert v[0] == pytest.approx(0.0) and v[-1] == pytest.approx(0.0)
+    assert np.all(v <= 4.0 + 1e-9) and np.all(v >= 0.0)
+    dv2 = np.diff(v**2) / np.diff(s)
+    a, d = accel_limits(hull, limits, gcfg, v[:-1])
+    assert np.all(dv2 <= 2 * a + 1e-6)
+    _a2, d2 = accel_limits(hull, limits, gcfg, v[1:])
+    assert np.all(-dv2 <= 2 * np.maximum(d, d2) + 1e-6)
+    # on the arcs the speed is one whose R_min fits the arc
+    curved = np.abs(plan.kappa_per_m) > 1e-9
+    for vi, ki in zip(v[curved], plan.kappa_per_m[curved], strict=True):
+        assert g.table.min_radius_m(vi) <= 1.0 / abs(ki) + 1e-6
+    # slows for turns: legs too short for R_min(4 m/s) = 114 m force slower, tighter corners
+    short, _g2 = _plan(setup, [(80.0, 0.0), (80.0, 80.0), (0.0, 80.0), (0.0, 160.0)], 4.0)
+    curved2 = np.abs(short.kappa_per_m) > 1e-9
+    assert np.max(short.speed_m_s[curved2]) <= 3.0 + 1e-6
+    assert np.max(short.speed_m_s) > np.max(short.speed_m_s[curved2]) + 0.1  # faster between
+    # and ends slowly: the last 10 m below 1.2 m/s
+    assert np.all(v[s > s[-1] - 10.0] < 1.2)
+
+
+def test_sharp_turn_becomes_a_stop(setup):
+    plan, _g = _plan(setup, [(100.0, 0.0), (0.0, 10.0), (0.0, 100.0)], 3.0)
+    assert plan.waypoints[-1].seq == 1 and plan.waypoints[-1].stop and plan.truncated
+    assert plan.speed_m_s[-1] == 0.0
+
+
+# ---------------------------------------------------------------------------- mission look-ahead
+def test_do_jump_is_unrolled_with_the_sequencer_counters(setup):
+    pts = [(100.0, 0.0), (100.0, 100.0), (0.0, 100.0)]
+    # after item 3: DO_JUMP to 1, repeat once; then the mission ends at 3 again
+    items = _mission(pts, extra={3: [(mavlink2.MAV_CMD_DO_JUMP, (1, 1, 0, 0))]})
+    seq = MissionSequencer(items)
+    seq.update(0.0, 31.2, 120.2)
+    seq.start(0.0)
+    wps, _o = upcoming_waypoints(seq, ORIGIN, 3.0, None, 30)
+    assert [w.seq for w in wps] == [1, 2, 3, 1, 2, 3]
+    assert [w.stop for w in wps] == [False] * 5 + [True]
+    # pretend the jump has been done: the look-ahead falls through
+    seq._jumps[4] = 1
+    wps, _o = upcoming_waypoints(seq, ORIGIN, 3.0, None, 30)
+    assert [w.seq for w in wps] == [1, 2, 3]
+
+
+def test_do_change_speed_applies_to_later_legs(setup):
+    pts = [(100.0, 0.0), (100.0, 100.0), (0.0, 100.0)]
+    items = _mission(pts, extra={1: [(mavlink2.MAV_CMD_DO_CHANGE_SPEED, (1, 1.5, -1, 0))]})
+    seq = MissionSequencer(items)
+    seq.update(0.0, 31.2, 120.2)
+    seq.start(0.0)
+    wps, _o = upcoming_waypoints(seq, ORIGIN, 3.0, None, 30)
+    assert [w.speed_m_s for w in wps] == [3.0, 1.5, 1.5]
+
+
+# ---------------------------------------------------------------------------- closed loops
+def _auto(cruise=3.0, override=None):
+    return lambda t: GuidanceRequest(t, GuidanceMode.AUTO, cruise, speed_override_m_s=override)
+
+
+def _max_steps(refs, dt=0.1):
+    d_pos = np.hypot(np.diff(refs[:, 1]), np.diff(refs[:, 2])) - np.maximum(
+        refs[:-1, 4], refs[1:, 4]) * dt
+    d_psi = np.abs(wrap_pi(np.diff(refs[:, 3])))
+    d_u = np.abs(np.diff(refs[:, 4]))
+    return float(np.max(d_pos)), float(np.max(d_psi)), float(np.max(d_u))
+
+
+@pytest.mark.slow
+def test_mission_progress_and_continuity_across_replans(setup):
+    g = _guidance(setup)
+    items = _mission(SHORT)
+    seq = MissionSequencer(items)
+    seq.update(0.0, 31.2, 120.2)
+    seq.start(0.0)
+    # a DO_CHANGE_SPEED as a command at t = 60 s: the plan is rebuilt from the reference
+    refs, events, sev = _follow(g, seq, lambda t: _auto(3.0, 2.0 if t >= 60 else None)(t), 330.0)
+    reached = [e.seq for _t, e in sev if isinstance(e, ItemReached)]
+    assert reached == [1, 2, 3, 4, 5]
+    replans = [e for _t, e in events if isinstance(e, Replanned)]
+    assert [e.start for e in replans] == ["boat", "reference"]
+    dp, dpsi, du = _max_steps(refs)
+    # speed changes at most at the emergency deceleration (a closer corner after the slow-down)
+    du_max = g.cfg.speed.emergency_decel_m_s2 * 0.1 + 1e-6
+    assert dp < 0.03 and dpsi < 0.03 and du <= du_max, (dp, dpsi, du)
+    assert any(isinstance(e, StationKeepingStarted) for _t, e in events)
+
+
+@pytest.mark.slow
+def test_rejoin_after_being_moved_off_the_path_starts_at_the_boat(setup):
+    g = _guidance(setup)
+    items = _mission([(200.0, 0.0), (200.0, 200.0)])
+    seq = MissionSequencer(items)
+    seq.update(0.0, 31.2, 120.2)
+    seq.start(0.0)
+    moved = VesselState(50.0, 60.0, 60.0, math.radians(-150.0), 1.0, 0.0, 0.0)
+    refs, events, sev = _follow(g, seq, _auto(3.0), 300.0, jump_at=(50.0, moved))
+    k = int(np.argmin(np.abs(refs[:, 0] - 50.0)))
+    # at the jump the reference is the boat's pose: the controller sees no step
+    assert refs[k, 1] == pytest.approx(60.0, abs=1e-6) and refs[k, 2] == pytest.approx(60.0,
+                                                                                    abs=1e-6)
+    assert float(wrap_pi(refs[k, 3] - math.radians(-150.0))) == pytest.approx(0.0, abs=1e-6)
+    after = refs[k:]
+    dp, dpsi, du = _max_steps(after)
+    assert dp < 0.05 and dpsi < 0.05 and du < 0.05
+    # the rejoin plan (the last one) respects the radius at its planned speed
+    plan = g.plan
+    assert plan.join_s_m > 20.0  # it did need a curve to get back
+    curved = np.abs(plan.kappa_per_m) > 1e-9
+    need = np.array([g.table.min_radius_m(v) for v in plan.speed_m_s[curved]])
+    assert np.all(1.0 / np.abs(plan.kappa_per_m[curved]) >= need - 1e-6)
+    assert [e.seq for _t, e in sev if isinstance(e, ItemReached)] == [1, 2]
+    assert [e.start for _t, e in events if isinstance(e, Replanned)] == ["boat", "boat"]
+
+
+@pytest.mark.slow
+def test_hold_time_and_acceptance(setup):
+    g = _guidance(setup)
+    items = _mission([(100.0, 0.0), (100.0, 100.0)], holds={1: 20.0})
+    seq = MissionSequencer(items, default_acceptance_radius_m=3.0)
+    seq.update(0.0, 31.2, 120.2)
+    seq.start(0.0)
+    refs, _events, sev = _follow(g, seq, _auto(3.0), 220.0)
+    t_reached = next(t for t, e in sev if isinstance(e, ItemReached) and e.seq == 1)
+    t_next = next(t for t, e in sev if isinstance(e, ItemStarted) and e.seq == 2)
+    assert t_next - t_reached == pytest.approx(20.0, abs=0.11)
+    # during the hold the reference stays within the acceptance radius of the waypoint, still
+    hold = refs[(refs[:, 0] > t_reached) & (refs[:, 0] < t_next)]
+    assert np.all(np.hypot(hold[:, 1] - 100.0, hold[:, 2]) <= 3.0)
+    assert np.all(hold[:, 4] < 0.6) and np.all(hold[-50:, 4] == 0.0)
+    assert [e.seq for _t, e in sev if isinstance(e, ItemReached)] == [1, 2]
+
+
+@pytest.mark.slow
+def test_rtl_goes_to_the_nearest_rally_point_and_holds(setup):
+    assert nearest_rally(10.0, 10.0, (0.0, 0.0), [(100.0, 100.0), (12.0, 9.0)]) == (12.0, 9.0)
+    assert nearest_rally(90.0, 90.0, (0.0, 0.0), [(100.0, 100.0)]) == (100.0, 100.0)
+    g = _guidance(setup)
+    nav0 = VesselState(0.0, 80.0, 80.0, 0.0, 0.0, 0.0, 0.0)
+
+    def req(t):
+        return GuidanceRequest(t, GuidanceMode.RTL, 2.0, home_ned_m=(0.0, 0.0),
+                               rally_ned_m=((150.0, 40.0), (60.0, 160.0)))
+
+    refs, events, _sev = _follow(g, None, req, 250.0, nav0=nav0)
+    assert math.hypot(refs[-1, 1] - 150.0, refs[-1, 2] - 40.0) < 0.5  # 80.6 m vs 82.5 m
+    assert any(isinstance(e, StationKeepingStarted) for _t, e in events)
+    with pytest.raises(ValueError, match="RTL needs"):
+        _guidance(setup).update(0.0, nav0, GuidanceRequest(0.0, GuidanceMode.RTL, 2.0))
+
+
+# ---------------------------------------------------------------------------- weathervane
+def test_weathervane_heading_points_into_the_force():
+    assert weathervane_heading_rad(-100.0, 0.0) == pytest.approx(0.0)  # pushed south: face N
+    assert weathervane_heading_rad(0.0, -100.0) == pytest.approx(math.pi / 2)
+
+
+def test_weathervane_converges_into_the_current(setup):
+    hull, _a, _l, gcfg = setup
+    p = gcfg.station_keeping
+    # current flowing towards the north-east: the bow must end up facing south-west (225°)
+    cn, ce = 0.5 * math.cos(math.radians(45)), 0.5 * math.sin(math.radians(45))
+    for psi0 in (0.0, 2.0, -2.5):
+        wv = Weathervane(p, psi0)
+        for _ in range(6000):
+            wv.step(0.1, current_force_ned(hull, wv.psi_rad, cn, ce))
+            assert abs(wv.rate_rad_s) <= p.max_turn_rate_rad_s + 1e-12
+        assert float(wrap_pi(wv.psi_rad - math.radians(225.0))) == pytest.approx(0.0, abs=0.03)
+
+
+@pytest.mark.slow
+def test_loiter_reference_weathervanes(setup):
+    g = _guidance(setup)
+
+    def req(t):
+        return GuidanceRequest(t, GuidanceMode.LOITER, 2.0, target_ned_m=(0.0, 0.0),
+                               disturbance_ned_N=(300.0, 300.0))
+
+    refs, _events, _sev = _follow(g, None, req, 200.0)
+    assert np.all(np.hypot(refs[:, 1], refs[:, 2]) < 1e-9)
+    assert float(wrap_pi(refs[-1, 3] - math.radians(-135.0))) == pytest.approx(0.0, abs=0.05)
+    assert np.all(np.abs(refs[:, 4]) < 1e-12)
+
+
+# ---------------------------------------------------------------------------- errors
+def test_bad_requests_and_config(setup, tmp_path):
+    g = _guidance(setup)
+    nav = VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    with pytest.raises(ValueError, match="cruise_speed_m_s"):
+        g.update(0.0, nav, GuidanceRequest(0.0, GuidanceMode.AUTO, 0.0), None)
+    with pytest.raises(ValueError, match="GUIDED needs"):
+        g.update(0.0, nav, GuidanceRequest(0.0, GuidanceMode.GUIDED, 2.0))
+    with pytest.raises(ValueError, match="AUTO needs"):
+        g.update(0.0, nav, GuidanceRequest(0.0, GuidanceMode.AUTO, 2.0), None)
+    g.update(1.0, nav, GuidanceRequest(1.0, GuidanceMode.HOLD, 2.0))
+    with pytest.raises(ValueError, match="backwards"):
+        g.update(0.5, nav, GuidanceRequest(0.5, GuidanceMode.HOLD, 2.0))
+    text = load_guidance_config.__globals__["DEFAULT_GUIDANCE_CONFIG"].read_text()
+    bad = tmp_path / "g.yaml"
+    bad.write_text(text.replace("yaw_moment_fraction: 0.5", "yaw_moment_fraction: 1.5"))
+    with pytest.raises(ConfigError, match=r"g.yaml: key 'turning.yaw_moment_fraction'"):
+        load_guidance_config(bad)
+    bad.write_text(text.replace("min_radius_m: 10.0", "min_radius_m: 10.0\n  min_radus: 3"))
+    with pytest.raises(ConfigError, match="unknown key"):
+        load_guidance_config(bad)

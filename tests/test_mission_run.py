@@ -1,0 +1,62 @@
+"""Closed loop: the RDO-MPC flies a short mission on the guidance reference (lockstep SITL)."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+from pymavlink.dialects.v20 import common as mavlink2
+
+from autopilot.vehicle.geo import GeoOrigin
+from mission.items import make_item
+from mission.plan_files import dump_waypoints
+from sitl.cli import main as usv_sim
+from sitl.mission_run import run_mission
+
+ORIGIN = GeoOrigin(31.2, 120.2)
+
+
+def _items(points):
+    wp = mavlink2.MAV_CMD_NAV_WAYPOINT
+    items = [make_item(0, wp, lat_deg=31.2, lon_deg=120.2, frame=mavlink2.MAV_FRAME_GLOBAL)]
+    for n, e in points:
+        lat, lon = ORIGIN.to_geodetic(n, e)
+        items.append(make_item(len(items), wp, lat_deg=lat, lon_deg=lon))
+    return tuple(items)
+
+
+SHORT = [(80.0, 0.0), (130.0, 60.0), (90.0, 120.0)]
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("controller, max_xt", [("rdo-mpc", 2.0), ("los-pid", 4.0)])
+def test_short_mission_closed_loop_calm(cfg, controller, max_xt):
+    m, _log = run_mission(cfg, _items(SHORT), controller, cruise_m_s=2.0, environment=False)
+    assert m["mission_complete"]
+    assert m["waypoints_reached"] == [1, 2, 3]
+    assert m["max_cross_track_m"] <= max_xt, m
+    assert m["rms_cross_track_m"] <= max_xt / 2, m
+
+
+def test_cli_rejects_bad_input(tmp_path, capsys):
+    f = tmp_path / "m.waypoints"
+    f.write_text(dump_waypoints(_items(SHORT)))
+    with pytest.raises(SystemExit):
+        usv_sim(["mission", str(f), "--cruise", "-1"])
+    assert "must be a finite number > 0" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        usv_sim(["mission", str(f), "--controller", "nope"])
+
+
+@pytest.mark.slow
+def test_cli_writes_json(tmp_path):
+    f = tmp_path / "m.waypoints"
+    f.write_text(dump_waypoints(_items([(40.0, 0.0), (60.0, 30.0)])))
+    out = tmp_path / "r.json"
+    rc = usv_sim(["mission", str(f), "--controller", "los-pid", "--cruise", "1.5", "--calm",
+                  "--json", str(out)])
+    data = json.loads(out.read_text())
+    assert rc == 0 and data["waypoints_reached"] == [1, 2] and data["waypoints_total"] == 2
+    for key in ("rms_cross_track_m", "max_cross_track_m", "worst_turn_overshoot_m",
+                "arrival_times_s", "sim_time_s", "controller"):
+        assert key in data
