@@ -51,10 +51,17 @@ TIME_TOL_S = 1e-6  # a tick this close to its grid point is on it (float sums of
 
 # =============================================================================== interfaces
 class NavSolution(Protocol):
-    """What the tick needs from an estimator's output: the estimated state."""
+    """What the tick needs from an estimator's output (``autopilot.messages.NavEstimate``):
+    the estimated state and whether its position and heading are usable for control."""
 
     @property
     def state(self) -> VesselState: ...
+
+    @property
+    def xy_valid(self) -> bool: ...
+
+    @property
+    def heading_valid(self) -> bool: ...
 
 
 class Estimator(Protocol):
@@ -121,7 +128,7 @@ class TickStatus:
     overruns: int  # ticks so far that started one or more periods late
     missed_periods_total: int  # periods skipped so far
     controller: str  # the mission controller's name
-    estimate_valid: bool  # the estimator gave a state this tick
+    estimate_valid: bool  # the estimator gave a state with valid position and heading
     nav_kind: str  # what the vehicle asked navigation for ("stop", "goto", …)
     armed: bool  # the drives' enable flag sent with the command
     tau_u_demand_N: float  # controller's surge demand, body
@@ -291,7 +298,8 @@ class Autopilot:
         for m in measurements:
             self.estimator.push(m)
         est = self.estimator.estimate(t_s)
-        state = est.state if est is not None else None
+        usable = est is not None and est.xy_valid and est.heading_valid
+        state = est.state if usable else None
 
         # 2. vehicle logic: modes, mission progress, telemetry; what navigation should do now
         mavlink = self.vehicle.step(t_s, state, self.command, self.nav_status)

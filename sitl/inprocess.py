@@ -51,6 +51,8 @@ class TruthEstimate:
 
     t_s: float  # time of the state, s (simulation time)
     state: VesselState  # true pose (NED) and velocity (body)
+    xy_valid: bool = True  # ground truth: always usable
+    heading_valid: bool = True
 
 
 class TruthPassthrough:

@@ -152,6 +152,27 @@ def test_tick_flies_a_guided_goto_on_the_plant_within_the_drive_limits(cfg, tmp_
     assert outs[-1].status.overruns == 0 and outs[-1].status.tick == len(outs) + 1
 
 
+@pytest.mark.parametrize("valid", [(False, True), (True, False)])
+def test_an_estimate_without_valid_position_or_heading_is_not_flown_on(cfg, tmp_path, valid):
+    from sitl.inprocess import TruthEstimate
+
+    class Invalid:
+        def push(self, m):
+            self.s = m
+
+        def estimate(self, t_s):
+            return TruthEstimate(t_s, self.s, xy_valid=valid[0], heading_valid=valid[1])
+
+    ap = _autopilot(cfg, tmp_path)
+    ap.step(0.0, [VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)])
+    assert ap.vehicle.arm(force=True) is None
+    assert ap.vehicle.set_mode(Mode.LOITER) is None
+    ap.estimator = Invalid()
+    out = ap.step(0.1, [VesselState(0.1, 30.0, 0.0, 0.0, 0.0, 0.0, 0.0)])  # 30 m off station
+    assert not out.status.estimate_valid and out.status.nav_kind == "stop"
+    assert out.status.tau_u_demand_N == 0.0
+
+
 def test_a_late_tick_is_reported_in_the_status(cfg, tmp_path):
     ap = _autopilot(cfg, tmp_path)
     s = VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
