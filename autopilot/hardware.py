@@ -4,12 +4,11 @@ The loop in ``autopilot/main.py`` reads a clock, collects the sensor messages re
 last tick, and hands each tick's command to the thruster driver. :class:`VehicleIO` is that
 interface; its implementations are
 
+* the CAN bus (:class:`autopilot.can_io.CanIO`): sensors decoded from NMEA 2000 PGNs, commands
+  through the thruster driver, the clock the boat's or the SITL plant's simulation time;
 * :class:`NoHardware`: nothing connected (a bench test of the MAVLink side), wall clock;
 * in ``sitl/``, the plant in the same process (the in-process launcher). ``autopilot/`` never
   imports that: the launcher passes its object in.
-
-The CAN bus (sensors decoded from NMEA 2000 PGNs, commands through the thruster driver) comes in
-with the CAN drivers.
 
 This module reads the monotonic clock (:class:`NoHardware`): it is part of the real-time
 wrapper, not of the tick.
@@ -28,16 +27,18 @@ class VehicleIO(Protocol):
 
     clock_name: str  # "wall" or "sim" (what :meth:`now` counts), for logs
 
-    def now(self) -> float:
-        """The time the autopilot runs on [s] (monotonic: never decreases)."""
+    def now(self) -> float | None:
+        """The time the autopilot runs on [s] (never decreases); None while there is none yet
+        (simulation time before the plant's first System Time)."""
         ...
 
     def poll(self) -> list[Any]:
         """Sensor messages received since the previous call (may be empty)."""
         ...
 
-    def send(self, t_s: float, command: ActuatorCommand, armed: bool) -> None:
-        """The newest command for the drives (``armed`` False: drives disabled, zero thrust)."""
+    def send(self, t_s: float, command: ActuatorCommand, armed: bool, overruns: int = 0) -> None:
+        """The newest command for the drives (``armed`` False: drives disabled, zero thrust);
+        ``overruns``: the tick's deadline overruns so far (the CAN heartbeat carries it)."""
         ...
 
     def wait(self, timeout_s: float) -> None:
@@ -68,7 +69,7 @@ class NoHardware:
     def poll(self) -> list[Any]:
         return []
 
-    def send(self, t_s: float, command: ActuatorCommand, armed: bool) -> None:
+    def send(self, t_s: float, command: ActuatorCommand, armed: bool, overruns: int = 0) -> None:
         self.last_command = (t_s, command, armed)
 
     def wait(self, timeout_s: float) -> None:

@@ -3,7 +3,8 @@
 ::
 
     usv-autopilot [--config FILE] [--mavlink URL]... [--state-dir DIR] [--tlog FILE]
-                  [--signing-key FILE] [--rate-hz HZ]
+                  [--signing-key FILE] [--rate-hz HZ] [--can CAN_YAML [--gateway-port N]
+                  [--candump FILE]]
 
 Runs until SIGINT/SIGTERM, then commands the drives to zero, closes the links, flushes the tlog
 and exits 0. Bad arguments or configuration exit 2 with a message naming what was wrong.
@@ -46,9 +47,10 @@ from mission.params import ParamProtocol, ParamStore
 from mission.storage import atomic_write_bytes
 
 DEFAULT_LINK = "udpout:127.0.0.1:14550"  # where QGroundControl and Mission Planner listen
-DEFAULT_RATE_HZ = 50.0  # control tick (LOS + PID); the links are served at least this often
+DEFAULT_RATE_HZ = 20.0  # control tick: the rate of the thruster command frames (config/can.yaml)
 MAX_WAIT_S = 0.02  # the loop serves the links at least every 20 ms of the clock in use
 OVERRUN_LOG_INTERVAL_S = 10.0  # at most one "tick overran" log line per interval
+HEALTH_CHECK_PERIOD_S = 0.1  # the drives' health is looked at this often (their status: 20 Hz)
 SIGNING_KEY_FILE = "signing.key"  # in the state dir, written by SETUP_SIGNING (mode 0600)
 PARAMS_FILE = "params.json"
 
@@ -75,7 +77,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--signing-key", type=Path, default=None,
                    help="MAVLink 2 signing key file: 32 raw bytes, 64 hex digits or a passphrase")
     p.add_argument("--rate-hz", type=float, default=DEFAULT_RATE_HZ,
-                   help="control tick rate (default 50 Hz)")
+                   help=f"control tick rate (default {DEFAULT_RATE_HZ:g} Hz)")
+    p.add_argument("--can", type=Path, default=None, metavar="CAN_YAML",
+                   help="the CAN bus of the drives and sensors (config/can.yaml on the boat, "
+                        "config/can_sitl.yaml against usv-sitl); default: no hardware")
+    p.add_argument("--gateway-port", type=int, default=None, metavar="PORT",
+                   help="override the local gateway's port (bus interface 'remote' only)")
+    p.add_argument("--candump", type=Path, default=None, metavar="FILE",
+                   help="write every CAN frame sent and received to a candump .log")
     return p
 
 
@@ -178,6 +187,10 @@ class VehicleRunner:
         self._overruns_logged = 0
         self._last_overrun_log = -math.inf
         self.last_output = None
+        self._t_last = 0.0
+        self._t_first: float | None = None
+        self._thrusters_state: tuple[bool, str] | None = None
+        self._next_health_s = -math.inf
 
     # ------------------------------------------------------------------ callbacks
     def _config_changed(self, source: ConfigParamSource, model: BaseModel) -> None:
@@ -206,6 +219,50 @@ class VehicleRunner:
         """Serve the links, collect sensor messages, and run the tick if it is due."""
         t = self.io.now()
         self._pending.extend(self.io.poll())
+        if t is None:
+            # No time yet (simulation time before the plant's first System Time): the links
+            # wait in their sockets; the vehicle starts with the clock.
+            return
+        if self._t_first is None:
+            self._t_first = t
+            self.log(f"usv-autopilot: clock started at {self.io.clock_name} time {t:.3f} s")
+        self._t_last = t
+        self._serve_links(t)
+        if not self.autopilot.due(t):
+            return
+        pending, self._pending = self._pending, []
+        out = self.autopilot.step(t, pending)
+        st = out.status
+        self.io.send(out.t_s, out.command, out.armed, st.overruns)
+        for m in out.mavlink:
+            self.links.send(m)
+        self.last_output = out
+        if (st.overruns > self._overruns_logged
+                and t - self._last_overrun_log >= OVERRUN_LOG_INTERVAL_S):
+            self.log(f"usv-autopilot: control tick overran its deadline {st.overruns} time(s) "
+                     f"({st.missed_periods_total} period(s) missed of {st.tick} ticks)")
+            self._overruns_logged, self._last_overrun_log = st.overruns, t
+        self._watch_hardware(t)
+
+    def _watch_hardware(self, t: float) -> None:
+        """Log and announce (STATUSTEXT) every change of the drives' health."""
+        if t < self._next_health_s:
+            return
+        self._next_health_s = t + HEALTH_CHECK_PERIOD_S
+        h = self.io.health()
+        if "thrusters_ok" not in h:
+            return
+        state = (bool(h["thrusters_ok"]), str(h.get("thrusters", "")))
+        if state == self._thrusters_state:
+            return
+        prev, self._thrusters_state = self._thrusters_state, state
+        if prev is None and state[0]:
+            return
+        text = "Thrusters OK" if state[0] else f"Thruster fault: {state[1]}"
+        self.log(f"usv-autopilot: {text}")
+        self.vehicle.notify(6 if state[0] else 2, text)  # MAV_SEVERITY_INFO / _CRITICAL
+
+    def _serve_links(self, t: float) -> None:
         for inb in self.links.poll():
             try:
                 replies = self.autopilot.handle(t, inb.msg, signature=inb.signature,
@@ -217,27 +274,14 @@ class VehicleRunner:
                 continue
             for m in replies:
                 self.links.send(m, inb.link)
-        if not self.autopilot.due(t):
-            return
-        pending, self._pending = self._pending, []
-        out = self.autopilot.step(t, pending)
-        self.io.send(out.t_s, out.command, out.armed)
-        for m in out.mavlink:
-            self.links.send(m)
-        self.last_output = out
-        st = out.status
-        if (st.overruns > self._overruns_logged
-                and t - self._last_overrun_log >= OVERRUN_LOG_INTERVAL_S):
-            self.log(f"usv-autopilot: control tick overran its deadline {st.overruns} time(s) "
-                     f"({st.missed_periods_total} period(s) missed of {st.tick} ticks)")
-            self._overruns_logged, self._last_overrun_log = st.overruns, t
 
     def run(self, should_stop: Callable[[], bool]) -> None:
         """The loop until ``should_stop()``; then :meth:`close`."""
         try:
             while not should_stop():
                 self.step_once()
-                delay = self.autopilot.schedule.next_due_s - self.io.now()
+                now = self.io.now()
+                delay = MAX_WAIT_S if now is None else self.autopilot.schedule.next_due_s - now
                 self.io.wait(min(max(delay, 0.0), MAX_WAIT_S))
         finally:
             self.close()
@@ -250,8 +294,8 @@ class VehicleRunner:
     def close(self) -> None:
         """Drives to zero and disabled, hardware released, links closed (tlog flushed)."""
         try:
-            zero = ActuatorCommand(self.io.now(), 0.0, 0.0, 0.0, 0.0)
-            self.io.send(zero.t_s, zero, False)
+            zero = ActuatorCommand(self._t_last, 0.0, 0.0, 0.0, 0.0)
+            self.io.send(zero.t_s, zero, False, self.autopilot.schedule.overruns)
         finally:
             try:
                 self.io.close()
@@ -266,11 +310,38 @@ def _origin(cfg: ExplorerConfig):
     return GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
 
 
+def can_hardware(args: argparse.Namespace, cfg: ExplorerConfig) -> tuple[VehicleIO, Estimator]:
+    """The CAN bus of ``--can`` and the navigation filter on its sensors."""
+    from autopilot.can_io import CanIO
+    from autopilot.estimation import NavigationFilter
+    from drivers.can_bus import RemoteBusConfig
+    from drivers.can_config import CanConfigError, load_can_config
+
+    can_cfg = load_can_config(args.can)
+    if args.gateway_port is not None:
+        if not isinstance(can_cfg.bus, RemoteBusConfig):
+            raise CanConfigError(f"--gateway-port needs bus.interface 'remote' in {args.can}, "
+                                 f"got {can_cfg.bus.interface!r}")
+        if not 1 <= args.gateway_port <= 65535:
+            raise ValueError(f"--gateway-port must be in 1 … 65535, got {args.gateway_port}")
+        can_cfg = can_cfg.model_copy(update={"bus": can_cfg.bus.model_copy(
+            update={"port": args.gateway_port})})
+    io = CanIO(can_cfg, args.can, candump=args.candump)
+    return io, NavigationFilter(cfg, _origin(cfg))
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    io = None
     try:
-        runner = VehicleRunner(args)
-    except (ConfigError, LinkError, SigningKeyError, ValueError, OSError) as exc:
+        if args.can is None and (args.gateway_port is not None or args.candump is not None):
+            raise ValueError("--gateway-port and --candump need --can CAN_YAML")
+        io, estimator = (can_hardware(args, load_config(args.config)) if args.can is not None
+                         else (None, None))
+        runner = VehicleRunner(args, io=io, estimator=estimator)
+    except (ConfigError, LinkError, SigningKeyError, ValueError, OSError, RuntimeError) as exc:
+        if io is not None:
+            io.close()
         print(f"usv-autopilot: {exc}", file=sys.stderr)
         return 2
     return run_until_signal(runner)

@@ -3,7 +3,8 @@
     python -m sitl.demo [--timeout-s S] [--tlog FILE] [--keep-state DIR]
 
 Starts the autopilot with the SITL plant in its process (``python -m sitl.inprocess``: the
-autopilot's own loop and control tick, the plant as its hardware) on a private UDP port on
+autopilot's own loop and control tick, the plant's drives and sensors and the boat's CAN drivers
+on a virtual bus, the navigation filter's estimate) on a private UDP port on
 127.0.0.1, then acts as a ground station with pymavlink, exactly as QGroundControl would: waits
 for the heartbeat, uploads a four-leg survey mission around the configured home
 (MISSION_COUNT → MISSION_REQUEST_INT → MISSION_ITEM_INT → MISSION_ACK), reads it back, arms,
@@ -62,7 +63,7 @@ def _start_autopilot(state_dir: Path, tlog: Path | None) -> tuple[subprocess.Pop
     if tlog is not None:
         cmd += ["--tlog", str(tlog)]
     proc = subprocess.Popen(cmd, stderr=subprocess.PIPE, text=True)
-    deadline = time.monotonic() + 30.0
+    deadline = time.monotonic() + 120.0  # start-up imports filterpy: slow on a loaded machine
     assert proc.stderr is not None
     while time.monotonic() < deadline:
         line = proc.stderr.readline()
@@ -75,7 +76,7 @@ def _start_autopilot(state_dir: Path, tlog: Path | None) -> tuple[subprocess.Pop
             threading.Thread(target=_forward, args=(proc.stderr,), daemon=True).start()
             return proc, int(m.group(1))
     proc.kill()
-    raise RuntimeError("usv-autopilot did not report its UDP port within 30 s")
+    raise RuntimeError("usv-autopilot did not report its UDP port within 120 s")
 
 
 def _upload(m, items: list[tuple[float, float]], home: tuple[float, float, float]) -> None:
@@ -134,8 +135,8 @@ def run(timeout_s: float, tlog: Path | None, state_dir: Path) -> int:
               f"autopilot {hb.autopilot})")
         wps = mission_waypoints(home.latitude_deg, home.longitude_deg)
         _upload(m, wps, (home.latitude_deg, home.longitude_deg, home.altitude_m))
-        # arming waits for a valid position from the SITL; retry for a few seconds
-        for _ in range(10):
+        # arming waits for a valid position (the navigation filter converging on the sensors)
+        for _ in range(60):
             if _command(m, mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) == 0:
                 break
             time.sleep(1.0)

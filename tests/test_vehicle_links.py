@@ -158,7 +158,8 @@ def _start(tmp_path, *extra, module="autopilot.main"):
 @pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM])
 def test_process_exits_cleanly_on_signal(tmp_path, sig):
     tlog = tmp_path / "run.tlog"
-    p, port = _start(tmp_path, "--calm", "--tlog", str(tlog), module="sitl.inprocess")
+    p, port = _start(tmp_path, "--calm", "--direct", "--tlog", str(tlog),
+                     module="sitl.inprocess")
     st = Station(port)
     try:
         ack = st.command(M.MAV_CMD_COMPONENT_ARM_DISARM, 1)

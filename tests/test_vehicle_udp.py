@@ -1,7 +1,7 @@
 """The vehicle over a real UDP socket on 127.0.0.1, driven by pymavlink as a ground station.
 
 The vehicle (``autopilot.main.VehicleRunner`` with the in-process SITL plant as its hardware,
-``sitl.inprocess.make_runner``, calm water) runs in a
+``sitl.inprocess.make_runner --direct``: ground truth, no bus; calm water) runs in a
 thread on a ``udpin:127.0.0.1:0`` link; each test talks to it with ``mavutil`` from station
 255/190 and checks the replies and the vehicle's state (stored mission, mode, arming, params).
 Timeouts only bound how long a test waits; no wall-clock figure is asserted.
@@ -37,7 +37,8 @@ class VehicleThread:
         args = ["--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(tmp / "state")]
         self.logs: list[str] = []
         if sitl:
-            self.args = build_launcher_parser().parse_args([*args, "--calm", *extra])
+            self.args = build_launcher_parser().parse_args([*args, "--calm", "--direct",
+                                                            *extra])
             self.runner = make_runner(self.args, log=self.logs.append)
         else:
             self.args = build_parser().parse_args(args + list(extra))

@@ -1,0 +1,282 @@
+"""The SITL plant and the autopilot as separate processes on the local CAN gateway.
+
+Three processes: the python-can-remote gateway on 127.0.0.1, ``usv-sitl run`` (the plant,
+drives and sensors) and ``usv-autopilot --can config/can_sitl.yaml`` (the boat's code: CAN
+sensor driver → navigation filter → tick → thruster driver), all on the plant's simulation
+time at ``--speedup``. The test is a ground station (pymavlink) and a bus client. It polls for
+positive conditions with deadlines (wall-clock bounds only; no timing figure is asserted).
+
+Named so that ``pytest -k "can or bus or e2e or watchdog"`` selects them.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from pymavlink import mavutil
+
+from autopilot.config import load_config
+from autopilot.vehicle.geo import GeoOrigin
+from drivers.can_bus import CanEndpoint, open_bus
+from drivers.can_config import load_can_config, resolve_dbc
+from drivers.can_dbc import load_database
+from drivers.can_gateway import GatewayProcess
+from drivers.nav_can import SystemTimeClock
+from drivers.thruster_can import ThrusterDriver, decode_status
+
+ROOT = Path(__file__).resolve().parent.parent
+CAN_SITL = ROOT / "config" / "can_sitl.yaml"
+SPEEDUP = 2.0  # the shared 2-core CI machine keeps up with 2x; the docs measure more
+GUIDED = 15
+HOLD_S = 40.0  # simulated seconds the station is watched after arrival
+
+
+def _env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
+    env["PYTHONUNBUFFERED"] = "1"
+    return env
+
+
+def _start(cmd: list[str], log: Path) -> subprocess.Popen:
+    # stderr to a file: a chatty process must never block on a full pipe
+    f = log.open("w")
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=f, env=_env(), cwd=ROOT)
+    f.close()
+    return p
+
+
+def _wait_log(p: subprocess.Popen, log: Path, pattern: str, timeout_s: float = 30.0):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        m = re.search(pattern, log.read_text())
+        if m:
+            return m
+        if p.poll() is not None:
+            break
+        time.sleep(0.05)
+    raise AssertionError(f"{pattern!r} not in {log.name}: {log.read_text()[-2000:]}")
+
+
+def _stop(p: subprocess.Popen, timeout_s: float = 20.0) -> int:
+    if p.poll() is None:
+        p.send_signal(signal.SIGINT)
+    try:
+        return p.wait(timeout=timeout_s)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        p.wait(5)
+        return -9
+
+
+@pytest.fixture()
+def gateway():
+    with GatewayProcess() as gw:
+        yield gw
+
+
+def _sitl(gw: GatewayProcess, tmp: Path, *extra: str) -> tuple[subprocess.Popen, Path]:
+    log = tmp / "sitl.err"
+    p = _start([sys.executable, "-m", "sitl.sitl_cli", "run", "--gateway-port", str(gw.port),
+                *extra], log)
+    _wait_log(p, log, r"usv-sitl: running")
+    return p, log
+
+
+# =============================================================================== watchdog
+def _plant_view(log: Path, db, epoch: str):
+    """From the plant's own candump: (sim time of every valid command received, every port
+    status the plant sent as (sim time, status)), in the order the plant logged them."""
+    import can
+
+    clock = SystemTimeClock(epoch)
+    cmd_id = db.message("ThrusterCommand").frame_id
+    st_id = db.message("ThrusterStatusPort").frame_id
+    rx, status = [], []
+    with can.LogReader(log) as r:
+        for msg in r:
+            if not msg.is_rx and clock.handle(msg, db):
+                continue
+            if msg.is_rx and msg.arbitration_id == cmd_id:
+                rx.append(clock.now_s)  # handled in the step that starts at this time
+            elif not msg.is_rx and msg.arbitration_id == st_id:
+                status.append((clock.now_s, decode_status(db, "port", bytes(msg.data),
+                                                          clock.now_s)))
+    return rx, status
+
+
+@pytest.mark.slow
+def test_can_plant_process_watchdog_zeroes_thrust_after_commands_stop(gateway, tmp_path):
+    """A bus client commands 3 kN through the ThrusterDriver for 3 s, then goes silent. In the
+    plant's own candump log, on its simulation time: the first status after the last command
+    it received says tripped and disabled (thrust setpoint 0) within the watchdog period
+    (0.25 s) + one status period (0.05 s) + one physics step (0.02 s); the delivered thrust
+    then decays below 5 % within 1.5 s (actuator lag 0.3 s)."""
+    plant_log = tmp_path / "sitl.log"
+    sitl, log = _sitl(gateway, tmp_path, "--speedup", "2", "--calm", "--candump",
+                      str(plant_log))
+    can_cfg = load_can_config(CAN_SITL)
+    db = load_database(resolve_dbc(CAN_SITL, can_cfg.dbc))
+    ep = CanEndpoint(open_bus(gateway.bus_config))
+    clock = SystemTimeClock(can_cfg.nav_driver.sim_epoch_utc)
+    status_id = db.message("ThrusterStatusPort").frame_id
+    try:
+        drv = None
+        t_start = t_stop = None
+        decayed = False
+        deadline = time.monotonic() + 60.0
+        while time.monotonic() < deadline and not decayed:
+            for msg in ep.poll(0.01):
+                clock.handle(msg, db)
+                if (t_stop is not None and msg.arbitration_id == status_id
+                        and clock.now_s > t_stop + 2.0):
+                    s = decode_status(db, "port", bytes(msg.data), clock.now_s)
+                    decayed = s.watchdog_tripped
+            t = clock.now_s
+            if t is None:
+                continue
+            if drv is None:
+                drv = ThrusterDriver(can_cfg.thruster_driver, db, ep.send, start_s=t)
+                t_start = t
+            if t_stop is None:
+                drv.tick(t, 3000.0, 3000.0, 0.0, 0.0, True)
+                if t - t_start > 3.0:
+                    t_stop = t
+        assert decayed, "no tripped status 2 s after the commands stopped"
+    finally:
+        ep.close()
+        rc = _stop(sitl)
+    err = log.read_text()
+    assert rc == 0 and "stopped cleanly" in err, err
+    m = re.search(r"commands (\d+) accepted / (\d+) rejected, (\d+) watchdog trip", err)
+    assert m and int(m.group(1)) > 30 and int(m.group(2)) == 0 and int(m.group(3)) >= 1, err
+
+    rx, status = _plant_view(plant_log, db, can_cfg.nav_driver.sim_epoch_utc)
+    assert len(rx) > 30
+    last = rx[-1]
+    running = [s for t, s in status if t <= last]
+    assert running[-1].enabled and not running[-1].watchdog_tripped
+    assert running[-1].thrust_N > 1000.0  # it did deliver thrust while commanded
+    after = [(t, s) for t, s in status if t > last]
+    t_trip, first_trip = next((t, s) for t, s in after if s.watchdog_tripped)
+    assert t_trip - last <= 0.25 + 0.05 + 0.02 + 1e-6, (t_trip, last)
+    assert t_trip - last >= 0.25 - 1e-6  # and not before its period
+    assert not first_trip.enabled
+    later = [s for t, s in after if t >= t_trip + 1.5]
+    assert later and abs(later[0].thrust_N) < 0.05 * 3000.0, later[:1]
+
+
+# =============================================================================== two processes
+def _truth(path: Path) -> list[dict[str, float]]:
+    with path.open() as f:
+        return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
+
+
+@pytest.mark.slow
+def test_can_two_processes_hold_a_position_commanded_over_mavlink(gateway, tmp_path):
+    """usv-sitl and usv-autopilot as separate processes on the gateway (default sea, seed 3,
+    2x real time, a 10 Hz control tick). A ground station arms, switches to GUIDED and sends a position 40 m away
+    (SET_POSITION_TARGET_GLOBAL_INT). The autopilot, on its navigation filter's estimate, gets
+    within the acceptance radius (5 m) and then keeps station: over 40 s of simulated time the
+    true position stays within the loiter radius (10 m) + 5 m of the commanded point."""
+    cfg = load_config()
+    h = cfg.vehicle.home
+    origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
+    target_ned = (28.0, 28.0)
+    lat, lon = origin.to_geodetic(*target_ned)
+    truth_csv = tmp_path / "truth.csv"
+    sitl, sitl_log = _sitl(gateway, tmp_path, "--speedup", str(SPEEDUP), "--seed", "3",
+                           "--truth-csv", str(truth_csv), "--candump",
+                           str(tmp_path / "sitl.log"))
+    ap_log = tmp_path / "autopilot.err"
+    ap = _start([sys.executable, "-m", "autopilot.main", "--can", str(CAN_SITL),
+                 "--gateway-port", str(gateway.port), "--mavlink", "udpin:127.0.0.1:0",
+                 "--state-dir", str(tmp_path / "state"), "--rate-hz", "10",
+                 "--candump", str(tmp_path / "autopilot.log")], ap_log)
+    gcs = None
+    try:
+        # start-up imports filterpy (and through it matplotlib): slow on a loaded machine
+        port = int(_wait_log(ap, ap_log, r"bound to 127\.0\.0\.1:(\d+)", 120.0).group(1))
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                         source_component=190, dialect="ardupilotmega")
+
+        def beat() -> None:
+            gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                   mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+        def command(cmd: int, *p: float) -> int | None:
+            pp = list(p) + [0.0] * (7 - len(p))
+            gcs.mav.command_long_send(1, 1, cmd, 0, *pp)
+            end = time.monotonic() + 3.0
+            while time.monotonic() < end:
+                beat()
+                a = gcs.recv_match(type="COMMAND_ACK", blocking=True, timeout=0.2)
+                if a is not None and a.command == cmd:
+                    return int(a.result)
+            return None
+
+        # arming needs a valid position: the filter has to converge on the CAN sensors first
+        deadline = time.monotonic() + 60.0
+        while command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) != 0:
+            assert time.monotonic() < deadline, ap_log.read_text()[-3000:]
+            time.sleep(0.2)
+        assert command(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+                       mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED) == 0
+        gcs.mav.set_position_target_global_int_send(
+            0, 1, 1, mavutil.mavlink.MAV_FRAME_GLOBAL_INT, 0b110111111000,
+            round(lat * 1e7), round(lon * 1e7), 0.0, 0, 0, 0, 0, 0, 0, 0, 0)
+
+        # arrival, on the autopilot's estimate (GLOBAL_POSITION_INT)
+        arrived_ms = None
+        est = []
+        deadline = time.monotonic() + 120.0
+        while time.monotonic() < deadline:
+            beat()
+            m = gcs.recv_match(type="GLOBAL_POSITION_INT", blocking=True, timeout=0.2)
+            if m is None:
+                continue
+            n, e = origin.to_ned(m.lat * 1e-7, m.lon * 1e-7)
+            d = math.hypot(n - target_ned[0], e - target_ned[1])
+            est.append((m.time_boot_ms * 1e-3, d))
+            if arrived_ms is None and d < cfg.vehicle.navigation.acceptance_radius_m:
+                arrived_ms = m.time_boot_ms
+            if arrived_ms is not None and m.time_boot_ms - arrived_ms >= HOLD_S * 1e3:
+                break
+        assert arrived_ms is not None, f"never within 5 m on the estimate: {est[-5:]}"
+        assert est[-1][0] * 1e3 - arrived_ms >= HOLD_S * 1e3, "hold window not completed"
+        hold = [d for t, d in est if t * 1e3 >= arrived_ms]
+        assert max(hold) <= cfg.vehicle.navigation.loiter_radius_m + 5.0, max(hold)
+    finally:
+        if gcs is not None:
+            gcs.close()
+        rc_ap = _stop(ap)
+        rc_sitl = _stop(sitl)
+    ap_err, sitl_err = ap_log.read_text(), sitl_log.read_text()
+    assert rc_ap == 0 and "stopped cleanly" in ap_err, ap_err[-3000:]
+    assert rc_sitl == 0 and "stopped cleanly" in sitl_err, sitl_err[-3000:]
+    assert "on the sim clock" in ap_err
+    # The truth agrees: the boat really is on station (the estimate is within a few metres).
+    rows = _truth(truth_csv)
+    t_arr = arrived_ms * 1e-3  # the autopilot's boot time is the plant's time at its start
+    t0 = float(re.search(r"clock started at sim time ([0-9.]+) s", ap_err).group(1))
+    on_station = [r for r in rows if t0 + t_arr <= r["t_s"] <= t0 + t_arr + HOLD_S]
+    assert len(on_station) >= 0.9 * HOLD_S / 0.5
+    worst = max(math.hypot(r["x_m"] - target_ned[0], r["y_m"] - target_ned[1])
+                for r in on_station)
+    assert worst <= cfg.vehicle.navigation.loiter_radius_m + 5.0, worst
+    # both processes wrote candump logs that python-can reads back
+    import can
+
+    for name in ("sitl.log", "autopilot.log"):
+        with can.LogReader(tmp_path / name) as r:
+            frames = list(r)
+        assert len(frames) > 100, name
