@@ -13,14 +13,13 @@ from __future__ import annotations
 
 import csv
 import math
-import os
 import re
-import signal
 import subprocess
 import sys
 import time
 from pathlib import Path
 
+import can
 import pytest
 from pymavlink import mavutil
 
@@ -32,50 +31,13 @@ from drivers.can_dbc import load_database
 from drivers.can_gateway import GatewayProcess
 from drivers.nav_can import SystemTimeClock
 from drivers.thruster_can import ThrusterDriver, decode_status
+from sitl.launch import SitlSystem, stop_process, wait_for_line
 
 ROOT = Path(__file__).resolve().parent.parent
 CAN_SITL = ROOT / "config" / "can_sitl.yaml"
 SPEEDUP = 2.0  # the shared 2-core CI machine keeps up with 2x; the docs measure more
 GUIDED = 15
 HOLD_S = 40.0  # simulated seconds the station is watched after arrival
-
-
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join(p for p in (str(ROOT), env.get("PYTHONPATH")) if p)
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
-
-
-def _start(cmd: list[str], log: Path) -> subprocess.Popen:
-    # stderr to a file: a chatty process must never block on a full pipe
-    f = log.open("w")
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=f, env=_env(), cwd=ROOT)
-    f.close()
-    return p
-
-
-def _wait_log(p: subprocess.Popen, log: Path, pattern: str, timeout_s: float = 30.0):
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        m = re.search(pattern, log.read_text())
-        if m:
-            return m
-        if p.poll() is not None:
-            break
-        time.sleep(0.05)
-    raise AssertionError(f"{pattern!r} not in {log.name}: {log.read_text()[-2000:]}")
-
-
-def _stop(p: subprocess.Popen, timeout_s: float = 20.0) -> int:
-    if p.poll() is None:
-        p.send_signal(signal.SIGINT)
-    try:
-        return p.wait(timeout=timeout_s)
-    except subprocess.TimeoutExpired:
-        p.kill()
-        p.wait(5)
-        return -9
 
 
 @pytest.fixture()
@@ -86,9 +48,11 @@ def gateway():
 
 def _sitl(gw: GatewayProcess, tmp: Path, *extra: str) -> tuple[subprocess.Popen, Path]:
     log = tmp / "sitl.err"
-    p = _start([sys.executable, "-m", "sitl.sitl_cli", "run", "--gateway-port", str(gw.port),
-                *extra], log)
-    _wait_log(p, log, r"usv-sitl: running")
+    with log.open("w") as f:
+        p = subprocess.Popen([sys.executable, "-m", "sitl.sitl_cli", "run", "--gateway-port",
+                              str(gw.port), *extra], stdout=subprocess.DEVNULL, stderr=f,
+                             cwd=ROOT)
+    wait_for_line(p, log, r"usv-sitl: running", 120.0)
     return p, log
 
 
@@ -96,8 +60,6 @@ def _sitl(gw: GatewayProcess, tmp: Path, *extra: str) -> tuple[subprocess.Popen,
 def _plant_view(log: Path, db, epoch: str):
     """From the plant's own candump: (sim time of every valid command received, every port
     status the plant sent as (sim time, status)), in the order the plant logged them."""
-    import can
-
     clock = SystemTimeClock(epoch)
     cmd_id = db.message("ThrusterCommand").frame_id
     st_id = db.message("ThrusterStatusPort").frame_id
@@ -154,7 +116,7 @@ def test_can_plant_process_watchdog_zeroes_thrust_after_commands_stop(gateway, t
         assert decayed, "no tripped status 2 s after the commands stopped"
     finally:
         ep.close()
-        rc = _stop(sitl)
+        rc = stop_process(sitl)
     err = log.read_text()
     assert rc == 0 and "stopped cleanly" in err, err
     m = re.search(r"commands (\d+) accepted / (\d+) rejected, (\d+) watchdog trip", err)
@@ -182,32 +144,25 @@ def _truth(path: Path) -> list[dict[str, float]]:
 
 
 @pytest.mark.slow
-def test_can_two_processes_hold_a_position_commanded_over_mavlink(gateway, tmp_path):
+def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path):
     """usv-sitl and usv-autopilot as separate processes on the gateway (default sea, seed 3,
-    2x real time, a 10 Hz control tick). A ground station arms, switches to GUIDED and sends a position 40 m away
-    (SET_POSITION_TARGET_GLOBAL_INT). The autopilot, on its navigation filter's estimate, gets
-    within the acceptance radius (5 m) and then keeps station: over 40 s of simulated time the
-    true position stays within the loiter radius (10 m) + 5 m of the commanded point."""
+    2x real time, a 10 Hz control tick; sitl.launch.SitlSystem starts them). A ground station
+    arms, switches to GUIDED and sends a position 40 m away (SET_POSITION_TARGET_GLOBAL_INT).
+    The autopilot, on its navigation filter's estimate, gets within the acceptance radius
+    (5 m) and then keeps station: over 40 s of simulated time its estimate and the plant's true
+    position both stay within the loiter radius (10 m) + 5 m of the commanded point."""
     cfg = load_config()
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
     target_ned = (28.0, 28.0)
     lat, lon = origin.to_geodetic(*target_ned)
-    truth_csv = tmp_path / "truth.csv"
-    sitl, sitl_log = _sitl(gateway, tmp_path, "--speedup", str(SPEEDUP), "--seed", "3",
-                           "--truth-csv", str(truth_csv), "--candump",
-                           str(tmp_path / "sitl.log"))
-    ap_log = tmp_path / "autopilot.err"
-    ap = _start([sys.executable, "-m", "autopilot.main", "--can", str(CAN_SITL),
-                 "--gateway-port", str(gateway.port), "--mavlink", "udpin:127.0.0.1:0",
-                 "--state-dir", str(tmp_path / "state"), "--rate-hz", "10",
-                 "--candump", str(tmp_path / "autopilot.log")], ap_log)
+    system = SitlSystem(tmp_path, speedup=SPEEDUP, seed=3, rate_hz=10.0)
     gcs = None
     try:
-        # start-up imports filterpy (and through it matplotlib): slow on a loaded machine
-        port = int(_wait_log(ap, ap_log, r"bound to 127\.0\.0\.1:(\d+)", 120.0).group(1))
-        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
-                                         source_component=190, dialect="ardupilotmega")
+        system.start()
+        gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{system.mavlink_port}",
+                                         source_system=255, source_component=190,
+                                         dialect="ardupilotmega")
 
         def beat() -> None:
             gcs.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
@@ -227,7 +182,7 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(gateway, tmp_p
         # arming needs a valid position: the filter has to converge on the CAN sensors first
         deadline = time.monotonic() + 60.0
         while command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) != 0:
-            assert time.monotonic() < deadline, ap_log.read_text()[-3000:]
+            assert time.monotonic() < deadline, system.autopilot_log.read_text()[-3000:]
             time.sleep(0.2)
         assert command(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
                        mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, GUIDED) == 0
@@ -258,24 +213,20 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(gateway, tmp_p
     finally:
         if gcs is not None:
             gcs.close()
-        rc_ap = _stop(ap)
-        rc_sitl = _stop(sitl)
-    ap_err, sitl_err = ap_log.read_text(), sitl_log.read_text()
-    assert rc_ap == 0 and "stopped cleanly" in ap_err, ap_err[-3000:]
-    assert rc_sitl == 0 and "stopped cleanly" in sitl_err, sitl_err[-3000:]
+        codes = system.stop()
+    ap_err, sitl_err = system.autopilot_log.read_text(), system.sitl_log.read_text()
+    assert codes.autopilot == 0 and "stopped cleanly" in ap_err, ap_err[-3000:]
+    assert codes.sitl == 0 and "stopped cleanly" in sitl_err, sitl_err[-3000:]
     assert "on the sim clock" in ap_err
     # The truth agrees: the boat really is on station (the estimate is within a few metres).
-    rows = _truth(truth_csv)
-    t_arr = arrived_ms * 1e-3  # the autopilot's boot time is the plant's time at its start
-    t0 = float(re.search(r"clock started at sim time ([0-9.]+) s", ap_err).group(1))
-    on_station = [r for r in rows if t0 + t_arr <= r["t_s"] <= t0 + t_arr + HOLD_S]
+    rows = _truth(tmp_path / "truth.csv")
+    t_arr = system.clock_start_s() + arrived_ms * 1e-3  # boot time counts from the clock start
+    on_station = [r for r in rows if t_arr <= r["t_s"] <= t_arr + HOLD_S]
     assert len(on_station) >= 0.9 * HOLD_S / 0.5
     worst = max(math.hypot(r["x_m"] - target_ned[0], r["y_m"] - target_ned[1])
                 for r in on_station)
     assert worst <= cfg.vehicle.navigation.loiter_radius_m + 5.0, worst
     # both processes wrote candump logs that python-can reads back
-    import can
-
     for name in ("sitl.log", "autopilot.log"):
         with can.LogReader(tmp_path / name) as r:
             frames = list(r)
