@@ -9,6 +9,9 @@ Subcommands:
 ``gateway [--port N]``
     Run the local CAN gateway in the foreground (what ``interface: remote`` connects to).
 
+``run [--speedup K] ...``
+    The SITL plant on the bus: drives, sensors, System Time (:mod:`sitl.plant_process`).
+
 Further subcommands (running the plant on the bus) register a function
 ``(subparsers) -> None`` in ``_SUBCOMMANDS`` that adds its parser and sets ``func``.
 """
@@ -104,10 +107,17 @@ def _run_gateway(args: argparse.Namespace) -> int:
     return gateway_main(["--host", args.host, "--port", str(args.port)])
 
 
+def _add_run(sub: argparse._SubParsersAction) -> None:
+    from sitl.plant_process import add_run_subcommand
+
+    add_run_subcommand(sub)
+
+
 #: Registered subcommands; each adds its parser and sets ``func``.
 _SUBCOMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_bench_bus,
     _add_gateway,
+    _add_run,
 ]
 
 
