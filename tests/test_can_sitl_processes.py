@@ -226,6 +226,8 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path):
     worst = max(math.hypot(r["x_m"] - target_ned[0], r["y_m"] - target_ned[1])
                 for r in on_station)
     assert worst <= cfg.vehicle.navigation.loiter_radius_m + 5.0, worst
+    print(f"station keeping over {HOLD_S:g} s: estimate max {max(hold):.1f} m, truth max "
+          f"{worst:.1f} m from the point")
     # both processes wrote candump logs that python-can reads back
     for name in ("sitl.log", "autopilot.log"):
         with can.LogReader(tmp_path / name) as r:
