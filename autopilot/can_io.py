@@ -35,7 +35,7 @@ from drivers.can_log import CandumpLogger
 from drivers.nav_can import NavCanDriver
 from drivers.thruster_can import AutopilotState, ThrusterDriver
 
-MAX_FRAMES_PER_POLL = 2000  # frames taken per call before the loop gets control back
+MAX_FRAMES_PER_POLL = 200  # frames taken per call: a loop behind the bus still ticks between
 
 
 class CanIO:

@@ -5,7 +5,7 @@
     usv-sitl run [--config FILE] [--can-config FILE] [--gateway-port N] [--speedup K]
                  [--seed N] [--calm] [--candump FILE] [--truth-csv FILE] [--duration-s S]
 
-Every physics step (``--step-s``, default 0.02 s of simulation time):
+Every step (``--step-s``, default 0.05 s of simulation time):
 
 1. the frames received since the previous step go to the simulated drives
    (:class:`sitl.can_drives.SimulatedDrives`): counter and CRC of every command frame are
@@ -54,7 +54,11 @@ from sitl.can_drives import SimulatedDrives
 from sitl.plant import Plant
 from sitl.sensors import SensorSuite
 
-DEFAULT_STEP_S = 0.02  # 50 Hz physics and sensor step (2 internal RK4 steps of 0.01 s)
+# 20 Hz exchange step (the plant integrates it in RK4 steps of 0.01 s). 0.05 s is the period of
+# the command frames and of the fastest sensor (rate of turn, 20 Hz) and divides every sensor
+# period, so no sensor epoch is quantised; every step costs frames on the bus, and the local
+# gateway's frame rate, not the physics, is what limits --speedup.
+DEFAULT_STEP_S = 0.05
 MAX_SPEEDUP = 100.0
 TRUTH_CSV_PERIOD_S = 0.5  # one truth row per 0.5 s of simulation time
 READY_LINE = "usv-sitl: running"  # printed to stderr once the plant is on the bus
@@ -80,8 +84,8 @@ class SensorPublisher:
     Every physics step sends a System Time PGN with the step's simulation time and a new SID;
     a measurement the suite delivers later (its latency) goes out when it arrives, carrying the
     SID of the step it is valid at, so the receiver recovers its time of validity from the SID
-    (NMEA 2000's way of tying data to one instant). SIDs roll over every 253 steps (5 s at
-    50 Hz), far more than any sensor latency. Frames come from the CAN driver's encoder
+    (NMEA 2000's way of tying data to one instant). SIDs roll over every 253 steps (12.6 s at
+    20 Hz), far more than any sensor latency. Frames come from the CAN driver's encoder
     (:class:`drivers.nav_can.NavCanEncoder`); nothing is encoded here.
     """
 
@@ -279,7 +283,7 @@ def add_run_subcommand(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seed", type=int, default=None, help="environment and sensor seed")
     p.add_argument("--calm", action="store_true", help="no current, wind or waves")
     p.add_argument("--step-s", type=float, default=DEFAULT_STEP_S,
-                   help="physics and sensor step in s of simulation time (default 0.02)")
+                   help="exchange step in s of simulation time (default 0.05)")
     p.add_argument("--candump", type=Path, default=None, metavar="FILE",
                    help="write every frame sent and received to a candump .log")
     p.add_argument("--truth-csv", type=Path, default=None, metavar="FILE",

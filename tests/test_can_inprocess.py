@@ -52,7 +52,7 @@ def test_can_late_measurements_keep_their_time_of_validity(cfg):
     node.sensors.poll = recording_poll
     got = []
     try:
-        for _ in range(150):  # 3 s
+        for _ in range(60):  # 3 s
             node.step()
             assert io.now() == pytest.approx(node.t_s, abs=1e-4)  # the clock is the plant's
             got.extend(io.poll())
@@ -95,12 +95,13 @@ def test_can_io_commands_reach_the_drives_with_the_arm_flag(cfg):
         assert sp.thrust_port_N == pytest.approx(2000.0, abs=2.0)  # wire resolution
         assert sp.thrust_stbd_N == pytest.approx(1500.0, abs=2.0)
         assert sp.rudder_port_rad == pytest.approx(0.1, abs=1e-3)
-        # the command frames go at the driver's 20 Hz whatever the tick rate: 0.2 s → 4 ± 1
-        n0 = io.thrusters.commands_sent
+        # the command frames go at the driver's 20 Hz whatever the tick rate: one per 0.05 s
+        n0, t0 = io.thrusters.commands_sent, node.t_s
         for _ in range(10):
             node.step()
             io.now()
-        assert 3 <= io.thrusters.commands_sent - n0 <= 5
+        expected = (node.t_s - t0) / 0.05
+        assert expected - 1 <= io.thrusters.commands_sent - n0 <= expected + 1
         assert io.health()["thrusters_ok"]
     finally:
         io.close()
@@ -116,7 +117,7 @@ def test_can_io_reports_the_drives_stale_when_their_status_stops(cfg):
         assert io.health()["thrusters_ok"]
         # the drives go silent (status frames no longer sent), the sensors and clock go on
         node.drives._send = lambda msg: None
-        for _ in range(20):  # 0.4 s > status_timeout_s 0.3 s
+        for _ in range(8):  # 0.4 s > status_timeout_s 0.3 s
             node.step()
             io.now()
         h = io.health()
@@ -149,7 +150,7 @@ def test_can_inprocess_plant_follows_the_wall_clock(cfg):
     io = InProcessCanPlant(cfg, env_enabled=False, speedup=5.0, wall=lambda: wall[0])
     try:
         assert io.now() == pytest.approx(0.0)
-        wall[0] = 0.2  # 1 s of simulation at 5x: 50 steps
+        wall[0] = 0.2  # 1 s of simulation at 5x: 20 steps of 0.05 s
         assert io.now() == pytest.approx(1.0, abs=1e-4)
         assert io.plant.t_s == pytest.approx(1.0, abs=1e-9)
         assert any(isinstance(m, YawRateMeasurement) for m in io.poll())

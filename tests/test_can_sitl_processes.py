@@ -81,7 +81,7 @@ def test_can_plant_process_watchdog_zeroes_thrust_after_commands_stop(gateway, t
     """A bus client commands 3 kN through the ThrusterDriver for 3 s, then goes silent. In the
     plant's own candump log, on its simulation time: the first status after the last command
     it received says tripped and disabled (thrust setpoint 0) within the watchdog period
-    (0.25 s) + one status period (0.05 s) + one physics step (0.02 s); the delivered thrust
+    (0.25 s) + one status period (0.05 s) + one plant step (0.05 s); the delivered thrust
     then decays below 5 % within 1.5 s (actuator lag 0.3 s)."""
     plant_log = tmp_path / "sitl.log"
     sitl, log = _sitl(gateway, tmp_path, "--speedup", "2", "--calm", "--candump",
@@ -130,7 +130,7 @@ def test_can_plant_process_watchdog_zeroes_thrust_after_commands_stop(gateway, t
     assert running[-1].thrust_N > 1000.0  # it did deliver thrust while commanded
     after = [(t, s) for t, s in status if t > last]
     t_trip, first_trip = next((t, s) for t, s in after if s.watchdog_tripped)
-    assert t_trip - last <= 0.25 + 0.05 + 0.02 + 1e-6, (t_trip, last)
+    assert t_trip - last <= 0.25 + 0.05 + 0.05 + 1e-6, (t_trip, last)
     assert t_trip - last >= 0.25 - 1e-6  # and not before its period
     assert not first_trip.enabled
     later = [s for t, s in after if t >= t_trip + 1.5]
