@@ -147,6 +147,8 @@ class CanIO:
             return out
         h = self.thrusters.health(t)
         out["thrusters_ok"] = h.ok
+        # "waiting": inside the driver's start-up grace period, before any status is due
+        out["thrusters_starting"] = any("waiting" in r for r in h.reasons.values())
         out["thrusters"] = "ok" if h.ok else "; ".join(
             f"{d}: {', '.join(r)}" for d, r in h.reasons.items() if r)
         out["stale_sensors"] = self.nav.stale_sources(t)

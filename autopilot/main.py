@@ -47,7 +47,7 @@ from mission.params import ParamProtocol, ParamStore
 from mission.storage import atomic_write_bytes
 
 DEFAULT_LINK = "udpout:127.0.0.1:14550"  # where QGroundControl and Mission Planner listen
-DEFAULT_RATE_HZ = 20.0  # control tick: the rate of the thruster command frames (config/can.yaml)
+DEFAULT_RATE_HZ = 10.0  # control tick: T_s = 0.1 s (Table 3); command frames repeat at 20 Hz
 MAX_WAIT_S = 0.02  # the loop serves the links at least every 20 ms of the clock in use
 OVERRUN_LOG_INTERVAL_S = 10.0  # at most one "tick overran" log line per interval
 HEALTH_CHECK_PERIOD_S = 0.1  # the drives' health is looked at this often (their status: 20 Hz)
@@ -252,6 +252,8 @@ class VehicleRunner:
         h = self.io.health()
         if "thrusters_ok" not in h:
             return
+        if h.get("thrusters_starting"):
+            return  # the drives' first status is not due yet: neither fault nor OK
         state = (bool(h["thrusters_ok"]), str(h.get("thrusters", "")))
         if state == self._thrusters_state:
             return

@@ -6,8 +6,6 @@ the bus. Named so that ``pytest -k "can or bus or e2e or watchdog"`` selects the
 
 from __future__ import annotations
 
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
@@ -169,10 +167,11 @@ def test_can_inprocess_plant_follows_the_wall_clock(cfg):
         (["--config", "/nonexistent.yaml"], "cannot read config"),
     ],
 )
-def test_can_usv_sitl_run_bad_arguments_exit_2(args, phrase):
-    r = subprocess.run([sys.executable, "-m", "sitl.sitl_cli", "run", *args],
-                       capture_output=True, text=True, timeout=120, cwd=ROOT)
-    assert r.returncode == 2 and phrase in r.stderr, r.stderr
+def test_can_usv_sitl_run_bad_arguments_exit_2(args, phrase, capsys):
+    from sitl.sitl_cli import main
+
+    assert main(["run", *args]) == 2
+    assert phrase in capsys.readouterr().err
 
 
 @pytest.mark.parametrize(
@@ -184,8 +183,23 @@ def test_can_usv_sitl_run_bad_arguments_exit_2(args, phrase):
          "--gateway-port needs bus.interface 'remote'"),
     ],
 )
-def test_can_usv_autopilot_bad_can_arguments_exit_2(tmp_path, args, phrase):
-    r = subprocess.run([sys.executable, "-m", "autopilot.main", "--state-dir",
-                        str(tmp_path / "s"), *args], capture_output=True, text=True,
-                       timeout=120, cwd=ROOT)
-    assert r.returncode == 2 and phrase in r.stderr, r.stderr
+def test_can_usv_autopilot_bad_can_arguments_exit_2(tmp_path, args, phrase, capsys):
+    from autopilot.main import main
+
+    assert main(["--state-dir", str(tmp_path / "s"), *args]) == 2
+    assert phrase in capsys.readouterr().err
+
+
+def test_can_usv_sitl_run_refuses_a_gateway_port_on_another_bus(tmp_path, capsys):
+    from sitl.sitl_cli import main
+
+    import yaml
+
+    data = yaml.safe_load(DEFAULT_SITL_CAN_CONFIG_PATH.read_text())
+    data["bus"] = {"interface": "virtual", "channel": "x"}
+    cfg = tmp_path / "sitl_can.yaml"
+    cfg.write_text(yaml.safe_dump(data))
+    cfg.with_name("explorer.dbc").write_bytes(
+        (DEFAULT_SITL_CAN_CONFIG_PATH.parent / "explorer.dbc").read_bytes())
+    assert main(["run", "--can-config", str(cfg), "--gateway-port", "5000"]) == 2
+    assert "--gateway-port needs bus.interface 'remote'" in capsys.readouterr().err
