@@ -1,0 +1,350 @@
+"""``usv-demo``: the whole system as separate processes, and a ground station that flies a mission.
+
+::
+
+    usv-demo [--speedup K] [--report DIR] [--json FILE] [--seed N] [--calm] [--timeout-s S]
+    usv-demo --serve [--speedup K] [--seed N] [--calm]
+
+Starts the local CAN gateway, the plant (``usv-sitl run``) and the autopilot
+(``usv-autopilot --can config/can_sitl.yaml``) as separate processes on 127.0.0.1
+(:class:`sitl.launch.SitlSystem`), then acts as a ground station with pymavlink, exactly as
+QGroundControl would: uploads a demonstration mission of seven waypoints around the
+configured home, arms, switches to AUTO, follows MISSION_ITEM_REACHED to the last waypoint,
+stops everything (SIGINT; each process exits 0) and writes a report into ``--report DIR`` (a
+fresh ``runs/demo-YYYYmmdd-HHMMSS`` by default):
+
+* ``path.png``: the true path (the plant's ground truth) over the mission, and the cross-track
+  error over simulated time;
+* ``arrivals.csv``: per waypoint, the simulated time it was reached;
+* ``summary.json``: ``waypoints_total``, ``waypoints_reached``, ``rms_cross_track_m``,
+  ``max_cross_track_m``, ``sim_time_s``, ``controller`` (``--json FILE`` writes the same);
+* ``flight.tlog`` (the autopilot's MAVLink log), ``autopilot.log`` and ``sitl.log`` (candump
+  logs of the bus from either end), ``truth.csv``, and each process's stderr.
+
+Everything runs on the plant's clock, ``--speedup`` times faster than real time. Exit status 0:
+the mission was flown to its end and every process stopped cleanly.
+
+``--serve`` brings the same system up without the demonstration client, the autopilot sending to
+a ground station at udp 127.0.0.1:14550 (QGroundControl, MAVProxy, MAVSDK connect there), and
+waits for SIGINT.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import itertools
+import json
+import math
+import re
+import signal
+import sys
+import threading
+import time
+from datetime import datetime
+from pathlib import Path
+
+from pymavlink import mavutil
+
+from autopilot.config import load_config
+from autopilot.vehicle.geo import GeoOrigin
+from sitl.launch import SitlSystem
+
+ROVER_AUTO = 10  # ArduPilot Rover custom mode numbers (docs/mavlink.md)
+MAX_SPEEDUP = 20.0
+# The demonstration mission, metres north/east of home: a 7-waypoint survey with turns of 90°
+# and 135° both ways, legs of 50–80 m (about 6 minutes at the 2 m/s cruise speed).
+MISSION_NE_M = ((60.0, 0.0), (60.0, 60.0), (0.0, 60.0), (0.0, 120.0), (60.0, 120.0),
+                (80.0, 60.0), (20.0, 20.0))
+ACCEPT_RADIUS_M = 8.0  # param2 of each item
+
+
+# =============================================================================== ground station
+class Station:
+    """A pymavlink ground station (sysid 255) that keeps its heartbeat going."""
+
+    def __init__(self, port: int) -> None:
+        self.m = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
+                                            source_component=190, dialect="ardupilotmega")
+        self._last_beat = 0.0
+        self.last_boot_ms = 0  # the autopilot's time_boot_ms seen last (its sim-time clock)
+
+    def wait_heartbeat(self, timeout_s: float) -> None:
+        """Until the autopilot's HEARTBEAT arrives (it answers once its clock runs)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            if self.recv(["HEARTBEAT"], timeout_s=0.5) is not None:
+                return
+        raise RuntimeError(f"no HEARTBEAT from the autopilot within {timeout_s:g} s")
+
+    def beat(self) -> None:
+        now = time.monotonic()
+        if now - self._last_beat >= 0.1:  # 10 Hz: the GCS failsafe counts on the plant's clock
+            self._last_beat = now
+            self.m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
+                                      mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
+
+    def recv(self, types: list[str], timeout_s: float = 0.2):
+        self.beat()
+        msg = self.m.recv_match(type=[*types, "GLOBAL_POSITION_INT"], blocking=True,
+                                timeout=timeout_s)
+        if msg is not None and msg.get_type() == "GLOBAL_POSITION_INT":
+            self.last_boot_ms = max(self.last_boot_ms, int(msg.time_boot_ms))
+            if "GLOBAL_POSITION_INT" not in types:
+                return None
+        return msg
+
+    def command(self, cmd: int, *params: float, timeout_s: float = 5.0) -> int | None:
+        p = list(params) + [0.0] * (7 - len(params))
+        self.m.mav.command_long_send(1, 1, cmd, 0, *p)
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            a = self.recv(["COMMAND_ACK"])
+            if a is not None and a.command == cmd:
+                return int(a.result)
+        return None
+
+    def upload(self, items: list[tuple[float, float]], home: tuple[float, float, float],
+               timeout_s: float = 30.0) -> None:
+        """MISSION_COUNT → MISSION_REQUEST_INT → MISSION_ITEM_INT … → MISSION_ACK."""
+        mav = self.m.mav
+        end = time.monotonic() + timeout_s
+        asked = False
+        last_count = -math.inf
+        while time.monotonic() < end:
+            if not asked and time.monotonic() - last_count > 2.0:  # (re)start the transfer
+                mav.mission_count_send(1, 1, len(items) + 1,
+                                       mavutil.mavlink.MAV_MISSION_TYPE_MISSION)
+                last_count = time.monotonic()
+            msg = self.recv(["MISSION_REQUEST_INT", "MISSION_REQUEST", "MISSION_ACK"])
+            if msg is None:
+                continue
+            asked = True
+            if msg.get_type() == "MISSION_ACK":
+                if msg.type != mavutil.mavlink.MAV_MISSION_ACCEPTED:
+                    raise RuntimeError(f"mission rejected: result {msg.type}")
+                return
+            seq = msg.seq
+            if seq == 0:  # home (ArduPilot convention)
+                (lat, lon, alt), frame = home, mavutil.mavlink.MAV_FRAME_GLOBAL_INT
+            else:
+                (lat, lon), alt = items[seq - 1], 0.0
+                frame = mavutil.mavlink.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT
+            mav.mission_item_int_send(
+                1, 1, seq, frame, mavutil.mavlink.MAV_CMD_NAV_WAYPOINT, 0, 1, 0.0,
+                ACCEPT_RADIUS_M, 0.0, float("nan"), round(lat * 1e7), round(lon * 1e7), alt,
+                mavutil.mavlink.MAV_MISSION_TYPE_MISSION)
+        raise RuntimeError("mission upload timed out")
+
+    def close(self) -> None:
+        self.m.close()
+
+
+def fly(station: Station, system: SitlSystem, timeout_s: float,
+        log=print) -> tuple[dict[int, float], float, bool]:
+    """Upload, arm, AUTO, follow to the end.
+
+    Returns ({seq: simulation time reached}, simulation time AUTO started, completed).
+    """
+    cfg = load_config()
+    h = cfg.vehicle.home
+    origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
+    wps = [origin.to_geodetic(n, e) for n, e in MISSION_NE_M]
+    station.wait_heartbeat(60.0)
+    station.upload(wps, (h.latitude_deg, h.longitude_deg, h.altitude_m))
+    log(f"usv-demo: mission of {len(wps)} waypoints accepted")
+    deadline = time.monotonic() + 90.0  # the filter converges on the CAN sensors first
+    while station.command(mavutil.mavlink.MAV_CMD_COMPONENT_ARM_DISARM, 1.0) != 0:
+        if time.monotonic() > deadline:
+            raise RuntimeError("arming refused for 90 s")
+        time.sleep(0.2)
+    log("usv-demo: armed")
+    rc = station.command(mavutil.mavlink.MAV_CMD_DO_SET_MODE,
+                         mavutil.mavlink.MAV_MODE_FLAG_CUSTOM_MODE_ENABLED, ROVER_AUTO)
+    if rc != 0:
+        raise RuntimeError(f"AUTO refused (result {rc})")
+    t0_sim = system.clock_start_s() or 0.0
+    t_auto = t0_sim + station.last_boot_ms * 1e-3
+    log(f"usv-demo: AUTO at sim t = {t_auto:.1f} s — flying the mission")
+    reached: dict[int, float] = {}
+    end = time.monotonic() + timeout_s
+    while time.monotonic() < end:
+        msg = station.recv(["MISSION_ITEM_REACHED", "STATUSTEXT"])
+        if msg is None:
+            continue
+        if msg.get_type() == "STATUSTEXT":
+            log(f"usv-demo: autopilot says: {msg.text}")
+        elif msg.seq not in reached:
+            t = t0_sim + station.last_boot_ms * 1e-3
+            reached[msg.seq] = t
+            log(f"usv-demo: sim t = {t:6.1f} s  reached waypoint {msg.seq}")
+            if msg.seq == len(wps):
+                return reached, t_auto, True
+    return reached, t_auto, False
+
+
+# =============================================================================== report
+def _truth(path: Path) -> list[dict[str, float]]:
+    with path.open() as f:
+        return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
+
+
+def cross_track(rows: list[dict[str, float]], legs: list[tuple[tuple[float, float],
+                tuple[float, float]]], leg_start_s: list[float]) -> list[tuple[float, float]]:
+    """(t, signed cross-track m) of every truth row on the leg active at its time.
+
+    Leg i runs from waypoint i−1 (home for i = 0) to waypoint i and is active from
+    ``leg_start_s[i]`` (the arrival at the previous waypoint) on. Positive: right of the leg.
+    """
+    out = []
+    for r in rows:
+        i = max((k for k, t in enumerate(leg_start_s) if r["t_s"] >= t), default=None)
+        if i is None or i >= len(legs):
+            continue
+        (n0, e0), (n1, e1) = legs[i]
+        a = math.atan2(e1 - e0, n1 - n0)
+        out.append((r["t_s"], -(r["x_m"] - n0) * math.sin(a) + (r["y_m"] - e0) * math.cos(a)))
+    return out
+
+
+def write_report(run_dir: Path, reached: dict[int, float], t_auto_s: float,
+                 controller: str) -> dict:
+    rows = _truth(run_dir / "truth.csv")
+    pts = [(0.0, 0.0), *MISSION_NE_M]
+    legs = list(itertools.pairwise(pts))
+    starts = [t_auto_s] + [reached[k] for k in sorted(reached) if k < len(legs)]
+    xt = cross_track(rows, legs, starts)
+    last = max(reached.values(), default=t_auto_s)
+    xt = [(t, e) for t, e in xt if t <= last]
+    rms = math.sqrt(sum(e * e for _, e in xt) / len(xt)) if xt else float("nan")
+    summary = {
+        "waypoints_total": len(MISSION_NE_M),
+        "waypoints_reached": sum(1 for k in reached if 1 <= k <= len(MISSION_NE_M)),
+        "rms_cross_track_m": round(rms, 3),
+        "max_cross_track_m": round(max((abs(e) for _, e in xt), default=float("nan")), 3),
+        "sim_time_s": round(rows[-1]["t_s"], 2) if rows else 0.0,
+        "controller": controller,
+    }
+    with (run_dir / "arrivals.csv").open("w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["seq", "north_m", "east_m", "reached_sim_time_s"])
+        for k, (n, e) in enumerate(MISSION_NE_M, start=1):
+            w.writerow([k, n, e, f"{reached[k]:.2f}" if k in reached else ""])
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    _plot(run_dir / "path.png", rows, pts, xt)
+    return summary
+
+
+def _plot(path: Path, rows, pts, xt) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 5))
+    a1.plot([p[1] for p in pts], [p[0] for p in pts], "o--", color="0.5", label="mission")
+    for k, (n, e) in enumerate(pts[1:], start=1):
+        a1.annotate(str(k), (e, n), textcoords="offset points", xytext=(5, 5))
+    a1.plot([r["y_m"] for r in rows], [r["x_m"] for r in rows], "-", label="true path")
+    a1.set_xlabel("east [m]")
+    a1.set_ylabel("north [m]")
+    a1.set_aspect("equal")
+    a1.legend()
+    a1.set_title("path vs mission")
+    a2.plot([t for t, _ in xt], [e for _, e in xt])
+    a2.set_xlabel("simulation time [s]")
+    a2.set_ylabel("cross-track error [m] (+ right of the leg)")
+    a2.grid(True)
+    a2.set_title("cross-track error")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+# =============================================================================== command line
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="usv-demo", description=__doc__.splitlines()[0])
+    p.add_argument("--speedup", type=float, default=2.0,
+                   help=f"simulation seconds per wall second, 0 < K <= {MAX_SPEEDUP:g} "
+                        "(default 2)")
+    p.add_argument("--report", type=Path, default=None, metavar="DIR",
+                   help="report folder (default a fresh runs/demo-YYYYmmdd-HHMMSS)")
+    p.add_argument("--json", type=Path, default=None, metavar="FILE",
+                   help="also write the summary here")
+    p.add_argument("--seed", type=int, default=1, help="plant seed (default 1)")
+    p.add_argument("--calm", action="store_true", help="no current, wind or waves")
+    p.add_argument("--timeout-s", type=float, default=600.0,
+                   help="wall-clock limit for the mission (default 600 s)")
+    p.add_argument("--serve", action="store_true",
+                   help="no demonstration client: serve udp 127.0.0.1:14550 until SIGINT")
+    return p
+
+
+def _check(a: argparse.Namespace) -> str | None:
+    if not (math.isfinite(a.speedup) and 0.0 < a.speedup <= MAX_SPEEDUP):
+        return f"--speedup must be in (0, {MAX_SPEEDUP:g}], got {a.speedup}"
+    if not (math.isfinite(a.timeout_s) and a.timeout_s > 0):
+        return f"--timeout-s must be a positive number of seconds, got {a.timeout_s}"
+    if a.seed < 0:
+        return f"--seed must be >= 0, got {a.seed}"
+    if a.report is not None and a.report.exists() and any(a.report.iterdir()):
+        return f"--report {a.report}: the folder exists and is not empty; give a fresh one"
+    return None
+
+
+def main(argv: list[str] | None = None) -> int:
+    a = build_parser().parse_args(argv)
+    why = _check(a)
+    if why is not None:
+        print(f"usv-demo: {why}", file=sys.stderr)
+        return 2
+    run_dir = a.report or Path("runs") / datetime.now().strftime("demo-%Y%m%d-%H%M%S")
+    stop = threading.Event()
+    signal.signal(signal.SIGINT, lambda *_: stop.set())
+    signal.signal(signal.SIGTERM, lambda *_: stop.set())
+    mavlink = ("udpin:127.0.0.1:0", "udpout:127.0.0.1:14550") if a.serve else (
+        "udpin:127.0.0.1:0",)
+    system = SitlSystem(run_dir, speedup=a.speedup, seed=a.seed, calm=a.calm,
+                        mavlink=mavlink, autopilot_args=("--tlog", str(run_dir / "flight.tlog")))
+    print(f"usv-demo: starting gateway, usv-sitl and usv-autopilot at {a.speedup:g}x "
+          f"(logs in {run_dir})")
+    station = None
+    completed = False
+    reached: dict[int, float] = {}
+    t_auto = 0.0
+    try:
+        system.start()
+        if a.serve:
+            print("usv-demo: serving; connect QGroundControl/MAVProxy to udp 127.0.0.1:14550 "
+                  "(mavproxy.py --master=udpin:127.0.0.1:14550); Ctrl-C stops")
+            while not stop.wait(0.5):
+                if system.autopilot.poll() is not None or system.sitl.poll() is not None:
+                    print("usv-demo: a process ended", file=sys.stderr)
+                    break
+        else:
+            station = Station(system.mavlink_port)
+            reached, t_auto, completed = fly(station, system, a.timeout_s)
+    except RuntimeError as exc:
+        print(f"usv-demo: {exc}", file=sys.stderr)
+    finally:
+        if station is not None:
+            station.close()
+        codes = system.stop()
+    print(f"usv-demo: stopped (exit status autopilot {codes.autopilot}, usv-sitl {codes.sitl}, "
+          f"gateway {codes.gateway})")
+    clean = codes.autopilot == 0 and codes.sitl == 0
+    if a.serve:
+        return 0 if clean else 1
+    if (run_dir / "truth.csv").exists():
+        m = re.search(r"controller (\S+)", system.autopilot_log.read_text())
+        summary = write_report(run_dir, reached, t_auto, m.group(1) if m else "unknown")
+        print("usv-demo: " + json.dumps(summary))
+        if a.json is not None:
+            a.json.parent.mkdir(parents=True, exist_ok=True)
+            a.json.write_text(json.dumps(summary, indent=2) + "\n")
+        print(f"usv-demo: report in {run_dir}")
+    return 0 if completed and clean else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
