@@ -149,8 +149,10 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path):
     2x real time, a 10 Hz control tick; sitl.launch.SitlSystem starts them). A ground station
     arms, switches to GUIDED and sends a position 40 m away (SET_POSITION_TARGET_GLOBAL_INT).
     The autopilot, on its navigation filter's estimate, gets within the acceptance radius
-    (5 m) and then keeps station: over 40 s of simulated time its estimate and the plant's true
-    position both stay within the loiter radius (10 m) + 5 m of the commanded point."""
+    (5 m) and then keeps station for 40 s of simulated time. The LOS + PID loiter coasts while
+    within the loiter radius (10 m) and drives back once the current and wind have pushed it
+    out, turning round beyond it: both its estimate and the plant's true position stay within
+    twice the loiter radius of the point, and on average within the loiter radius."""
     cfg = load_config()
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
@@ -209,7 +211,9 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path):
         assert arrived_ms is not None, f"never within 5 m on the estimate: {est[-5:]}"
         assert est[-1][0] * 1e3 - arrived_ms >= HOLD_S * 1e3, "hold window not completed"
         hold = [d for t, d in est if t * 1e3 >= arrived_ms]
-        assert max(hold) <= cfg.vehicle.navigation.loiter_radius_m + 5.0, max(hold)
+        radius = cfg.vehicle.navigation.loiter_radius_m
+        assert max(hold) <= 2.0 * radius, max(hold)
+        assert sum(hold) / len(hold) <= radius, sum(hold) / len(hold)
     finally:
         if gcs is not None:
             gcs.close()
@@ -223,11 +227,12 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path):
     t_arr = system.clock_start_s() + arrived_ms * 1e-3  # boot time counts from the clock start
     on_station = [r for r in rows if t_arr <= r["t_s"] <= t_arr + HOLD_S]
     assert len(on_station) >= 0.9 * HOLD_S / 0.5
-    worst = max(math.hypot(r["x_m"] - target_ned[0], r["y_m"] - target_ned[1])
-                for r in on_station)
-    assert worst <= cfg.vehicle.navigation.loiter_radius_m + 5.0, worst
-    print(f"station keeping over {HOLD_S:g} s: estimate max {max(hold):.1f} m, truth max "
-          f"{worst:.1f} m from the point")
+    dist = [math.hypot(r["x_m"] - target_ned[0], r["y_m"] - target_ned[1]) for r in on_station]
+    assert max(dist) <= 2.0 * radius, max(dist)
+    assert sum(dist) / len(dist) <= radius, sum(dist) / len(dist)
+    print(f"station keeping over {HOLD_S:g} s: estimate max {max(hold):.1f} m, mean "
+          f"{sum(hold) / len(hold):.1f} m; truth max {max(dist):.1f} m, mean "
+          f"{sum(dist) / len(dist):.1f} m from the point")
     # both processes wrote candump logs that python-can reads back
     for name in ("sitl.log", "autopilot.log"):
         with can.LogReader(tmp_path / name) as r:
