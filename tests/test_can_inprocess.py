@@ -191,9 +191,9 @@ def test_can_usv_autopilot_bad_can_arguments_exit_2(tmp_path, args, phrase, caps
 
 
 def test_can_usv_sitl_run_refuses_a_gateway_port_on_another_bus(tmp_path, capsys):
-    from sitl.sitl_cli import main
-
     import yaml
+
+    from sitl.sitl_cli import main
 
     data = yaml.safe_load(DEFAULT_SITL_CAN_CONFIG_PATH.read_text())
     data["bus"] = {"interface": "virtual", "channel": "x"}
