@@ -18,6 +18,7 @@ from typing import Any
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
+from autopilot.nav_config import EstimatorConfig, SensorsConfig
 from autopilot.vehicle_config import VehicleConfig
 
 DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "explorer.yaml"
@@ -190,6 +191,8 @@ class ExplorerConfig(_Section):
     environment: EnvironmentConfig
     simulation: SimulationConfig
     vehicle: VehicleConfig  # MAVLink vehicle: ids, home, navigation, failsafe, telemetry, signing
+    sensors: SensorsConfig  # simulated navigation sensors (sitl/sensors.py)
+    estimator: EstimatorConfig  # navigation filter (autopilot/estimation)
 
     @model_validator(mode="after")
     def _consistency(self) -> ExplorerConfig:

@@ -80,3 +80,65 @@ class ActuatorCommand:
         return np.array(
             [self.thrust_port_N, self.thrust_stbd_N, self.rudder_port_rad, self.rudder_stbd_rad]
         )
+
+
+@dataclass(frozen=True, slots=True)
+class EstimatorHealth:
+    """The navigation filter's self-assessment (logged, fed to failsafes and SYS_STATUS).
+
+    Test ratios are NIS / gate of the latest innovation of each sensor (PX4's convention:
+    > 1 means it was rejected); 0 before the first one. Times since a sensor count from the
+    last *fused* measurement of it (inf before the first).
+    """
+
+    t_s: float
+    healthy: bool
+    reason: str  # "ok", or why not (the first failing check)
+    initialised: bool  # heading and position have been set from measurements
+    position_variance_m2: float  # σ_n² + σ_e² of the filter's position
+    gnss_position_test_ratio: float
+    gnss_velocity_test_ratio: float
+    heading_test_ratio: float
+    yaw_rate_test_ratio: float
+    time_since_gnss_s: float  # last fused GNSS position
+    time_since_gnss_velocity_s: float  # last fused GNSS velocity
+    time_since_heading_s: float
+    time_since_yaw_rate_s: float
+    rejected_gnss_position: int  # innovations beyond the χ² gate, not fused
+    rejected_gnss_velocity: int
+    rejected_heading: int
+    rejected_yaw_rate: int
+    late_dropped: int  # older than the filter's buffer could re-fuse
+    gnss_resets: int  # position reset to GNSS after a long rejection
+    gnss_velocity_resets: int  # velocity reset to GNSS after a long rejection
+
+    @property
+    def rejected_total(self) -> int:
+        return (self.rejected_gnss_position + self.rejected_gnss_velocity
+                + self.rejected_heading + self.rejected_yaw_rate)
+
+
+@dataclass(frozen=True, slots=True)
+class NavEstimate:
+    """The navigation filter's output: the state the controller runs on, with validity in the
+    manner of PX4's vehicle_local_position (xy_valid, eph, evh) and the filter's variances."""
+
+    t_s: float
+    state: VesselState  # estimate at t_s; position through the output smoother
+    xy_valid: bool  # position usable for control (initialised, eph ≤ limit)
+    heading_valid: bool
+    velocity_valid: bool
+    eph_m: float  # √(σ_n² + σ_e²), m (PX4's eph)
+    evh_m_s: float  # √(σ_u² + σ_v²), m/s (PX4's evh)
+    var_x_m2: float  # filter covariance diagonal: north
+    var_y_m2: float  # east
+    cov_xy_m2: float  # north–east
+    var_psi_rad2: float
+    var_u_m2_s2: float
+    var_v_m2_s2: float
+    var_r_rad2_s2: float
+    gyro_bias_rad_s: float  # estimated rate-gyro bias
+    # state.x_m − filter north (and east): the correction still being smoothed out, m
+    output_offset_x_m: float
+    output_offset_y_m: float
+    health: EstimatorHealth

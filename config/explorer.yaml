@@ -181,3 +181,65 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
   signing:                 # MAVLink 2 signing policy (docs/mavlink.md)
     loopback_exempt: false # unsigned commands from 127.0.0.1 are refused too (the issue's default)
     accept_setup_signing: true  # SETUP_SIGNING sets the key; once signing is on it must be signed
+
+# Simulated navigation sensors (sitl/sensors.py, docs/estimation.md). Not in the paper (it
+# feeds the controller the true state); values are those of typical small-craft sensors.
+# Each sensor samples at the first simulation step at or after its epoch; a measurement is
+# stamped with that time of validity and delivered `latency_s` later.
+sensors:
+  gnss:                    # single-frequency receiver with SBAS (u-blox M8 class), 5 Hz
+    rate_hz: 5.0           # Hz
+    latency_s: 0.2         # s; solution + NMEA 2000 gateway
+    dropout_probability: 0.02   # each fix lost independently
+    position_noise_m: 1.0  # m, white, 1σ per axis
+    # m, 1σ per axis of the slowly wandering part (multipath, ionosphere): first-order
+    # Gauss–Markov. White + bias = 1.8 m per axis, CEP ≈ 2.1 m: "a few metres" (issue 8).
+    bias_sigma_m: 1.5
+    bias_time_constant_s: 120.0  # s
+    sog_noise_m_s: 0.05    # m/s, 1σ (Doppler velocity, the receiver's datasheet class)
+    cog_noise_at_1_m_s_deg: 2.9  # deg at 1 m/s, ∝ 1/SOG: 0.05 m/s across the track
+    satellites_used: 14    # reported with a good fix
+    hdop: 0.9              # reported with a good fix
+  heading:                 # dual-antenna GNSS compass / fluxgate, 10 Hz
+    rate_hz: 10.0          # Hz
+    latency_s: 0.05        # s
+    dropout_probability: 0.01
+    noise_deg: 0.5         # deg, 1σ (issue 8: "~0.5°")
+  yaw_rate:                # MEMS rate-of-turn sensor (PGN 127251), 20 Hz
+    rate_hz: 20.0          # Hz
+    latency_s: 0.01        # s
+    dropout_probability: 0.01
+    noise_deg_s: 0.3       # deg/s, 1σ white
+    bias_initial_sigma_deg_s: 0.2   # deg/s, 1σ of the turn-on bias
+    bias_random_walk_deg_s_rt_s: 0.005  # deg/s/√s, in-run bias instability
+  faults:                  # injected faults by time of validity (tests and scenario studies)
+    gnss_outages: []       # [{start_s, duration_s}]: NO_FIX reports
+    gnss_jumps: []         # [{start_s, duration_s, north_m, east_m}]: offset positions
+    heading_glitches: []   # [{start_s, duration_s, offset_deg}]: offset headings
+
+# Navigation filter (autopilot/estimation, docs/estimation.md): an EKF on the 3-DOF kinematic
+# model in local NED about home; states n, e, ψ, u, v, r, gyro bias, GNSS bias n, e.
+estimator:
+  max_delay_s: 1.0         # s; a measurement older than the newest by more is dropped as late
+  max_predict_step_s: 0.05 # s; longest single prediction step
+  gate_probability: 0.9999 # χ² gate: NIS above chi2.ppf(0.9999, dof) is rejected (≈ 3.9σ in 1-D)
+  # White-noise densities driving the body velocities. Chosen so the 3σ band holds the error
+  # over a 10 s GNSS outage on Tests 1 and 2 in the default sea (docs/estimation.md, NEES).
+  q_surge_m2_s3: 0.02      # m²/s³
+  q_sway_m2_s3: 0.05       # m²/s³
+  q_yaw_rad2_s3: 0.002     # rad²/s³
+  gyro_bias_random_walk_deg_s_rt_s: 0.005   # deg/s/√s
+  initial_gyro_bias_sigma_deg_s: 0.5        # deg/s
+  gnss_bias_sigma_m: 1.5   # m; the receiver's slowly wandering error (bias state)
+  gnss_bias_time_constant_s: 120.0          # s
+  gnss_reset_after_s: 5.0  # s of continuous GNSS rejection before a position reset (PX4 style)
+  gnss_velocity_reset_after_s: 1.0  # s of continuous GNSS velocity rejection before a reset
+  output_smoothing_time_constant_s: 1.0     # s; corrections reach the controller smoothly
+  health:
+    max_eph_m: 10.0        # m; xy_valid while eph (= √(σ_n² + σ_e²)) is below
+    max_heading_sigma_deg: 5.0   # deg; heading_valid below
+    max_velocity_sigma_m_s: 1.0  # m/s; velocity_valid below
+    gnss_timeout_s: 2.0    # s without a fused GNSS position: unhealthy (dead reckoning)
+    heading_timeout_s: 1.0 # s without a fused heading
+    yaw_rate_timeout_s: 1.0  # s without a fused yaw rate
+    max_test_ratio: 1.0    # latest innovation beyond its gate: unhealthy

@@ -1,7 +1,7 @@
 """``usv-sim run | table4 | sensitivity | bench``: the Section 4 studies from the command line.
 
     usv-sim run SCENARIO --controller NAME [--as-printed] [--seed N] [--rho-zeta X]
-                [--no-waves] [--calm] [--json FILE] [--plots DIR]
+                [--no-waves] [--calm] [--estimator {truth,ekf}] [--json FILE] [--plots DIR]
     usv-sim table4 [--as-printed] [--seeds N] [--no-waves] [--jobs J] [--json FILE]
     usv-sim sensitivity [--seeds N] [--json FILE]
     usv-sim bench [--steps N] [--json FILE]
@@ -22,7 +22,14 @@ import numpy as np
 
 from autopilot.config import ExplorerConfig
 from autopilot.vessel import HullParams
-from sitl.scenarios import CONTROLLERS, SCENARIOS, RunResult, observer_scores, run_scenario
+from sitl.scenarios import (
+    CONTROLLERS,
+    ESTIMATORS,
+    SCENARIOS,
+    RunResult,
+    observer_scores,
+    run_scenario,
+)
 
 PAPER_TABLE4 = {  # Section 4, Table 4: cumulative Σ J_k
     1: {"mpc": 781_050.0, "asmc": 771_000.0, "rdo-mpc": 753_200.0},
@@ -90,17 +97,30 @@ def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
         rho_zeta=args.rho_zeta,
         waves=not args.no_waves,
         environment=not args.calm,
+        estimator=args.estimator,
     )
     out = dict(res.metrics)
     if args.controller == "rdo-mpc":
         out["observer"] = observer_scores(res.log, HullParams.from_config(cfg.vessel))
     _print_run(out)
+    if "estimator" in out:
+        e = out["estimator"]
+        print(f"estimator ekf: rms position {e['rms_position_m']:.2f} m (peak "
+              f"{e['peak_position_error_m']:.2f} m), rms heading {e['rms_heading_rad']:.4f} rad, "
+              f"rms surge {e['rms_surge_m_s']:.3f} m/s, rejected "
+              f"{e['rejected_measurements']['total']}, filter step median "
+              f"{e['filter_step_ms']['median']:.2f} ms")
     _write_json(args.json, out)
     if args.plots:
         from sitl.plots import plot_run
 
         for p in plot_run(res, cfg, Path(args.plots)):
             print(f"wrote {p}")
+        if res.log.est_state:
+            from sitl.plots_estimation import plot_estimate
+
+            for p in plot_estimate(res, Path(args.plots)):
+                print(f"wrote {p}")
     return 0
 
 
@@ -277,6 +297,11 @@ def _cmd_bench(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
               f"p99 {entry['step_ms']['p99']:.3f} ms over {entry['steps']} steps; "
               f"Test 1 closed loop {res.metrics['realtime_factor']:.0f}x real time"
               + ("  (lost track: run ended early)" if res.metrics["lost_track"] else ""))
+    res = run_scenario(cfg, "test1", "rdo-mpc", seed=1, estimator="ekf")
+    out["navigation_filter_ms"] = res.metrics["estimator"]["filter_step_ms"]
+    print(f"navigation filter (EKF, sensors → estimate, per 0.1 s period, Test 1 rdo-mpc): "
+          f"median {out['navigation_filter_ms']['median']:.3f} ms, "
+          f"p99 {out['navigation_filter_ms']['p99']:.3f} ms")
     out["osqp_solve_ms"] = _stats(np.asarray(osqp_ms)) if osqp_ms else {}
     if osqp_ms:
         print(f"OSQP solve alone: median {out['osqp_solve_ms']['median']:.3f} ms, "
@@ -301,6 +326,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rho-zeta", type=_nonneg_float, default=None, help="override ρ_ζ")
     p.add_argument("--no-waves", action="store_true", help="current and wind only")
     p.add_argument("--calm", action="store_true", help="no environment at all")
+    p.add_argument("--estimator", choices=ESTIMATORS, default="truth",
+                   help="what the controller runs on: the true state (default, the paper's "
+                        "tables) or the EKF on the simulated sensors (docs/estimation.md)")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plots", metavar="DIR")
     p.set_defaults(handler=_cmd_run)

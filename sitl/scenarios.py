@@ -32,6 +32,8 @@ from autopilot.control.params import (
     build_mpc_family,
     load_controller_config,
 )
+from autopilot.estimation import NavigationFilter
+from autopilot.gnc import wrap_pi
 from autopilot.messages import WrenchDemand
 from autopilot.trajectory import (
     Trajectory,
@@ -40,11 +42,19 @@ from autopilot.trajectory import (
     large_manoeuvre_reference,
     sinusoid_reference,
 )
+from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vessel import HullParams
 from sitl.environment import EnvironmentToggles
 from sitl.plant import Plant
+from sitl.sensors import SensorSuite
 
 CONTROLLERS = ("rdo-mpc", "mpc", "mpc-wf", "asmc", "los-pid")
+ESTIMATORS = ("truth", "ekf")
+# With the EKF: sensors are polled every SENSOR_STEP_S (the 20 Hz rate gyro's period), and the
+# autopilot is on for WARMUP_S with the boat at rest at its start pose before the run (at the
+# quay), so the filter has its first fixes when the clock starts.
+SENSOR_STEP_S = 0.05
+WARMUP_S = 5.0
 Q_COST = np.array([1e3, 1e3, 5e3])  # Table 3
 R_COST = np.array([0.1, 0.1])  # Table 3
 LOST_TRACK_M = 50.0
@@ -129,6 +139,16 @@ class RunLog:
     tau_env_slow: list[np.ndarray] = field(default_factory=list)
     status: list[dict] = field(default_factory=list)
     step_ms: list[float] = field(default_factory=list)
+    # with --estimator ekf, at each control instant (before the step): the truth and the
+    # estimate the controller used [x, y, ψ, u, v, r], the filter's 1σ [x, y, ψ, u, v, r] and
+    # its offset [x, y] (output − filter), the time the filter took (ms) and its health
+    truth_state: list[tuple[float, ...]] = field(default_factory=list)
+    est_state: list[tuple[float, ...]] = field(default_factory=list)
+    est_sigma: list[tuple[float, ...]] = field(default_factory=list)
+    est_cov_xy: list[float] = field(default_factory=list)
+    est_offset: list[tuple[float, float]] = field(default_factory=list)
+    est_ms: list[float] = field(default_factory=list)
+    est_health: list = field(default_factory=list)
 
 
 @dataclass(frozen=True)
@@ -156,11 +176,18 @@ def run_scenario(
     alloc: Allocator | None = None,
     limits: InputLimits | None = None,
     current_feed: str = "none",
+    estimator: str = "truth",
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
-    leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``."""
+    leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``.
+
+    ``estimator`` = "truth" feeds the controller the plant's true state (the paper's tables);
+    "ekf" feeds it the navigation filter's estimate from the simulated sensors of
+    ``cfg.sensors`` (seeded with ``seed``), and adds ``metrics["estimator"]``."""
     if current_feed not in ("none", "truth"):
         raise ValueError(f"current_feed must be 'none' or 'truth', got {current_feed!r}")
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
     if scenario not in SCENARIOS:
         raise ValueError(f"unknown scenario {scenario!r}; choose one of {tuple(SCENARIOS)}")
     sc = SCENARIOS[scenario]
@@ -192,12 +219,15 @@ def run_scenario(
     n = round(sc.duration_s / ts)
     log = RunLog()
     state = plant.state
+    nav = _NavLoop(cfg, seed, plant, ts) if estimator == "ekf" else None
     prev_cmd = None
     applied: WrenchDemand | None = None
     t0 = time.perf_counter()
     diverged = False
     for k in range(n):
         t = k * ts
+        if nav is not None:
+            state = nav.estimate(t, plant.state, log)
         c0 = time.perf_counter()
         if current_feed == "truth":
             # diagnostic: the plant's true current, as a perfect navigation filter would give
@@ -207,7 +237,7 @@ def run_scenario(
         d = out.demand
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)
         log.step_ms.append((time.perf_counter() - c0) * 1e3)
-        sample = plant.step(res.command, ts)
+        sample = nav.step_plant(res.command) if nav is not None else plant.step(res.command, ts)
         prev_cmd = res.command
         applied = WrenchDemand(t_s=t, tau_u_N=res.tau_u_N, tau_r_Nm=res.tau_r_Nm)
         state = sample.state
@@ -241,7 +271,94 @@ def run_scenario(
     )
     if rho_zeta is not None:
         metrics["rho_zeta"] = rho_zeta
+    metrics["estimator_kind"] = estimator
+    if nav is not None:
+        metrics["estimator"] = estimator_scores(log)
     return RunResult(scenario, controller, seed, as_printed, metrics, log)
+
+
+class _NavLoop:
+    """Sensors → navigation filter around the plant: the plant is stepped in SENSOR_STEP_S
+    pieces within a control period and the sensors polled after each."""
+
+    def __init__(self, cfg: ExplorerConfig, seed: int, plant: Plant, period_s: float) -> None:
+        h = cfg.vehicle.home
+        origin = GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
+        self.sensors = SensorSuite(cfg, origin, seed)
+        self.filter = NavigationFilter(cfg, origin)
+        self.plant = plant
+        self.period_s = period_s
+        self._sub = max(1, round(period_s / SENSOR_STEP_S))
+        self._push_ms = 0.0
+        at_rest = plant.state
+        n_warm = round(WARMUP_S / SENSOR_STEP_S)
+        for k in range(-n_warm, 0):
+            t = k * SENSOR_STEP_S
+            self._poll(t, replace(at_rest, t_s=t))
+
+    def _poll(self, t: float, truth) -> None:
+        c0 = time.perf_counter()
+        for m in self.sensors.poll(t, truth):
+            self.filter.push(m)
+        self._push_ms += (time.perf_counter() - c0) * 1e3
+
+    def estimate(self, t: float, truth, log: RunLog):
+        self._poll(t, truth)
+        c0 = time.perf_counter()
+        est = self.filter.estimate(t)
+        log.est_ms.append((time.perf_counter() - c0) * 1e3 + self._push_ms)
+        self._push_ms = 0.0
+        s = est.state
+        log.truth_state.append((truth.x_m, truth.y_m, truth.psi_rad, truth.u_m_s, truth.v_m_s,
+                                truth.r_rad_s))
+        log.est_state.append((s.x_m, s.y_m, s.psi_rad, s.u_m_s, s.v_m_s, s.r_rad_s))
+        log.est_sigma.append(tuple(math.sqrt(max(v, 0.0)) for v in (
+            est.var_x_m2, est.var_y_m2, est.var_psi_rad2, est.var_u_m2_s2, est.var_v_m2_s2,
+            est.var_r_rad2_s2)))
+        log.est_cov_xy.append(est.cov_xy_m2)
+        log.est_offset.append((est.output_offset_x_m, est.output_offset_y_m))
+        log.est_health.append(est.health)
+        return s
+
+    def step_plant(self, command):
+        sample = None
+        for i in range(self._sub):
+            sample = self.plant.step(command, self.period_s / self._sub)
+            if i < self._sub - 1:
+                self._poll(sample.t_s, sample.state)
+        return sample
+
+
+def estimator_scores(log: RunLog) -> dict:
+    """Estimate against truth at the control instants: RMS horizontal position error, RMS
+    heading and surge errors, the peak position error, and the filter's counters."""
+    tr = np.asarray(log.truth_state, dtype=float).reshape(-1, 6)
+    es = np.asarray(log.est_state, dtype=float).reshape(-1, 6)
+    d = es - tr
+    d[:, 2] = np.asarray(wrap_pi(d[:, 2]))
+    pos = np.hypot(d[:, 0], d[:, 1])
+    h = log.est_health[-1] if log.est_health else None
+    ms = np.asarray(log.est_ms) if log.est_ms else np.zeros(1)
+    rejected = {} if h is None else {
+        "gnss_position": h.rejected_gnss_position, "gnss_velocity": h.rejected_gnss_velocity,
+        "heading": h.rejected_heading, "yaw_rate": h.rejected_yaw_rate,
+        "total": h.rejected_total}
+    return {
+        "rms_position_m": float(np.sqrt(np.mean(pos**2))),
+        "rms_heading_rad": float(np.sqrt(np.mean(d[:, 2] ** 2))),
+        "rms_surge_m_s": float(np.sqrt(np.mean(d[:, 3] ** 2))),
+        "rms_sway_m_s": float(np.sqrt(np.mean(d[:, 4] ** 2))),
+        "rms_yaw_rate_rad_s": float(np.sqrt(np.mean(d[:, 5] ** 2))),
+        "peak_position_error_m": float(np.max(pos)),
+        "rejected_measurements": rejected,
+        "late_dropped": 0 if h is None else h.late_dropped,
+        "gnss_resets": 0 if h is None else h.gnss_resets,
+        "gnss_velocity_resets": 0 if h is None else h.gnss_velocity_resets,
+        "unhealthy_fraction": float(np.mean([not x.healthy for x in log.est_health]))
+        if log.est_health else 0.0,
+        "filter_step_ms": {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),
+                           "max": float(np.max(ms))},
+    }
 
 
 def score_run(log: RunLog, limits: InputLimits, ts: float, diverged: bool) -> dict:

@@ -1,0 +1,477 @@
+"""NavigationFilter: a filterpy EKF on the 3-DOF kinematic model, fed asynchronous measurements.
+
+Late measurements (buffer and re-predict)
+    Every fused measurement is kept in a history with the filter's posterior after it, for
+    ``estimator.max_delay_s``. A measurement whose time of validity is older than the newest
+    one fused (a GNSS fix 0.2 s late arrives after the heading and rate samples of those 0.2 s)
+    rolls the filter back to the posterior just before its time, is fused there, and the newer
+    measurements are fused again on top, in time order. The result equals fusing every
+    measurement in time-of-validity order, as if none had been late. The alternative of PX4's
+    EKF2 (run the filter on a delayed horizon, predict the output forward) was not taken: it
+    needs an IMU to predict the output forward, and without one the heading would reach the
+    controller ``latency`` late, which the open-loop unstable yaw loop cannot afford.
+    A measurement older than the whole history is dropped and counted (``late_dropped``).
+
+Gating
+    Each innovation's NIS = yᵀS⁻¹y is compared with the χ² quantile at
+    ``estimator.gate_probability`` for its dimension; beyond it the measurement is not fused and
+    the sensor's rejection count rises. GNSS positions rejected without a break for
+    ``gnss_reset_after_s`` reset the position to GNSS (PX4's reset), so a real jump of the
+    antenna (or a filter that has drifted off) cannot lock the GNSS out forever.
+
+Output smoothing
+    The controller's incremental MPC differences its state every period, so a step in the
+    position (the first fix after an outage) would look like a velocity spike. Corrections of
+    the filter's position reach :attr:`NavEstimate.state` through a first-order lag
+    (``output_smoothing_time_constant_s``; the motion itself passes straight through), as
+    PX4's output predictor does; the remaining offset is reported.
+
+Time is passed in: ``push`` buffers, ``estimate(t_s)`` fuses everything with a time of
+validity ≤ t_s and predicts to t_s. Nothing here reads the wall clock.
+"""
+
+from __future__ import annotations
+
+import bisect
+import heapq
+import itertools
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from filterpy.kalman import ExtendedKalmanFilter
+from scipy.stats import chi2
+
+from autopilot.estimation import model
+from autopilot.estimation.model import BE, BG, BN, DIM_X, PSI, E, N, R, U, V
+from autopilot.gnc import wrap_pi
+from autopilot.messages import EstimatorHealth, NavEstimate, VesselState
+from autopilot.nav_config import EstimatorConfig
+from autopilot.vehicle.geo import GeoOrigin
+from drivers.measurements import GnssFix, HeadingMeasurement, Measurement, YawRateMeasurement
+
+SENSORS = ("gnss_position", "gnss_velocity", "heading", "yaw_rate")
+
+# Prior 1σ of states no measurement has set yet.
+_PRIOR_SIGMA = {N: 1e4, E: 1e4, PSI: math.pi, U: 5.0, V: 2.0, R: 0.5}
+
+
+class _Ekf(ExtendedKalmanFilter):
+    """filterpy's EKF with the nonlinear kinematic prediction in place of x = Fx + Bu."""
+
+    def __init__(self, noise: model.ProcessNoise) -> None:
+        super().__init__(dim_x=DIM_X, dim_z=1)
+        self._noise = noise
+        self._dt = 0.0
+        self._q_cache: dict[float, np.ndarray] = {}
+
+    def predict_x(self, u=0) -> None:
+        self.x = model.fx(self.x[:, 0], self._dt, self._noise)[:, None]
+
+    def predict_dt(self, dt_s: float) -> None:
+        """One prediction step of ``dt_s``: F, Q at the prior, then filterpy's predict."""
+        x = self.x[:, 0]
+        self._dt = dt_s
+        self.F = model.f_jacobian(x, dt_s, self._noise)
+        q = self._q_cache.get(dt_s)
+        if q is None:
+            q = model.process_covariance(dt_s, self._noise)
+            if len(self._q_cache) < 256:
+                self._q_cache[dt_s] = q
+        self.Q = q
+        self.predict()
+
+
+@dataclass
+class _Core:
+    """Everything that rolls back with the filter: state, covariance, flags, counters."""
+
+    t_s: float
+    x: np.ndarray
+    p: np.ndarray
+    heading_init: bool = False
+    position_init: bool = False
+    last_fused: dict[str, float] = field(default_factory=dict)
+    test_ratio: dict[str, float] = field(default_factory=lambda: dict.fromkeys(SENSORS, 0.0))
+    rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SENSORS, 0))
+    gnss_reject_since: float | None = None
+    gnss_vel_reject_since: float | None = None
+    gnss_resets: int = 0
+    gnss_velocity_resets: int = 0
+
+    def copy(self) -> _Core:
+        return replace(self, x=self.x.copy(), p=self.p.copy(), last_fused=dict(self.last_fused),
+                       test_ratio=dict(self.test_ratio), rejected=dict(self.rejected))
+
+
+def _initial_covariance(cfg: EstimatorConfig) -> np.ndarray:
+    d = np.zeros(DIM_X)
+    for i, s in _PRIOR_SIGMA.items():
+        d[i] = s * s
+    d[BG] = cfg.initial_gyro_bias_sigma_rad_s**2
+    d[BN] = d[BE] = cfg.gnss_bias_sigma_m**2
+    return np.diag(d)
+
+
+class NavigationFilter:
+    """The navigation filter the autopilot runs on.
+
+    Parameters
+    ----------
+    cfg : the validated config (``ExplorerConfig``; its ``estimator`` section is used) or an
+        ``EstimatorConfig``.
+    origin : the local NED frame's origin (home); GNSS fixes are projected about it.
+    """
+
+    def __init__(self, cfg, origin: GeoOrigin) -> None:
+        ecfg = getattr(cfg, "estimator", cfg)
+        if not isinstance(ecfg, EstimatorConfig):
+            raise TypeError(
+                "cfg must be an ExplorerConfig or an EstimatorConfig, "
+                f"got {type(cfg).__name__}")
+        if not isinstance(origin, GeoOrigin):
+            raise TypeError(f"origin must be a GeoOrigin, got {type(origin).__name__}")
+        self.cfg = ecfg
+        self.origin = origin
+        self._noise = model.ProcessNoise(
+            q_surge_m2_s3=ecfg.q_surge_m2_s3,
+            q_sway_m2_s3=ecfg.q_sway_m2_s3,
+            q_yaw_rad2_s3=ecfg.q_yaw_rad2_s3,
+            q_gyro_bias_rad2_s3=ecfg.gyro_bias_random_walk_rad_s_rt_s**2,
+            gnss_bias_sigma_m=ecfg.gnss_bias_sigma_m,
+            gnss_bias_time_constant_s=ecfg.gnss_bias_time_constant_s,
+        )
+        self._gate = {1: float(chi2.ppf(ecfg.gate_probability, 1)),
+                      2: float(chi2.ppf(ecfg.gate_probability, 2))}
+        self._ekf = _Ekf(self._noise)
+        self._core: _Core | None = None  # None until the first measurement
+        self._base: _Core | None = None  # the state before the oldest history entry
+        self._hist_t: list[float] = []  # times of validity of the history entries (sorted)
+        self._hist: list[tuple[Measurement, _Core]] = []  # (measurement, posterior after it)
+        self._pending: list[tuple[float, int, Measurement]] = []
+        self._seq = itertools.count()
+        self._late_dropped = 0
+        self._replays = 0
+        self._last_out: tuple[float, np.ndarray, np.ndarray] | None = None  # t, pos, vel_ned
+        self._offset = np.zeros(2)
+        self._t_estimate: float | None = None
+
+    # ------------------------------------------------------------------ input
+    def push(self, m: Measurement) -> None:
+        """Buffer one measurement; it is fused, at its own time of validity, by ``estimate``."""
+        if not isinstance(m, GnssFix | HeadingMeasurement | YawRateMeasurement):
+            raise TypeError(
+                "push() takes a GnssFix, HeadingMeasurement or YawRateMeasurement, "
+                f"got {type(m).__name__}")
+        heapq.heappush(self._pending, (m.t_s, next(self._seq), m))
+
+    @property
+    def replays(self) -> int:
+        """How many late measurements rolled the filter back (diagnostic)."""
+        return self._replays
+
+    # ------------------------------------------------------------------ output
+    def estimate(self, t_s: float) -> NavEstimate:
+        """Fuse every buffered measurement valid at or before ``t_s`` and predict to ``t_s``.
+
+        Raises ``ValueError`` if ``t_s`` is not finite or earlier than a previous call's.
+        """
+        if not math.isfinite(t_s):
+            raise ValueError(f"estimate(t_s): t_s must be finite, got {t_s!r}")
+        if self._t_estimate is not None and t_s < self._t_estimate - 1e-9:
+            raise ValueError(
+                f"estimate(t_s): time went backwards ({t_s} s after {self._t_estimate} s)")
+        self._t_estimate = t_s
+        while self._pending and self._pending[0][0] <= t_s + 1e-9:
+            _, _, m = heapq.heappop(self._pending)
+            self._ingest(m)
+        if self._core is None:
+            return self._uninitialised(t_s)
+        x, p = self._predicted(self._core, t_s)
+        return self._make_estimate(t_s, x, p, self._core)
+
+    # ------------------------------------------------------------------ fusion
+    def _ingest(self, m: Measurement) -> None:
+        if self._core is None:
+            self._core = _Core(t_s=m.t_s, x=np.zeros(DIM_X), p=_initial_covariance(self.cfg))
+            self._base = self._core.copy()
+        newest = self._hist_t[-1] if self._hist_t else self._base.t_s
+        if m.t_s >= newest:
+            self._fuse_and_record(m)
+        else:
+            self._fuse_late(m)
+        self._trim()
+
+    def _fuse_late(self, m: Measurement) -> None:
+        if m.t_s < self._base.t_s:
+            self._late_dropped += 1
+            return
+        self._replays += 1
+        i = bisect.bisect_right(self._hist_t, m.t_s)
+        replay = [mm for mm, _ in self._hist[i:]]
+        self._core = (self._hist[i - 1][1] if i > 0 else self._base).copy()
+        del self._hist[i:]
+        del self._hist_t[i:]
+        self._fuse_and_record(m)
+        for mm in replay:
+            self._fuse_and_record(mm)
+
+    def _fuse_and_record(self, m: Measurement) -> None:
+        core = self._core
+        self._predict_core(core, m.t_s)
+        self._fuse(core, m)
+        self._hist_t.append(m.t_s)
+        self._hist.append((m, core.copy()))
+
+    def _trim(self) -> None:
+        if not self._hist_t:
+            return
+        keep_from = self._hist_t[-1] - self.cfg.max_delay_s
+        i = bisect.bisect_left(self._hist_t, keep_from)
+        if i > 0:
+            self._base = self._hist[i - 1][1]
+            del self._hist[:i]
+            del self._hist_t[:i]
+
+    def _predict_core(self, core: _Core, t_s: float) -> None:
+        dt = t_s - core.t_s
+        if dt <= 0.0:
+            return
+        core.x, core.p = self._propagate(core.x, core.p, dt)
+        core.t_s = t_s
+
+    def _propagate(self, x: np.ndarray, p: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+        ekf = self._ekf
+        ekf.x = x[:, None].copy()
+        ekf.P = p.copy()
+        n = max(1, math.ceil(dt / self.cfg.max_predict_step_s - 1e-9))
+        for _ in range(n):
+            ekf.predict_dt(dt / n)
+        return ekf.x[:, 0].copy(), ekf.P.copy()
+
+    def _predicted(self, core: _Core, t_s: float) -> tuple[np.ndarray, np.ndarray]:
+        dt = t_s - core.t_s
+        if dt <= 0.0:
+            return core.x.copy(), core.p.copy()
+        return self._propagate(core.x, core.p, dt)
+
+    def _fuse(self, core: _Core, m: Measurement) -> None:
+        if isinstance(m, HeadingMeasurement):
+            z = np.array([m.heading_rad])
+            if not core.heading_init:
+                core.x[PSI] = float(wrap_pi(m.heading_rad))
+                core.p[PSI, :] = core.p[:, PSI] = 0.0
+                core.p[PSI, PSI] = m.sigma_rad**2
+                core.heading_init = True
+                core.last_fused["heading"] = m.t_s
+                return
+            self._update(core, "heading", z, model.h_heading, model.H_heading,
+                         np.array([[m.sigma_rad**2]]), model.heading_residual)
+        elif isinstance(m, YawRateMeasurement):
+            self._update(core, "yaw_rate", np.array([m.yaw_rate_rad_s]), model.h_yaw_rate,
+                         model.H_yaw_rate, np.array([[m.sigma_rad_s**2]]))
+        else:
+            self._fuse_gnss(core, m)
+
+    def _fuse_gnss(self, core: _Core, m: GnssFix) -> None:
+        if not m.has_position:
+            return
+        n_m, e_m = self.origin.to_ned(m.lat_deg, m.lon_deg)
+        z = np.array([n_m, e_m])
+        # The receiver's eph covers its whole error; the slowly wandering part is the β state,
+        # so only the rest is white measurement noise.
+        white2 = max(m.eph_m**2 - self.cfg.gnss_bias_sigma_m**2, (0.3 * m.eph_m) ** 2)
+        r_pos = np.eye(2) * white2
+        if not core.position_init:
+            self._reset_position(core, z, white2)
+            core.gnss_resets -= 1  # the first fix sets the position; it is not a reset
+            core.position_init = True
+        else:
+            accepted = self._update(core, "gnss_position", z, model.h_gnss_position,
+                                    model.H_gnss_position, r_pos)
+            if accepted:
+                core.gnss_reject_since = None
+            else:
+                if core.gnss_reject_since is None:
+                    core.gnss_reject_since = m.t_s
+                elif m.t_s - core.gnss_reject_since >= self.cfg.gnss_reset_after_s:
+                    self._reset_position(core, z, white2)
+        if core.heading_init:
+            zv, rv = model.gnss_velocity_measurement(m.sog_m_s, m.cog_rad, m.sigma_sog_m_s,
+                                                     m.sigma_cog_rad)
+            ok = self._update(core, "gnss_velocity", zv, model.h_gnss_velocity,
+                              model.H_gnss_velocity, rv)
+            if ok:
+                core.gnss_vel_reject_since = None
+            elif core.gnss_vel_reject_since is None:
+                core.gnss_vel_reject_since = m.t_s
+            elif m.t_s - core.gnss_vel_reject_since >= self.cfg.gnss_velocity_reset_after_s:
+                self._reset_velocity(core, zv, rv)
+
+    def _reset_velocity(self, core: _Core, zv: np.ndarray, rv: np.ndarray) -> None:
+        """Body velocity from the measured ground velocity and the heading, with the
+        measurement's covariance rotated into body axes."""
+        c, s = math.cos(core.x[PSI]), math.sin(core.x[PSI])
+        rot_t = np.array([[c, s], [-s, c]])  # NED → body
+        core.x[[U, V]] = rot_t @ zv
+        for i in (U, V):
+            core.p[i, :] = core.p[:, i] = 0.0
+        core.p[np.ix_([U, V], [U, V])] = rot_t @ rv @ rot_t.T
+        core.gnss_velocity_resets += 1
+        core.gnss_vel_reject_since = None
+        core.last_fused["gnss_velocity"] = core.t_s
+        core.test_ratio["gnss_velocity"] = 0.0
+
+    def _reset_position(self, core: _Core, z: np.ndarray, white2: float) -> None:
+        core.x[N] = z[0] - core.x[BN]
+        core.x[E] = z[1] - core.x[BE]
+        for i in (N, E):
+            core.p[i, :] = core.p[:, i] = 0.0
+        core.p[N, N] = white2 + core.p[BN, BN]
+        core.p[E, E] = white2 + core.p[BE, BE]
+        core.p[N, BN] = core.p[BN, N] = -core.p[BN, BN]
+        core.p[E, BE] = core.p[BE, E] = -core.p[BE, BE]
+        core.gnss_resets += 1
+        core.gnss_reject_since = None
+        core.last_fused["gnss_position"] = core.t_s
+        core.test_ratio["gnss_position"] = 0.0
+
+    def _update(self, core: _Core, sensor: str, z: np.ndarray, hx, hj, r: np.ndarray,
+                residual=None) -> bool:
+        x = core.x
+        h = hj(x)
+        _, _, nis = model.innovation(z, hx(x), h, core.p, r, residual)
+        gate = self._gate[z.size]
+        core.test_ratio[sensor] = nis / gate
+        if nis > gate:
+            core.rejected[sensor] += 1
+            return False
+        ekf = self._ekf
+        ekf.x = x[:, None].copy()
+        ekf.P = core.p
+        ekf.update(z[:, None], lambda xx: hj(xx[:, 0]), lambda xx: hx(xx[:, 0])[:, None], R=r,
+                   residual=(lambda a, b: residual(a[:, 0], b[:, 0])[:, None])
+                   if residual is not None else np.subtract)
+        core.x = ekf.x[:, 0].copy()
+        core.x[PSI] = float(wrap_pi(core.x[PSI]))
+        core.p = 0.5 * (ekf.P + ekf.P.T)
+        core.last_fused[sensor] = core.t_s
+        return True
+
+    # ------------------------------------------------------------------ estimates
+    def _health(self, t_s: float, core: _Core, eph_m: float) -> EstimatorHealth:
+        hc = self.cfg.health
+
+        def since(sensor: str) -> float:
+            t = core.last_fused.get(sensor)
+            return math.inf if t is None else max(0.0, t_s - t)
+
+        s_gnss, s_head, s_rate = since("gnss_position"), since("heading"), since("yaw_rate")
+        ratios = core.test_ratio
+        reason = "ok"
+        if not (core.heading_init and core.position_init):
+            reason = "not initialised: waiting for " + " and ".join(
+                n for n, ok in (("heading", core.heading_init),
+                                ("a GNSS position", core.position_init)) if not ok)
+        elif s_head > hc.heading_timeout_s:
+            reason = f"no heading fused for {s_head:.1f} s"
+        elif s_rate > hc.yaw_rate_timeout_s:
+            reason = f"no yaw rate fused for {s_rate:.1f} s"
+        elif s_gnss > hc.gnss_timeout_s:
+            reason = f"no GNSS position fused for {s_gnss:.1f} s: dead reckoning"
+        elif eph_m > hc.max_eph_m:
+            reason = f"position uncertainty eph {eph_m:.1f} m above {hc.max_eph_m} m"
+        else:
+            worst = max(SENSORS, key=lambda k: ratios[k])
+            if ratios[worst] > hc.max_test_ratio:
+                reason = (f"{worst.replace('_', ' ')} innovation rejected "
+                          f"(test ratio {ratios[worst]:.1f})")
+        return EstimatorHealth(
+            t_s=t_s,
+            healthy=reason == "ok",
+            reason=reason,
+            initialised=core.heading_init and core.position_init,
+            position_variance_m2=float(core.p[N, N] + core.p[E, E]),
+            gnss_position_test_ratio=ratios["gnss_position"],
+            gnss_velocity_test_ratio=ratios["gnss_velocity"],
+            heading_test_ratio=ratios["heading"],
+            yaw_rate_test_ratio=ratios["yaw_rate"],
+            time_since_gnss_s=s_gnss,
+            time_since_gnss_velocity_s=since("gnss_velocity"),
+            time_since_heading_s=s_head,
+            time_since_yaw_rate_s=s_rate,
+            rejected_gnss_position=core.rejected["gnss_position"],
+            rejected_gnss_velocity=core.rejected["gnss_velocity"],
+            rejected_heading=core.rejected["heading"],
+            rejected_yaw_rate=core.rejected["yaw_rate"],
+            late_dropped=self._late_dropped,
+            gnss_resets=core.gnss_resets,
+            gnss_velocity_resets=core.gnss_velocity_resets,
+        )
+
+    def _smoothed_position(self, t_s: float, x: np.ndarray, core: _Core) -> np.ndarray:
+        pos = x[[N, E]].copy()
+        c, s = math.cos(x[PSI]), math.sin(x[PSI])
+        vel = np.array([x[U] * c - x[V] * s, x[U] * s + x[V] * c])
+        tau = self.cfg.output_smoothing_time_constant_s
+        last = self._last_out
+        if tau <= 0.0 or last is None or not core.position_init or t_s - last[0] > 5.0 * tau:
+            self._offset = np.zeros(2)
+        else:
+            dt = t_s - last[0]
+            # the correction: where the filter puts us now, against where it put us last time
+            # moved on by the velocity it had then
+            correction = pos - (last[1] + last[2] * dt)
+            self._offset = (self._offset - correction) * math.exp(-dt / tau)
+        self._last_out = (t_s, pos, vel)
+        return pos + self._offset
+
+    def _make_estimate(self, t_s: float, x: np.ndarray, p: np.ndarray, core: _Core
+                       ) -> NavEstimate:
+        hc = self.cfg.health
+        out_pos = self._smoothed_position(t_s, x, core)
+        eph = math.sqrt(max(0.0, p[N, N] + p[E, E]))
+        evh = math.sqrt(max(0.0, p[U, U] + p[V, V]))
+        health = self._health(t_s, core, eph)
+        state = VesselState(
+            t_s=t_s, x_m=float(out_pos[0]), y_m=float(out_pos[1]),
+            psi_rad=float(wrap_pi(x[PSI])), u_m_s=float(x[U]), v_m_s=float(x[V]),
+            r_rad_s=float(x[R]),
+        )
+        return NavEstimate(
+            t_s=t_s,
+            state=state,
+            xy_valid=core.position_init and eph <= hc.max_eph_m,
+            heading_valid=core.heading_init
+            and math.sqrt(p[PSI, PSI]) <= hc.max_heading_sigma_rad,
+            velocity_valid=core.heading_init and core.position_init
+            and evh <= hc.max_velocity_sigma_m_s,
+            eph_m=eph,
+            evh_m_s=evh,
+            var_x_m2=float(p[N, N]),
+            var_y_m2=float(p[E, E]),
+            cov_xy_m2=float(p[N, E]),
+            var_psi_rad2=float(p[PSI, PSI]),
+            var_u_m2_s2=float(p[U, U]),
+            var_v_m2_s2=float(p[V, V]),
+            var_r_rad2_s2=float(p[R, R]),
+            gyro_bias_rad_s=float(x[BG]),
+            output_offset_x_m=float(self._offset[0]),
+            output_offset_y_m=float(self._offset[1]),
+            health=health,
+        )
+
+    def _uninitialised(self, t_s: float) -> NavEstimate:
+        core = _Core(t_s=t_s, x=np.zeros(DIM_X), p=_initial_covariance(self.cfg))
+        p = core.p
+        return NavEstimate(
+            t_s=t_s, state=VesselState(t_s=t_s, x_m=0.0, y_m=0.0, psi_rad=0.0, u_m_s=0.0,
+                                       v_m_s=0.0, r_rad_s=0.0),
+            xy_valid=False, heading_valid=False, velocity_valid=False,
+            eph_m=math.sqrt(p[N, N] + p[E, E]), evh_m_s=math.sqrt(p[U, U] + p[V, V]),
+            var_x_m2=float(p[N, N]), var_y_m2=float(p[E, E]), cov_xy_m2=0.0,
+            var_psi_rad2=float(p[PSI, PSI]), var_u_m2_s2=float(p[U, U]),
+            var_v_m2_s2=float(p[V, V]), var_r_rad2_s2=float(p[R, R]), gyro_bias_rad_s=0.0,
+            output_offset_x_m=0.0, output_offset_y_m=0.0,
+            health=self._health(t_s, core, math.sqrt(p[N, N] + p[E, E])),
+        )

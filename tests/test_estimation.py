@@ -1,0 +1,183 @@
+"""Navigation filter (autopilot/estimation): model functions, late fusion, gating, health."""
+
+from __future__ import annotations
+
+import itertools
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.estimation import NavigationFilter, model
+from autopilot.gnc import wrap_pi
+from autopilot.messages import VesselState
+from autopilot.vehicle.geo import GeoOrigin
+from drivers.measurements import GnssFix, GnssFixType, HeadingMeasurement, YawRateMeasurement
+from sitl.sensors import SensorSuite
+
+ORIGIN = GeoOrigin(31.2, 120.2)
+
+
+def _fix(t: float, n: float, e: float, vn: float = 2.0, ve: float = 0.0) -> GnssFix:
+    lat, lon = ORIGIN.to_geodetic(n, e)
+    return GnssFix(t_s=t, lat_deg=lat, lon_deg=lon, sog_m_s=math.hypot(vn, ve),
+                   cog_rad=math.atan2(ve, vn), fix_type=GnssFixType.FIX_3D, satellites_used=12,
+                   hdop=0.9, eph_m=1.8, sigma_sog_m_s=0.05, sigma_cog_rad=0.05)
+
+
+def _straight_line(duration_s: float, psi: float = 0.0, u: float = 2.0):
+    """Noise-free measurements of a boat on a straight line at u along ψ."""
+    ms = []
+    c, s = math.cos(psi), math.sin(psi)
+    for k in range(round(duration_s * 20)):
+        t = k * 0.05
+        ms.append(YawRateMeasurement(t_s=t, yaw_rate_rad_s=0.0, sigma_rad_s=0.005))
+        if k % 2 == 0:
+            ms.append(HeadingMeasurement(t_s=t, heading_rad=float(wrap_pi(psi)), sigma_rad=0.01))
+        if k % 4 == 0:
+            ms.append(_fix(t, u * t * c, u * t * s, u * c, u * s))
+    return ms
+
+
+def test_jacobians_match_finite_differences(cfg):
+    nf = NavigationFilter(cfg, ORIGIN)
+    noise = nf._noise
+    rng = np.random.default_rng(4)
+    for _ in range(20):
+        x = rng.normal(size=9) * np.array([50, 50, 2, 2, 0.5, 0.2, 0.01, 1, 1])
+        f = model.f_jacobian(x, 0.05, noise)
+        h_v = model.H_gnss_velocity(x)
+        num_f = np.zeros((9, 9))
+        num_h = np.zeros((2, 9))
+        for i in range(9):
+            dx = np.zeros(9)
+            dx[i] = 1e-6
+            d = model.fx(x + dx, 0.05, noise) - model.fx(x - dx, 0.05, noise)
+            d[2] = wrap_pi(d[2])
+            num_f[:, i] = d / 2e-6
+            num_h[:, i] = (model.h_gnss_velocity(x + dx) - model.h_gnss_velocity(x - dx)) / 2e-6
+        np.testing.assert_allclose(f, num_f, atol=1e-6)
+        np.testing.assert_allclose(h_v, num_h, atol=1e-6)
+
+
+def test_heading_residual_wraps():
+    assert model.heading_residual(np.array([math.radians(179.0)]),
+                                  np.array([math.radians(-179.0)]))[0] == pytest.approx(
+        math.radians(-2.0))
+
+
+def test_uninitialised_then_valid(cfg):
+    nf = NavigationFilter(cfg, ORIGIN)
+    est = nf.estimate(0.0)
+    assert not (est.xy_valid or est.heading_valid or est.velocity_valid)
+    assert not est.health.healthy and "not initialised" in est.health.reason
+    for m in _straight_line(5.0):
+        nf.push(m)
+    est = nf.estimate(5.0)
+    assert est.xy_valid and est.heading_valid and est.velocity_valid
+    assert est.health.healthy, est.health.reason
+    assert est.state.x_m == pytest.approx(10.0, abs=1.0)
+    assert est.state.u_m_s == pytest.approx(2.0, abs=0.05)
+
+
+def test_push_and_estimate_reject_bad_input(cfg):
+    nf = NavigationFilter(cfg, ORIGIN)
+    with pytest.raises(TypeError, match="GnssFix, HeadingMeasurement or YawRateMeasurement"):
+        nf.push(VesselState(0, 0, 0, 0, 0, 0, 0))
+    nf.estimate(1.0)
+    with pytest.raises(ValueError, match="backwards"):
+        nf.estimate(0.5)
+    with pytest.raises(ValueError, match="finite"):
+        nf.estimate(float("nan"))
+    with pytest.raises(TypeError, match="GeoOrigin"):
+        NavigationFilter(cfg, None)
+
+
+def test_late_measurements_fuse_at_their_own_time(cfg):
+    """GNSS fixes pushed 0.25 s late (after the newer heading and rate samples were fused)
+    give the same estimate as fusing everything in time-of-validity order."""
+    suite = SensorSuite(cfg, ORIGIN, 11)
+    polled: list[tuple[int, object]] = []  # (poll index, measurement)
+    for k in range(400):
+        t = k * 0.05
+        truth = VesselState(t_s=t, x_m=2.0 * t * math.cos(0.01 * t), y_m=5.0 * math.sin(0.05 * t),
+                            psi_rad=0.1, u_m_s=2.0, v_m_s=0.0, r_rad_s=0.0)
+        polled += [(k, m) for m in suite.poll(t, truth)]
+    # the GNSS fixes arrive 5 polls (0.25 s) after everything else of their poll
+    arrivals: dict[int, list] = {}
+    for k, m in polled:
+        arrivals.setdefault(k + 5 if isinstance(m, GnssFix) else k, []).append(m)
+    late = NavigationFilter(cfg, ORIGIN)
+    pushed = []
+    for k in range(400):
+        for m in arrivals.get(k, []):
+            late.push(m)
+            pushed.append(m)
+        b = late.estimate(k * 0.05)
+    in_order = NavigationFilter(cfg, ORIGIN)
+    for m in sorted(pushed, key=lambda m: m.t_s):
+        in_order.push(m)
+    a = in_order.estimate(399 * 0.05)
+    assert late.replays > 50
+    # the filter's own position (the output smoother depends on when estimate() was called)
+    assert b.state.x_m - b.output_offset_x_m == pytest.approx(a.state.x_m - a.output_offset_x_m,
+                                                              abs=1e-9)
+    assert b.state.psi_rad == pytest.approx(a.state.psi_rad, abs=1e-12)
+    assert b.state.u_m_s == pytest.approx(a.state.u_m_s, abs=1e-12)
+    assert b.var_x_m2 == pytest.approx(a.var_x_m2, rel=1e-9)
+
+
+def test_too_late_measurement_is_dropped_and_counted(cfg):
+    nf = NavigationFilter(cfg, ORIGIN)
+    for m in _straight_line(5.0):
+        nf.push(m)
+    nf.estimate(5.0)
+    nf.push(HeadingMeasurement(t_s=5.0 - cfg.estimator.max_delay_s - 0.5, heading_rad=0.0,
+                               sigma_rad=0.01))
+    est = nf.estimate(5.0)
+    assert est.health.late_dropped == 1
+
+
+def test_heading_glitch_and_gnss_jump_are_rejected_and_counted(cfg):
+    nf = NavigationFilter(cfg, ORIGIN)
+    for m in _straight_line(10.0):
+        nf.push(m)
+    before = nf.estimate(10.0)
+    nf.push(HeadingMeasurement(t_s=10.0, heading_rad=math.radians(30.0), sigma_rad=0.01))
+    nf.push(_fix(10.0, 20.0 + 20.0, 0.0))
+    after = nf.estimate(10.0)
+    h = after.health
+    assert h.rejected_heading == before.health.rejected_heading + 1
+    assert h.rejected_gnss_position == before.health.rejected_gnss_position + 1
+    assert h.heading_test_ratio > 1.0 and h.gnss_position_test_ratio > 1.0
+    assert not h.healthy and "rejected" in h.reason
+    assert after.state.psi_rad == pytest.approx(before.state.psi_rad, abs=1e-3)
+    assert after.state.x_m == pytest.approx(before.state.x_m, abs=0.05)
+
+
+def test_heading_across_the_wrap_does_not_jump(cfg):
+    """A boat heading due south (ψ = ±π): the measurements flip between +179.9° and −179.9°
+    and the estimate must stay at ±π, not average to 0."""
+    nf = NavigationFilter(cfg, ORIGIN)
+    for m in _straight_line(10.0, psi=math.pi - 1e-3):
+        nf.push(m)
+    for k in range(10):
+        nf.push(HeadingMeasurement(t_s=10.0 + 0.1 * k, heading_rad=-math.pi + 1e-3 * (k % 3),
+                                   sigma_rad=0.01))
+    est = nf.estimate(11.0)
+    assert abs(wrap_pi(est.state.psi_rad - math.pi)) < 0.01
+    assert est.health.rejected_heading == 0
+
+
+def test_outage_grows_covariance_and_health_reports_it(cfg):
+    nf = NavigationFilter(cfg, ORIGIN)
+    ms = [m for m in _straight_line(20.0) if not (isinstance(m, GnssFix) and m.t_s >= 10.0)]
+    for m in ms:
+        nf.push(m)
+    eph = []
+    for t in (10.0, 12.0, 15.0, 19.9):
+        est = nf.estimate(t)
+        eph.append(est.eph_m)
+    assert all(b > a for a, b in itertools.pairwise(eph))
+    assert not est.health.healthy and "no GNSS position" in est.health.reason
+    assert est.health.time_since_gnss_s == pytest.approx(19.9 - 9.8, abs=0.01)
