@@ -63,7 +63,6 @@ class _Ekf(ExtendedKalmanFilter):
         super().__init__(dim_x=DIM_X, dim_z=1)
         self._noise = noise
         self._dt = 0.0
-        self._q_cache: dict[float, np.ndarray] = {}
 
     def predict_x(self, u=0) -> None:
         self.x = model.fx(self.x[:, 0], self._dt, self._noise)[:, None]
@@ -73,12 +72,7 @@ class _Ekf(ExtendedKalmanFilter):
         x = self.x[:, 0]
         self._dt = dt_s
         self.F = model.f_jacobian(x, dt_s, self._noise)
-        q = self._q_cache.get(dt_s)
-        if q is None:
-            q = model.process_covariance(dt_s, self._noise)
-            if len(self._q_cache) < 256:
-                self._q_cache[dt_s] = q
-        self.Q = q
+        self.Q = model.process_covariance(x, dt_s, self._noise)
         self.predict()
 
 

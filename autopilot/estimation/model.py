@@ -84,19 +84,37 @@ def f_jacobian(x: np.ndarray, dt_s: float, p: ProcessNoise) -> np.ndarray:
     return f
 
 
-def process_covariance(dt_s: float, p: ProcessNoise) -> np.ndarray:
-    """Q(Δt): the white accelerations and the gyro-bias walk to first order, G Q_c Gᵀ Δt
-    (the velocity → position coupling they cause enters through F P Fᵀ; the neglected
-    Δt²/2 cross terms are < 3 % of the position growth at Δt ≤ 0.05 s), plus the exact discrete
-    Gauss–Markov variance σ_β² (1 − e^(−2Δt/τ_β)) of the GNSS bias. Diagonal."""
-    q = np.zeros(DIM_X)
-    q[U] = p.q_surge_m2_s3 * dt_s
-    q[V] = p.q_sway_m2_s3 * dt_s
-    q[R] = p.q_yaw_rad2_s3 * dt_s
-    q[BG] = p.q_gyro_bias_rad2_s3 * dt_s
-    q[BN] = q[BE] = p.gnss_bias_sigma_m**2 * (
+def process_covariance(x: np.ndarray, dt_s: float, p: ProcessNoise) -> np.ndarray:
+    """Q(Δt) = ∫₀^Δt Φ(s) G Q_c Gᵀ Φ(s)ᵀ ds for the white accelerations, to third order in Δt:
+    with R₂ = R(ψ_m) and W = diag(q_u, q_v),
+
+        Q_νν = W Δt,  Q_pν = R₂ W Δt²/2,  Q_pp = R₂ W R₂ᵀ Δt³/3      (p = [n, e], ν = [u, v])
+        Q_rr = q_r Δt,  Q_ψr = q_r Δt²/2,  Q_ψψ = q_r Δt³/3,  Q_bb = q_b Δt
+
+    (the Δt³ terms are how a latency-long prediction of a fast-yawing hull grows its heading
+    variance), plus the exact discrete Gauss–Markov variance σ_β² (1 − e^(−2Δt/τ_β)) of the
+    GNSS bias."""
+    psi_m = x[PSI] + 0.5 * x[R] * dt_s
+    c, s = math.cos(psi_m), math.sin(psi_m)
+    qu, qv, qr = p.q_surge_m2_s3, p.q_sway_m2_s3, p.q_yaw_rad2_s3
+    d2, d3 = 0.5 * dt_s**2, dt_s**3 / 3.0
+    q = np.zeros((DIM_X, DIM_X))
+    q[U, U] = qu * dt_s
+    q[V, V] = qv * dt_s
+    q[R, R] = qr * dt_s
+    q[BG, BG] = p.q_gyro_bias_rad2_s3 * dt_s
+    q[PSI, PSI] = qr * d3
+    q[PSI, R] = q[R, PSI] = qr * d2
+    q[N, U] = q[U, N] = c * qu * d2
+    q[N, V] = q[V, N] = -s * qv * d2
+    q[E, U] = q[U, E] = s * qu * d2
+    q[E, V] = q[V, E] = c * qv * d2
+    q[N, N] = (c * c * qu + s * s * qv) * d3
+    q[E, E] = (s * s * qu + c * c * qv) * d3
+    q[N, E] = q[E, N] = c * s * (qu - qv) * d3
+    q[BN, BN] = q[BE, BE] = p.gnss_bias_sigma_m**2 * (
         1.0 - math.exp(-2.0 * dt_s / p.gnss_bias_time_constant_s))
-    return np.diag(q)
+    return q
 
 
 # --------------------------------------------------------------------------- measurements
