@@ -111,6 +111,8 @@ class EstimatorHealth:
     late_dropped: int  # older than the filter's buffer could re-fuse
     gnss_resets: int  # position reset to GNSS after a long rejection
     gnss_velocity_resets: int  # velocity reset to GNSS after a long rejection
+    heading_resets: int  # heading reset to the sensor after a long rejection
+    yaw_rate_resets: int  # yaw rate reset to the gyro after a long rejection
 
     @property
     def rejected_total(self) -> int:

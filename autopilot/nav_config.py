@@ -154,11 +154,14 @@ class EstimatorConfig(_Section):
     # the receiver's slowly wandering error, modelled as a first-order Gauss–Markov state
     gnss_bias_sigma_m: float = Field(gt=0.0, le=100.0, allow_inf_nan=False)
     gnss_bias_time_constant_s: float = Field(gt=0.0, le=1e5, allow_inf_nan=False)
-    # GNSS position rejected this long without a break → reset position to GNSS (PX4 style)
-    gnss_reset_after_s: float = Field(gt=0.0, le=600.0, allow_inf_nan=False)
-    # GNSS velocity rejected this long without a break → reset velocity to it (the random-walk
-    # model fell behind a hard manoeuvre; without a reset the gate would lock it out)
-    gnss_velocity_reset_after_s: float = Field(gt=0.0, le=600.0, allow_inf_nan=False)
+    # GNSS position (heading) rejected this long without a break → reset the position to GNSS
+    # (the heading to the sensor), PX4 style: longer than a glitch, so glitches stay rejected
+    position_reset_after_s: float = Field(gt=0.0, le=600.0, allow_inf_nan=False)
+    heading_reset_after_s: float = Field(gt=0.0, le=600.0, allow_inf_nan=False)
+    # A rate state (velocity over ground, yaw rate) whose measurements
+    # are rejected this long without a break is reset to them: the random-walk model fell
+    # behind a hard manoeuvre, and without a reset the gate would lock the sensor out
+    measured_state_reset_after_s: float = Field(gt=0.0, le=600.0, allow_inf_nan=False)
     # position corrections reach the output through a first-order lag (0 = off): no jumps
     output_smoothing_time_constant_s: float = Field(ge=0.0, le=60.0, allow_inf_nan=False)
     health: EstimatorHealthConfig

@@ -225,15 +225,20 @@ estimator:
   gate_probability: 0.9999 # χ² gate: NIS above chi2.ppf(0.9999, dof) is rejected (≈ 3.9σ in 1-D)
   # White-noise densities driving the body velocities. Chosen so the 3σ band holds the error
   # over a 10 s GNSS outage on Tests 1 and 2 in the default sea (docs/estimation.md, NEES).
-  q_surge_m2_s3: 0.02      # m²/s³
+  q_surge_m2_s3: 0.05      # m²/s³
   q_sway_m2_s3: 0.05       # m²/s³
-  q_yaw_rad2_s3: 0.002     # rad²/s³
+  q_yaw_rad2_s3: 0.01      # rad²/s³
   gyro_bias_random_walk_deg_s_rt_s: 0.005   # deg/s/√s
   initial_gyro_bias_sigma_deg_s: 0.5        # deg/s
   gnss_bias_sigma_m: 1.5   # m; the receiver's slowly wandering error (bias state)
   gnss_bias_time_constant_s: 120.0          # s
-  gnss_reset_after_s: 5.0  # s of continuous GNSS rejection before a position reset (PX4 style)
-  gnss_velocity_reset_after_s: 1.0  # s of continuous GNSS velocity rejection before a reset
+  # s of continuous rejection before the position is reset to GNSS, the heading to the heading
+  # sensor (PX4 style); longer than any glitch the gate should ride through
+  position_reset_after_s: 5.0
+  heading_reset_after_s: 5.0
+  # s of continuous rejection of GNSS velocity or yaw rate before that state is reset to the
+  # measurement (the random-walk model fell behind a hard manoeuvre: without it, a lock-out)
+  measured_state_reset_after_s: 1.0
   output_smoothing_time_constant_s: 1.0     # s; corrections reach the controller smoothly
   health:
     max_eph_m: 10.0        # m; xy_valid while eph (= √(σ_n² + σ_e²)) is below

@@ -44,6 +44,7 @@ from autopilot.trajectory import (
 )
 from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vessel import HullParams
+from drivers.measurements import GnssFix
 from sitl.environment import EnvironmentToggles
 from sitl.plant import Plant
 from sitl.sensors import SensorSuite
@@ -149,6 +150,7 @@ class RunLog:
     est_offset: list[tuple[float, float]] = field(default_factory=list)
     est_ms: list[float] = field(default_factory=list)
     est_health: list = field(default_factory=list)
+    gnss_raw_err: list[tuple[float, float]] = field(default_factory=list)  # fix − truth, m
 
 
 @dataclass(frozen=True)
@@ -273,7 +275,9 @@ def run_scenario(
         metrics["rho_zeta"] = rho_zeta
     metrics["estimator_kind"] = estimator
     if nav is not None:
+        log.gnss_raw_err = nav.gnss_raw_err
         metrics["estimator"] = estimator_scores(log)
+        metrics["estimator"]["sensor_faults_delivered"] = dict(nav.sensors.faulted)
     return RunResult(scenario, controller, seed, as_printed, metrics, log)
 
 
@@ -284,8 +288,11 @@ class _NavLoop:
     def __init__(self, cfg: ExplorerConfig, seed: int, plant: Plant, period_s: float) -> None:
         h = cfg.vehicle.home
         origin = GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
+        self.origin = origin
         self.sensors = SensorSuite(cfg, origin, seed)
         self.filter = NavigationFilter(cfg, origin)
+        self._truth: dict[int, object] = {}  # poll index → truth, for the raw GNSS errors
+        self.gnss_raw_err: list[tuple[float, float]] = []
         self.plant = plant
         self.period_s = period_s
         self._sub = max(1, round(period_s / SENSOR_STEP_S))
@@ -297,10 +304,21 @@ class _NavLoop:
             self._poll(t, replace(at_rest, t_s=t))
 
     def _poll(self, t: float, truth) -> None:
+        self._truth[round(t / SENSOR_STEP_S)] = truth
         c0 = time.perf_counter()
-        for m in self.sensors.poll(t, truth):
+        ms = self.sensors.poll(t, truth)
+        for m in ms:
             self.filter.push(m)
         self._push_ms += (time.perf_counter() - c0) * 1e3
+        for m in ms:  # the raw receiver error, for comparison with the filter's
+            if isinstance(m, GnssFix) and m.has_position:
+                tr = self._truth.get(round(m.t_s / SENSOR_STEP_S))
+                if tr is not None:
+                    n_m, e_m = self.origin.to_ned(m.lat_deg, m.lon_deg)
+                    self.gnss_raw_err.append((n_m - tr.x_m, e_m - tr.y_m))
+        if len(self._truth) > 200:
+            for k in sorted(self._truth)[:100]:
+                del self._truth[k]
 
     def estimate(self, t: float, truth, log: RunLog):
         self._poll(t, truth)
@@ -343,8 +361,11 @@ def estimator_scores(log: RunLog) -> dict:
         "gnss_position": h.rejected_gnss_position, "gnss_velocity": h.rejected_gnss_velocity,
         "heading": h.rejected_heading, "yaw_rate": h.rejected_yaw_rate,
         "total": h.rejected_total}
+    raw = np.asarray(log.gnss_raw_err, dtype=float).reshape(-1, 2)
     return {
         "rms_position_m": float(np.sqrt(np.mean(pos**2))),
+        "rms_raw_gnss_position_m": float(np.sqrt(np.mean(np.sum(raw**2, axis=1))))
+        if len(raw) else None,
         "rms_heading_rad": float(np.sqrt(np.mean(d[:, 2] ** 2))),
         "rms_surge_m_s": float(np.sqrt(np.mean(d[:, 3] ** 2))),
         "rms_sway_m_s": float(np.sqrt(np.mean(d[:, 4] ** 2))),
@@ -353,7 +374,9 @@ def estimator_scores(log: RunLog) -> dict:
         "rejected_measurements": rejected,
         "late_dropped": 0 if h is None else h.late_dropped,
         "gnss_resets": 0 if h is None else h.gnss_resets,
-        "gnss_velocity_resets": 0 if h is None else h.gnss_velocity_resets,
+        "state_resets": {} if h is None else {
+            "gnss_velocity": h.gnss_velocity_resets, "heading": h.heading_resets,
+            "yaw_rate": h.yaw_rate_resets},
         "unhealthy_fraction": float(np.mean([not x.healthy for x in log.est_health]))
         if log.est_health else 0.0,
         "filter_step_ms": {"median": float(np.median(ms)), "p99": float(np.percentile(ms, 99)),

@@ -86,6 +86,9 @@ class SensorSuite:
         self._seq = itertools.count()
         self._t_last: float | None = None
         self.dropped = {"gnss": 0, "heading": 0, "yaw_rate": 0}  # lost to dropouts
+        # delivered measurements that carry an injected fault (what a filter should reject)
+        self.faulted = {"gnss_jump": 0, "heading_glitch": 0, "gnss_outage": 0}
+        self._fault_kind: str | None = None  # fault of the sample being taken
 
     # ------------------------------------------------------------------ truth of the errors
     @property
@@ -123,12 +126,15 @@ class SensorSuite:
                 # next epoch: the first one after t_s on this sensor's grid
                 k = max(1, math.floor((t_s - base) / period + _EPS_S) + 1)
                 self._next[name] = base + k * period
+                self._fault_kind = None
                 m = sample(t_s, truth)
                 rng = {"gnss": self._rng_gnss, "heading": self._rng_heading,
                        "yaw_rate": self._rng_rate}[name]
                 if rng.random() < sensor.dropout_probability:
                     self.dropped[name] += 1
                 else:
+                    if self._fault_kind is not None:
+                        self.faulted[self._fault_kind] += 1
                     heapq.heappush(self._queue, (t_s + sensor.latency_s, next(self._seq), m))
         out: list[Measurement] = []
         while self._queue and self._queue[0][0] <= t_s + _EPS_S:
@@ -158,6 +164,7 @@ class SensorSuite:
             if j.active(t_s):
                 n_m += j.north_m
                 e_m += j.east_m
+                self._fault_kind = "gnss_jump"
         c, s = math.cos(truth.psi_rad), math.sin(truth.psi_rad)
         vn = truth.u_m_s * c - truth.v_m_s * s
         ve = truth.u_m_s * s + truth.v_m_s * c
@@ -168,6 +175,7 @@ class SensorSuite:
         ve += g.sog_noise_m_s * along * de + sigma_cross * cross * dn
         sigma_cog = g.cog_noise_at_1_m_s_rad
         if any(o.active(t_s) for o in faults.gnss_outages):
+            self._fault_kind = "gnss_outage"
             return GnssFix(
                 t_s=t_s, lat_deg=self.origin.lat_deg, lon_deg=self.origin.lon_deg,
                 sog_m_s=0.0, cog_rad=0.0, fix_type=GnssFixType.NO_FIX, satellites_used=0,
@@ -189,6 +197,7 @@ class SensorSuite:
         for gl in self.cfg.faults.heading_glitches:
             if gl.active(t_s):
                 psi += math.radians(gl.offset_deg)
+                self._fault_kind = "heading_glitch"
         return HeadingMeasurement(t_s=t_s, heading_rad=float(wrap_pi(psi)), sigma_rad=h.noise_rad)
 
     def _sample_rate(self, t_s: float, truth: VesselState) -> YawRateMeasurement:

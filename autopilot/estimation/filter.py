@@ -16,7 +16,7 @@ Gating
     Each innovation's NIS = yᵀS⁻¹y is compared with the χ² quantile at
     ``estimator.gate_probability`` for its dimension; beyond it the measurement is not fused and
     the sensor's rejection count rises. GNSS positions rejected without a break for
-    ``gnss_reset_after_s`` reset the position to GNSS (PX4's reset), so a real jump of the
+    ``position_reset_after_s`` reset the position to GNSS (PX4's reset), so a real jump of the
     antenna (or a filter that has drifted off) cannot lock the GNSS out forever.
 
 Output smoothing
@@ -89,13 +89,15 @@ class _Core:
     test_ratio: dict[str, float] = field(default_factory=lambda: dict.fromkeys(SENSORS, 0.0))
     rejected: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SENSORS, 0))
     gnss_reject_since: float | None = None
-    gnss_vel_reject_since: float | None = None
+    # first of the current run of rejections, per directly measured state
+    reject_since: dict[str, float] = field(default_factory=dict)
     gnss_resets: int = 0
-    gnss_velocity_resets: int = 0
+    resets: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SENSORS[1:], 0))
 
     def copy(self) -> _Core:
         return replace(self, x=self.x.copy(), p=self.p.copy(), last_fused=dict(self.last_fused),
-                       test_ratio=dict(self.test_ratio), rejected=dict(self.rejected))
+                       test_ratio=dict(self.test_ratio), rejected=dict(self.rejected),
+                       reject_since=dict(self.reject_since), resets=dict(self.resets))
 
 
 def _initial_covariance(cfg: EstimatorConfig) -> np.ndarray:
@@ -259,11 +261,18 @@ class NavigationFilter:
                 core.heading_init = True
                 core.last_fused["heading"] = m.t_s
                 return
-            self._update(core, "heading", z, model.h_heading, model.H_heading,
-                         np.array([[m.sigma_rad**2]]), model.heading_residual)
+            ok = self._update(core, "heading", z, model.h_heading, model.H_heading,
+                              np.array([[m.sigma_rad**2]]), model.heading_residual)
+            if self._reset_due(core, "heading", ok, m.t_s, self.cfg.heading_reset_after_s):
+                core.x[PSI] = float(wrap_pi(m.heading_rad))
+                self._reset_states(core, "heading", [PSI], np.array([[m.sigma_rad**2]]))
         elif isinstance(m, YawRateMeasurement):
-            self._update(core, "yaw_rate", np.array([m.yaw_rate_rad_s]), model.h_yaw_rate,
-                         model.H_yaw_rate, np.array([[m.sigma_rad_s**2]]))
+            ok = self._update(core, "yaw_rate", np.array([m.yaw_rate_rad_s]), model.h_yaw_rate,
+                              model.H_yaw_rate, np.array([[m.sigma_rad_s**2]]))
+            if self._reset_due(core, "yaw_rate", ok, m.t_s):
+                core.x[R] = m.yaw_rate_rad_s - core.x[BG]
+                self._reset_states(core, "yaw_rate", [R],
+                                   np.array([[m.sigma_rad_s**2 + core.p[BG, BG]]]))
         else:
             self._fuse_gnss(core, m)
 
@@ -288,33 +297,42 @@ class NavigationFilter:
             else:
                 if core.gnss_reject_since is None:
                     core.gnss_reject_since = m.t_s
-                elif m.t_s - core.gnss_reject_since >= self.cfg.gnss_reset_after_s:
+                elif m.t_s - core.gnss_reject_since >= self.cfg.position_reset_after_s:
                     self._reset_position(core, z, white2)
         if core.heading_init:
             zv, rv = model.gnss_velocity_measurement(m.sog_m_s, m.cog_rad, m.sigma_sog_m_s,
                                                      m.sigma_cog_rad)
             ok = self._update(core, "gnss_velocity", zv, model.h_gnss_velocity,
                               model.H_gnss_velocity, rv)
-            if ok:
-                core.gnss_vel_reject_since = None
-            elif core.gnss_vel_reject_since is None:
-                core.gnss_vel_reject_since = m.t_s
-            elif m.t_s - core.gnss_vel_reject_since >= self.cfg.gnss_velocity_reset_after_s:
-                self._reset_velocity(core, zv, rv)
+            if self._reset_due(core, "gnss_velocity", ok, m.t_s):
+                # body velocity from the measured ground velocity and the heading, with the
+                # measurement's covariance rotated into body axes
+                c, s = math.cos(core.x[PSI]), math.sin(core.x[PSI])
+                rot_t = np.array([[c, s], [-s, c]])  # NED → body
+                core.x[[U, V]] = rot_t @ zv
+                self._reset_states(core, "gnss_velocity", [U, V], rot_t @ rv @ rot_t.T)
 
-    def _reset_velocity(self, core: _Core, zv: np.ndarray, rv: np.ndarray) -> None:
-        """Body velocity from the measured ground velocity and the heading, with the
-        measurement's covariance rotated into body axes."""
-        c, s = math.cos(core.x[PSI]), math.sin(core.x[PSI])
-        rot_t = np.array([[c, s], [-s, c]])  # NED → body
-        core.x[[U, V]] = rot_t @ zv
-        for i in (U, V):
+    def _reset_due(self, core: _Core, sensor: str, accepted: bool, t_s: float,
+                   after_s: float | None = None) -> bool:
+        """Track runs of rejections; True once one has lasted ``after_s`` (default
+        measured_state_reset_after_s)."""
+        if accepted:
+            core.reject_since.pop(sensor, None)
+            return False
+        since = core.reject_since.setdefault(sensor, t_s)
+        limit = self.cfg.measured_state_reset_after_s if after_s is None else after_s
+        return t_s - since >= limit
+
+    def _reset_states(self, core: _Core, sensor: str, idx: list[int], cov: np.ndarray) -> None:
+        """Set the states ``idx`` (already written into x) to the measurement: their
+        covariance is the measurement's, uncorrelated with the rest."""
+        for i in idx:
             core.p[i, :] = core.p[:, i] = 0.0
-        core.p[np.ix_([U, V], [U, V])] = rot_t @ rv @ rot_t.T
-        core.gnss_velocity_resets += 1
-        core.gnss_vel_reject_since = None
-        core.last_fused["gnss_velocity"] = core.t_s
-        core.test_ratio["gnss_velocity"] = 0.0
+        core.p[np.ix_(idx, idx)] = cov
+        core.resets[sensor] += 1
+        core.reject_since.pop(sensor, None)
+        core.last_fused[sensor] = core.t_s
+        core.test_ratio[sensor] = 0.0
 
     def _reset_position(self, core: _Core, z: np.ndarray, white2: float) -> None:
         core.x[N] = z[0] - core.x[BN]
@@ -400,7 +418,9 @@ class NavigationFilter:
             rejected_yaw_rate=core.rejected["yaw_rate"],
             late_dropped=self._late_dropped,
             gnss_resets=core.gnss_resets,
-            gnss_velocity_resets=core.gnss_velocity_resets,
+            gnss_velocity_resets=core.resets["gnss_velocity"],
+            heading_resets=core.resets["heading"],
+            yaw_rate_resets=core.resets["yaw_rate"],
         )
 
     def _smoothed_position(self, t_s: float, x: np.ndarray, core: _Core) -> np.ndarray:
