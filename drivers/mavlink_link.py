@@ -13,6 +13,10 @@ take):
                               and a bare ``/dev/…`` path (default 57600 Bd)
 ============================  =========================================================
 
+On TCP a frame the kernel does not take whole is kept and its rest sent on later polls (never a
+torn frame on the wire); a peer that falls more than ``tcp_tx_buffer_bytes`` behind loses whole
+new frames (``LinkStats.tx_dropped``) until it catches up, as a radio link loses packets.
+
 MAVLink 2 only: MAVLink 1 frames are dropped and counted (``LinkStats.v1_dropped``); every
 packet we send is MAVLink 2, signed when the shared :class:`~drivers.mavlink_signing.Signer` has
 a key. Each received packet's signature is classified (good / bad / replayed / unsigned) and
@@ -41,6 +45,10 @@ from drivers.mavlink_tlog import TlogWriter
 
 MAX_UDP_PEERS = 8  # a udpin port serves a handful of stations; the oldest is forgotten beyond
 DEFAULT_SERIAL_BAUD = 57600
+# Bytes a TCP peer may fall behind before whole new frames are dropped for it: ~1 s of our
+# telemetry at its default rates (≈ 6 kB/s) many times over, yet small enough that a station that
+# stops reading cannot make the vehicle hold megabytes of stale telemetry.
+DEFAULT_TCP_TX_BUFFER_BYTES = 65536
 
 
 class LinkError(ValueError):
@@ -66,6 +74,7 @@ class LinkStats:
     v1_dropped: int = 0  # MAVLink 1 frames (we speak MAVLink 2 only)
     bad_frames: int = 0  # CRC / length / prefix errors
     send_errors: int = 0
+    tx_dropped: int = 0  # whole frames not queued for a TCP peer whose buffer was full
     signature: dict[str, int] = field(default_factory=lambda: {s.value: 0 for s in SignatureStatus})
 
 
@@ -92,6 +101,8 @@ def _split_host_port(url: str, rest: str) -> tuple[str, int]:
 # --------------------------------------------------------------------------- transports
 class _Transport:
     """Byte-level transport. ``recv`` returns (peer key, data, loopback) chunks, never blocks."""
+
+    tx_dropped = 0  # whole frames dropped because a peer's send buffer was full
 
     def recv(self) -> list[tuple[Any, bytes, bool]]:
         raise NotImplementedError
@@ -167,10 +178,59 @@ class _UdpTransport(_Transport):
         self.sock.close()
 
 
+class _StreamSender:
+    """Non-blocking, frame-preserving writes to one stream socket.
+
+    A non-blocking ``sendall`` that would block raises after sending an unknown part of the
+    frame, which leaves a torn frame on the wire and desynchronises the peer's parser until the
+    next magic byte. Instead: ``socket.send`` what the kernel takes now, keep the rest, and
+    :meth:`flush` it first on later calls (every poll). The backlog is bounded: a frame that
+    does not fit whole is dropped whole (counted), so the stream only ever carries whole frames.
+    """
+
+    def __init__(self, sock: socket.socket, limit_bytes: int) -> None:
+        self.sock = sock
+        self.limit_bytes = limit_bytes
+        self.pending = bytearray()
+
+    def flush(self) -> None:
+        """Send as much of the backlog as the socket takes now; raises OSError if it is gone."""
+        while self.pending:
+            try:
+                n = self.sock.send(self.pending)
+            except (BlockingIOError, InterruptedError):
+                return
+            if n <= 0:
+                return
+            del self.pending[:n]
+
+    def send(self, data: bytes) -> bool:
+        """Queue one whole frame and send what can go now; False if it was dropped."""
+        self.flush()
+        if self.pending:
+            if len(self.pending) + len(data) > self.limit_bytes:
+                return False
+            self.pending += data
+            return True
+        try:
+            n = self.sock.send(data)
+        except (BlockingIOError, InterruptedError):
+            n = 0
+        if n < len(data):
+            self.pending += data[n:]  # the tail of a frame that has begun must follow it
+        return True
+
+
 class _TcpClientTransport(_Transport):
-    def __init__(self, url: str, host: str, port: int, reconnect_s: float) -> None:
+    def __init__(
+        self, url: str, host: str, port: int, reconnect_s: float,
+        tx_buffer_bytes: int = DEFAULT_TCP_TX_BUFFER_BYTES,
+    ) -> None:
         self.url, self.addr, self.reconnect_s = url, (host, port), reconnect_s
+        self.tx_buffer_bytes = tx_buffer_bytes
         self.sock: socket.socket | None = None
+        self._sender: _StreamSender | None = None
+        self.tx_dropped = 0
         self._next_try = 0.0
         self._connect()
 
@@ -186,17 +246,24 @@ class _TcpClientTransport(_Transport):
         s.setblocking(False)
         s.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
         self.sock = s
+        self._sender = _StreamSender(s, self.tx_buffer_bytes)
 
     def _drop(self) -> None:
         if self.sock is not None:
             self.sock.close()
         self.sock = None
+        self._sender = None  # a new connection starts with a clean stream
 
     def recv(self) -> list[tuple[Any, bytes, bool]]:
         if self.sock is None:
             self._connect()
             if self.sock is None:
                 return []
+        try:
+            self._sender.flush()
+        except OSError:
+            self._drop()
+            return []
         out = []
         while self.sock is not None:
             try:
@@ -213,23 +280,32 @@ class _TcpClientTransport(_Transport):
         return out
 
     def send(self, data: bytes) -> int:
-        if self.sock is None:
+        if self.sock is None or self._sender is None:
             return 0
         try:
-            self.sock.sendall(data)
-        except (BlockingIOError, InterruptedError):
-            return 0
+            queued = self._sender.send(data)
         except OSError:
             self._drop()
             return 0
-        return 1
+        if not queued:
+            self.tx_dropped += 1
+        return int(queued)
+
+    @property
+    def pending_bytes(self) -> int:
+        return len(self._sender.pending) if self._sender is not None else 0
 
     def close(self) -> None:
         self._drop()
 
 
 class _TcpServerTransport(_Transport):
-    def __init__(self, url: str, host: str, port: int) -> None:
+    def __init__(
+        self, url: str, host: str, port: int,
+        tx_buffer_bytes: int = DEFAULT_TCP_TX_BUFFER_BYTES,
+    ) -> None:
+        self.tx_buffer_bytes = tx_buffer_bytes
+        self.tx_dropped = 0
         self.srv = socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET)
         self.srv.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
         try:
@@ -240,10 +316,21 @@ class _TcpServerTransport(_Transport):
         self.srv.listen(4)
         self.srv.setblocking(False)
         self.clients: dict[Any, socket.socket] = {}
+        self._senders: dict[Any, _StreamSender] = {}
 
     @property
     def local_address(self) -> Any:
         return self.srv.getsockname()
+
+    def _forget(self, addr: Any) -> None:
+        c = self.clients.pop(addr, None)
+        if c is not None:
+            c.close()
+        self._senders.pop(addr, None)
+
+    @property
+    def pending_bytes(self) -> int:
+        return sum(len(s.pending) for s in self._senders.values())
 
     def recv(self) -> list[tuple[Any, bytes, bool]]:
         while True:
@@ -254,7 +341,13 @@ class _TcpServerTransport(_Transport):
             c.setblocking(False)
             c.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
             self.clients[addr] = c
+            self._senders[addr] = _StreamSender(c, self.tx_buffer_bytes)
         out = []
+        for addr in list(self.clients):
+            try:
+                self._senders[addr].flush()
+            except OSError:
+                self._forget(addr)
         for addr, c in list(self.clients.items()):
             while True:
                 try:
@@ -264,29 +357,28 @@ class _TcpServerTransport(_Transport):
                 except OSError:
                     data = b""
                 if not data:
-                    c.close()
-                    del self.clients[addr]
+                    self._forget(addr)
                     break
                 out.append((addr, data, _is_loopback(addr[0])))
         return out
 
     def send(self, data: bytes) -> int:
         n = 0
-        for addr, c in list(self.clients.items()):
+        for addr in list(self.clients):
             try:
-                c.sendall(data)
-                n += 1
-            except (BlockingIOError, InterruptedError):
-                pass
+                if self._senders[addr].send(data):
+                    n += 1
+                else:
+                    self.tx_dropped += 1
             except OSError:
-                c.close()
-                del self.clients[addr]
+                self._forget(addr)
         return n
 
     def close(self) -> None:
         for c in self.clients.values():
             c.close()
         self.clients.clear()
+        self._senders.clear()
         self.srv.close()
 
 
@@ -375,7 +467,15 @@ class MavlinkLink:
         signer: Signer,
         tlog: TlogWriter | None = None,
         reconnect_s: float = 1.0,
+        tcp_tx_buffer_bytes: int = DEFAULT_TCP_TX_BUFFER_BYTES,
     ) -> None:
+        if isinstance(tcp_tx_buffer_bytes, bool) or not isinstance(tcp_tx_buffer_bytes, int) or (
+            tcp_tx_buffer_bytes < 280
+        ):
+            raise LinkError(
+                f"link {url!r}: tcp_tx_buffer_bytes must be an integer >= 280 (one whole MAVLink "
+                f"2 frame), got {tcp_tx_buffer_bytes!r}"
+            )
         self.url = url
         self.signer = signer
         self.tlog = tlog
@@ -386,9 +486,11 @@ class MavlinkLink:
         if kind in ("udpin", "udpout"):
             self.transport: _Transport = _UdpTransport(url, *args, listen=kind == "udpin")
         elif kind == "tcp":
-            self.transport = _TcpClientTransport(url, *args, reconnect_s=reconnect_s)
+            self.transport = _TcpClientTransport(
+                url, *args, reconnect_s=reconnect_s, tx_buffer_bytes=tcp_tx_buffer_bytes
+            )
         elif kind == "tcpin":
-            self.transport = _TcpServerTransport(url, *args)
+            self.transport = _TcpServerTransport(url, *args, tx_buffer_bytes=tcp_tx_buffer_bytes)
         else:
             self.transport = _SerialTransport(url, *args)
         self._packer = mavlink2.MAVLink(None, source_system, source_component)
@@ -462,6 +564,7 @@ class MavlinkLink:
         except OSError:
             self.stats.send_errors += 1
             return
+        self.stats.tx_dropped = self.transport.tx_dropped
         if reached:
             self.stats.tx_packets += 1
             self.stats.tx_bytes += len(buf)
