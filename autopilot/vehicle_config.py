@@ -66,8 +66,32 @@ class FailsafeConfig(_Section):
     gcs_action: int = Field(ge=0, le=1)  # 0 = HOLD, 1 = RTL
 
 
+# MAVLink 2 framing around a payload: 10-byte header + 2-byte CRC (a signature adds 13 more).
+FRAME_OVERHEAD_BYTES = 12
+HEARTBEAT_HZ = 1.0  # always streamed
+
+
+def frame_bytes(msg_id: int) -> int:
+    """Bytes of one unsigned MAVLink 2 frame of ``msg_id`` (full payload, no truncation)."""
+    from pymavlink.dialects.v20 import all as mavlink2
+
+    return FRAME_OVERHEAD_BYTES + mavlink2.mavlink_map[msg_id].unpacker.size
+
+
+def stream_msg_id(field_name: str) -> int:
+    """``attitude_hz`` → MAVLINK_MSG_ID_ATTITUDE (the rate fields are named after messages)."""
+    from pymavlink.dialects.v20 import all as mavlink2
+
+    return getattr(mavlink2, "MAVLINK_MSG_ID_" + field_name.removesuffix("_hz").upper())
+
+
 class TelemetryConfig(_Section):
-    """Default stream rates in Hz (0 = off); SET_MESSAGE_INTERVAL changes them at run time."""
+    """Default stream rates in Hz (0 = off); SET_MESSAGE_INTERVAL changes them at run time.
+
+    ``link_budget_bytes_s`` caps what the streams may take of every link (each stream goes to
+    every link): defaults, PARAM_SET of an SR_* rate, SET_MESSAGE_INTERVAL and
+    REQUEST_DATA_STREAM can never ask for more, counting HEARTBEAT and unsigned frames.
+    """
 
     sys_status_hz: float = _rate()
     gps_raw_int_hz: float = _rate()
@@ -79,6 +103,27 @@ class TelemetryConfig(_Section):
     servo_output_raw_hz: float = _rate()
     mission_current_hz: float = _rate()
     home_position_hz: float = _rate()
+    link_budget_bytes_s: float = Field(ge=100.0, le=1e7, allow_inf_nan=False)
+
+    def rates_hz(self) -> dict[int, float]:
+        """Default rate of every stream by message id (HEARTBEAT included)."""
+        from pymavlink.dialects.v20 import all as mavlink2
+
+        out = {stream_msg_id(f): getattr(self, f) for f in type(self).model_fields
+               if f.endswith("_hz")}
+        out[mavlink2.MAVLINK_MSG_ID_HEARTBEAT] = HEARTBEAT_HZ
+        return out
+
+    @model_validator(mode="after")
+    def _within_budget(self) -> TelemetryConfig:
+        load = sum(hz * frame_bytes(mid) for mid, hz in self.rates_hz().items())
+        if load > self.link_budget_bytes_s:
+            raise ValueError(
+                f"the default stream rates need {load:.0f} B/s per link (HEARTBEAT included), "
+                f"more than link_budget_bytes_s = {self.link_budget_bytes_s:g}; lower a rate or "
+                "raise the budget"
+            )
+        return self
 
 
 class SigningConfig(_Section):

@@ -178,6 +178,11 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     servo_output_raw_hz: 2.0      # Hz; thrusts and rudder angles
     mission_current_hz: 1.0       # Hz; ArduPilot streams it at 1 Hz as well
     home_position_hz: 0.1         # Hz; QGC also requests it, a slow stream catches late joiners
+    # B/s the streams may take of each link, whatever a station asks (SET_MESSAGE_INTERVAL,
+    # REQUEST_DATA_STREAM, SR_* parameters): a 57 600 Bd SiK radio carries ~5.7 kB/s both ways
+    # together, so 3 kB/s leaves room for the uplink and for replies. The defaults above need
+    # ~1.4 kB/s. Raise it for a wired or Wi-Fi link.
+    link_budget_bytes_s: 3000.0
   signing:                 # MAVLink 2 signing policy (docs/mavlink.md)
     loopback_exempt: false # unsigned commands from 127.0.0.1 are refused too (the issue's default)
     accept_setup_signing: true  # SETUP_SIGNING sets the key; once signing is on it must be signed

@@ -33,6 +33,7 @@ from __future__ import annotations
 import errno
 import ipaddress
 import socket
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -555,8 +556,14 @@ class MavlinkLink:
         return buf
 
     def send(self, msg: Any) -> None:
-        """Send one message to every peer of this link (and log it)."""
-        buf = self.pack(msg)
+        """Send one message to every peer of this link (and log it). A message that cannot be
+        encoded (a field out of its wire range) is counted in ``send_errors`` and dropped: one
+        bad reply must not stop the link."""
+        try:
+            buf = self.pack(msg)
+        except (struct.error, OverflowError, ValueError, TypeError):
+            self.stats.send_errors += 1
+            return
         if self.tlog is not None:
             self.tlog.write(buf)
         try:

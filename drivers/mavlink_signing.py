@@ -101,6 +101,11 @@ def is_signed_frame(msgbuf: bytes | bytearray) -> bool:
     return len(msgbuf) > 2 and msgbuf[0] == 0xFD and bool(msgbuf[2] & MAVLINK_IFLAG_SIGNED)
 
 
+# Largest initial timestamp SETUP_SIGNING may move us to: 2**48 (the field) less 2**32 ticks
+# (~5 days of 10 µs ticks at one packet per tick), so our own timestamps never overflow.
+MAX_SIGNING_TIMESTAMP = 2**48 - 2**32
+
+
 class Signer:
     """Signing state shared by all links: the key, our timestamp and every stream's last one.
 
@@ -141,7 +146,11 @@ class Signer:
             if key == bytes(32):
                 key = None  # the spec: an all-zero key disables signing
         self._key = bytes(key) if key is not None else None
-        self._timestamp = max(self._timestamp, int(initial_timestamp))
+        ts = int(initial_timestamp)
+        # The signature carries 48 bits of timestamp: a value near or past 2**48 (a hostile or
+        # corrupt SETUP_SIGNING) would overflow it within our next packets; ignore it.
+        if 0 <= ts < MAX_SIGNING_TIMESTAMP:
+            self._timestamp = max(self._timestamp, ts)
         self._streams.clear()
 
     # ------------------------------------------------------------------ timestamps

@@ -363,3 +363,78 @@ def test_any_command_gets_exactly_one_ack_and_never_raises(veh, cmd, params, as_
     if cmd not in Vehicle._COMMANDS:
         assert acks[0].result == M.MAV_RESULT_UNSUPPORTED
     veh.step(0.2, _state(0.2))  # and the vehicle still steps
+
+
+# ------------------------------------------------------------------------------ telemetry budget
+def _tel_cfg(raw_cfg, **changes):
+    from autopilot.config import ExplorerConfig
+
+    raw_cfg["vehicle"]["telemetry"].update(changes)
+    return ExplorerConfig.model_validate(raw_cfg)
+
+
+@pytest.mark.parametrize(
+    ("changes", "phrase"),
+    [
+        ({"link_budget_bytes_s": 1000.0}, "need 1331 B/s per link"),  # defaults need 1331 B/s
+        ({"attitude_hz": 50.0, "link_budget_bytes_s": 1500.0}, "more than link_budget_bytes_s"),
+        ({"link_budget_bytes_s": 0.0}, "greater than or equal to 100"),
+        ({"link_budget_bytes_s": float("nan")}, "finite number"),
+    ],
+)
+def test_telemetry_budget_is_validated_in_the_config(raw_cfg, tmp_path, changes, phrase):
+    import yaml
+
+    from autopilot.config import ConfigError, load_config
+
+    raw_cfg["vehicle"]["telemetry"].update(changes)
+    p = tmp_path / "c.yaml"
+    p.write_text(yaml.safe_dump(raw_cfg))
+    with pytest.raises(ConfigError) as info:
+        load_config(p)
+    msg = str(info.value)
+    assert "vehicle.telemetry" in msg and phrase in msg, msg
+
+
+def test_no_request_can_push_the_streams_over_the_link_budget(raw_cfg):
+    """1000 seeded random SET_MESSAGE_INTERVAL / REQUEST_DATA_STREAM-style requests (intervals
+    from 1 µs to 10 s, stops, defaults) against a 3000 B/s budget: the load never exceeds it;
+    an over-budget interval is refused with the reason; within budget it is accepted."""
+    import numpy as np
+
+    from autopilot.vehicle.telemetry import STREAMS
+
+    cfg = _tel_cfg(raw_cfg, link_budget_bytes_s=3000.0)
+    s = StreamScheduler(cfg.vehicle.telemetry)
+    assert s.load_bytes_s() == pytest.approx(1331.2)
+    assert not s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, 20_000) or s.load_bytes_s() <= 3000
+    ok = s.set_interval_us(M.MAVLINK_MSG_ID_ATTITUDE, 50_000)  # 20 Hz: +400 B/s, fits
+    assert ok and s.interval_s(M.MAVLINK_MSG_ID_ATTITUDE) == pytest.approx(0.05)
+    for mid in STREAMS:
+        s.set_interval_us(mid, 20_000)  # everything at 50 Hz: must stop at the budget
+    assert s.load_bytes_s() <= 3000.0
+    refused = not s.set_interval_us(M.MAVLINK_MSG_ID_SYS_STATUS, 20_000)
+    assert refused and "over the telemetry budget of 3000 B/s" in s.refusal
+    rng = np.random.default_rng(5)
+    ids = [*STREAMS, M.MAVLINK_MSG_ID_HEARTBEAT, M.MAVLINK_MSG_ID_CURRENT_MODE]
+    for _ in range(1000):
+        mid = ids[int(rng.integers(len(ids)))]
+        if rng.random() < 0.5:
+            s.set_interval_us(mid, float(rng.choice([-1, 0, 1, 10**rng.uniform(0, 7)])))
+        else:
+            s.set_rate_hz(mid, float(rng.choice([0.0, 50.0, 1000.0, rng.uniform(0, 60)])))
+        assert s.load_bytes_s() <= 3000.0 + 1e-6
+
+
+def test_vehicle_refuses_an_interval_over_the_budget_and_says_why(veh):
+    veh.step(0.0, _state(0.0))
+    for mid in (M.MAVLINK_MSG_ID_ATTITUDE, M.MAVLINK_MSG_ID_GLOBAL_POSITION_INT,
+                M.MAVLINK_MSG_ID_LOCAL_POSITION_NED, M.MAVLINK_MSG_ID_VFR_HUD,
+                M.MAVLINK_MSG_ID_SYS_STATUS, M.MAVLINK_MSG_ID_GPS_RAW_INT):
+        out = veh.handle(0.1, _cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, mid, 20_000))
+    assert out[0].result == M.MAV_RESULT_DENIED
+    assert "telemetry budget" in _texts(out)
+    assert veh.streams.load_bytes_s() <= veh.vcfg.telemetry.link_budget_bytes_s
+    rds = _from_gcs(_E.request_data_stream_encode(1, 1, M.MAV_DATA_STREAM_ALL, 50, 1))
+    veh.handle(0.2, rds)
+    assert veh.streams.load_bytes_s() <= veh.vcfg.telemetry.link_budget_bytes_s

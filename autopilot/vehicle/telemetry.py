@@ -17,7 +17,7 @@ from pymavlink.dialects.v20 import all as mavlink2
 
 from autopilot.gnc import wrap_pi
 from autopilot.messages import ActuatorCommand, VesselState
-from autopilot.vehicle_config import TelemetryConfig
+from autopilot.vehicle_config import TelemetryConfig, frame_bytes
 
 _M = mavlink2.MAVLink(None)  # encoder only: *_encode() builds message objects, packs nothing
 
@@ -65,20 +65,46 @@ DATA_STREAM_GROUPS: dict[int, tuple[int, ...]] = {
 
 
 class StreamScheduler:
-    """Per-message intervals and due times."""
+    """Per-message intervals and due times, within a byte budget per link.
+
+    Every stream goes to every link, so the sum over streams of rate × frame size (HEARTBEAT
+    included) is what each link carries; it never exceeds ``cfg.link_budget_bytes_s``. A
+    SET_MESSAGE_INTERVAL that would exceed it is refused (:attr:`refusal` says why); a legacy
+    REQUEST_DATA_STREAM rate is lowered to what fits (it has no answer to refuse with).
+    """
 
     def __init__(self, cfg: TelemetryConfig) -> None:
         self._override: dict[int, float | None] = {}  # None: stopped by the station
         self._next: dict[int, float] = {}
+        self.refusal: str | None = None  # why the last set_interval_us returned False
         self.configure(cfg)
 
     def configure(self, cfg: TelemetryConfig) -> None:
-        """New defaults (after a PARAM_SET of an SR_* parameter); station overrides stay."""
+        """New defaults (after a PARAM_SET of an SR_* parameter); station overrides stay while
+        the total fits the (new) budget, else they are all dropped (the defaults fit: the config
+        validates that)."""
         self._defaults = {
             mid: (1.0 / getattr(cfg, f) if getattr(cfg, f) > 0 else None)
             for mid, f in STREAMS.items()
         }
         self._defaults[mavlink2.MAVLINK_MSG_ID_HEARTBEAT] = HEARTBEAT_INTERVAL_S
+        self.budget_bytes_s = float(cfg.link_budget_bytes_s)
+        if self.load_bytes_s() > self.budget_bytes_s:
+            self._override.clear()
+            self._next.clear()
+
+    def load_bytes_s(self, change: tuple[int, float | None] | None = None) -> float:
+        """Bytes per second the streams put on each link (with ``change`` = (msg id, new
+        interval or None) applied hypothetically)."""
+        ids = set(self._defaults) | set(self._override)
+        if change is not None:
+            ids.add(change[0])
+        total = 0.0
+        for mid in ids:
+            iv = change[1] if change is not None and mid == change[0] else self.interval_s(mid)
+            if iv is not None:
+                total += frame_bytes(mid) / iv
+        return total
 
     @staticmethod
     def streamable(msg_id: int) -> bool:
@@ -91,20 +117,42 @@ class StreamScheduler:
         return self._defaults.get(msg_id)
 
     def set_interval_us(self, msg_id: int, interval_us: float) -> bool:
-        """SET_MESSAGE_INTERVAL semantics; False if ``msg_id`` cannot be streamed."""
+        """SET_MESSAGE_INTERVAL semantics; False (and :attr:`refusal` set) if ``msg_id`` cannot
+        be streamed or the new rate would exceed the link budget."""
+        self.refusal = None
         if not self.streamable(msg_id) or not math.isfinite(interval_us):
+            self.refusal = f"message {msg_id} cannot be streamed"
+            return False
+        if interval_us == 0:
+            new = self._defaults.get(msg_id)
+        elif interval_us < 0:
+            new = None
+        else:
+            new = max(interval_us * 1e-6, MIN_INTERVAL_S)
+        load = self.load_bytes_s((msg_id, new))
+        if new is not None and load > self.budget_bytes_s:
+            self.refusal = (
+                f"message {msg_id} at {1.0 / new:g} Hz would need {load:.0f} B/s per link, over "
+                f"the telemetry budget of {self.budget_bytes_s:g} B/s"
+            )
             return False
         if interval_us == 0:
             self._override.pop(msg_id, None)
-        elif interval_us < 0:
-            self._override[msg_id] = None
         else:
-            self._override[msg_id] = max(interval_us * 1e-6, MIN_INTERVAL_S)
+            self._override[msg_id] = new
         self._next.pop(msg_id, None)
         return True
 
     def set_rate_hz(self, msg_id: int, rate_hz: float) -> None:
-        self.set_interval_us(msg_id, 1e6 / rate_hz if rate_hz > 0 else -1)
+        """REQUEST_DATA_STREAM semantics: ``rate_hz`` (0 stops), lowered to fit the budget."""
+        if not (rate_hz > 0 and math.isfinite(rate_hz)):
+            self.set_interval_us(msg_id, -1)
+            return
+        rate_hz = min(rate_hz, 1.0 / MIN_INTERVAL_S)
+        spare = self.budget_bytes_s - self.load_bytes_s((msg_id, None))
+        rate_hz = min(rate_hz, spare / frame_bytes(msg_id))
+        if rate_hz > 0:
+            self.set_interval_us(msg_id, 1e6 / rate_hz)
 
     def due(self, t_s: float) -> list[int]:
         """Message ids to send now, in a stable order; advances their next due time."""

@@ -553,8 +553,9 @@ class Vehicle:
     def _cmd_set_message_interval(self, t_s, msg, p, _xyz):
         mid = int(p[0]) if _finite(p[0]) else -1
         if not _finite(p[1]) or not self.streams.set_interval_us(mid, p[1]):
+            why = self.streams.refusal if _finite(p[1]) else None
             return MAV.MAV_RESULT_DENIED, self.text(
-                MAV.MAV_SEVERITY_WARNING, f"Message {mid} cannot be streamed"
+                MAV.MAV_SEVERITY_WARNING, f"Interval: {why or f'message {mid} cannot be streamed'}"
             )
         return MAV.MAV_RESULT_ACCEPTED, []
 
