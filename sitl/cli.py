@@ -18,7 +18,9 @@ import sys
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
-SUBCOMMAND_MODULES: list[str] = ["sitl.maneuvers", "sitl.schedule", "sitl.control_cli"]
+SUBCOMMAND_MODULES: list[str] = [
+    "sitl.maneuvers", "sitl.schedule", "sitl.control_cli", "sitl.limits_cli",
+]
 
 EXIT_CONFIG_ERROR = 2
 
