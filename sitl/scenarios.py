@@ -37,6 +37,8 @@ from autopilot.gnc import wrap_pi
 from autopilot.messages import WrenchDemand
 from autopilot.trajectory import (
     Trajectory,
+    _integrate_kinematics,
+    _test2_r,
     curvature_reference,
     initial_pose_from_error,
     large_manoeuvre_reference,
@@ -68,6 +70,8 @@ class Scenario:
     parameter_perturbation: float  # plant vs the controllers' nominal model
     observer_k: float | None  # Test 3 sets k_u = k_r = 4
     reference: str  # which reference generator
+    environment_schedule: str | None = None  # sitl/observer_scenarios.py (current-turn, ...)
+    thrust_loss: bool = False  # port drive at 70 % from 60 s (sitl/observer_scenarios.py)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -76,13 +80,33 @@ SCENARIOS: dict[str, Scenario] = {
     "test2": Scenario("test2", 250.0, 0.0, None, "curvature"),
     # Section 4: Test 3 "with parameter variation"; we use the same 10 % as Test 1.
     "test3": Scenario("test3", 150.0, 0.1, 4.0, "large"),
+    # Where the observer should earn its place (issue 12; sitl/observer_scenarios.py)
+    "obs-current-turn": Scenario("obs-current-turn", 200.0, 0.0, None, "sinusoid",
+                                 environment_schedule="current-turn"),
+    "obs-gust-front": Scenario("obs-gust-front", 200.0, 0.0, None, "sinusoid",
+                               environment_schedule="gust-front"),
+    "obs-hull-20": Scenario("obs-hull-20", 200.0, 0.2, None, "sinusoid"),
+    "obs-thrust-loss": Scenario("obs-thrust-loss", 200.0, 0.0, None, "sinusoid",
+                                thrust_loss=True),
 }
 
 # X(0) = [5, 2, 0, 0, 0, 0] (Section 4)
 INITIAL_ERROR = (5.0, 2.0, 0.0)
 
 
-def reference_for(s: Scenario) -> Trajectory:
+def reference_for(s: Scenario, speed_m_s: float | None = None) -> Trajectory:
+    """The scenario's reference; ``speed_m_s`` replaces the constant u_d = 5 m/s of Tests 2 and
+    3 (same r_d(t); the speed frontier of docs/limits.md). Test 1's path fixes its own speed."""
+    if speed_m_s is not None:
+        if s.reference == "sinusoid":
+            raise ValueError("reference_speed_m_s applies to Tests 2 and 3 (constant u_d); "
+                             "Test 1's speed follows from its path")
+        if not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= 8.0):
+            raise ValueError(f"reference_speed_m_s must be in (0, 8] m/s, got {speed_m_s!r}")
+        r_fn = _test2_r if s.reference == "curvature" else (
+            lambda t: 0.1 * np.exp(-0.004 * np.asarray(t)) - 0.1)
+        return _integrate_kinematics(f"{s.name}-u{speed_m_s:g}", s.duration_s,
+                                     lambda t: np.full_like(t, speed_m_s), r_fn, 0.01)
     if s.reference == "sinusoid":
         return sinusoid_reference(s.duration_s)
     if s.reference == "curvature":
@@ -179,6 +203,7 @@ def run_scenario(
     limits: InputLimits | None = None,
     current_feed: str = "none",
     estimator: str = "truth",
+    reference_speed_m_s: float | None = None,
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
     leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``.
@@ -195,7 +220,7 @@ def run_scenario(
     sc = SCENARIOS[scenario]
     if duration_s is not None:
         sc = replace(sc, duration_s=duration_s)
-    ref = reference_for(sc)
+    ref = reference_for(sc, reference_speed_m_s)
     nominal = HullParams.from_config(cfg.vessel)
     plant_hull = nominal.perturbed(sc.parameter_perturbation)
     geom = ThrusterGeometry.from_config(cfg.thrusters)
@@ -217,6 +242,11 @@ def run_scenario(
     )
     eta0 = initial_pose_from_error(ref.sample(0.0), *INITIAL_ERROR)
     plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, nu0=(0.0, 0.0, 0.0), toggles=toggles)
+    if sc.environment_schedule or sc.thrust_loss:
+        from sitl import observer_scenarios as obs
+
+        if sc.environment_schedule:
+            obs.install_schedule(plant, sc.environment_schedule, sc.duration_s)
     ts = ctrl.period_s
     n = round(sc.duration_s / ts)
     log = RunLog()
@@ -239,7 +269,8 @@ def run_scenario(
         d = out.demand
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)
         log.step_ms.append((time.perf_counter() - c0) * 1e3)
-        sample = nav.step_plant(res.command) if nav is not None else plant.step(res.command, ts)
+        applied_cmd = obs.degrade_command(res.command, t) if sc.thrust_loss else res.command
+        sample = nav.step_plant(applied_cmd) if nav is not None else plant.step(applied_cmd, ts)
         prev_cmd = res.command
         applied = WrenchDemand(t_s=t, tau_u_N=res.tau_u_N, tau_r_Nm=res.tau_r_Nm)
         state = sample.state
@@ -278,6 +309,8 @@ def run_scenario(
         log.gnss_raw_err = nav.gnss_raw_err
         metrics["estimator"] = estimator_scores(log)
         metrics["estimator"]["sensor_faults_delivered"] = dict(nav.sensors.faulted)
+    if reference_speed_m_s is not None:
+        metrics["reference_speed_m_s"] = reference_speed_m_s
     return RunResult(scenario, controller, seed, as_printed, metrics, log)
 
 
