@@ -64,3 +64,7 @@ station_keeping:
   max_turn_rate_rad_s: 0.05
   force_filter_time_s: 20.0
   min_force_N: 50.0         # N; below this the heading is kept (no disturbance to face)
+  # Lateral loop of the underactuated hull (autopilot/guidance/guidance.py, station_reference):
+  # heading correction −atan(e/Δ) towards the hold axis, at most this many degrees.
+  lookahead_m: 10.0
+  max_correction_deg: 30.0

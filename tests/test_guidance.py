@@ -387,3 +387,15 @@ def test_bad_requests_and_config(setup, tmp_path):
     bad.write_text(text.replace("min_radius_m: 10.0", "min_radius_m: 10.0\n  min_radus: 3"))
     with pytest.raises(ConfigError, match="unknown key"):
         load_guidance_config(bad)
+
+
+def test_station_reference_closes_the_lateral_loop_by_heading():
+    from autopilot.guidance.guidance import station_reference
+
+    # axis along north through (0, 0); boat 4 m to starboard (east) and 3 m ahead
+    x, y, dpsi = station_reference(0.0, 0.0, 0.0, 3.0, 4.0, 10.0, math.radians(30))
+    assert (x, y) == pytest.approx((0.0, 4.0))  # abeam: only the along-axis error remains
+    assert dpsi == pytest.approx(-math.atan(0.4))  # bow turns to port, towards the axis
+    _x, _y, dpsi = station_reference(0.0, 0.0, 0.0, 0.0, -100.0, 10.0, math.radians(30))
+    assert dpsi == pytest.approx(math.radians(30))  # clipped
+    assert station_reference(5.0, 5.0, 1.0, 5.0, 5.0, 10.0, 0.5) == pytest.approx((5.0, 5.0, 0.0))

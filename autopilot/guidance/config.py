@@ -91,6 +91,12 @@ class StationKeepingParams(_S):
     max_turn_rate_rad_s: float = _f(0.0, 1.0, open_lo=True)
     force_filter_time_s: float = _f(0.0, 600.0)
     min_force_N: float = _f(0.0, 1e5)
+    lookahead_m: float = _f(0.0, 1000.0, open_lo=True)
+    max_correction_deg: float = _f(0.0, 90.0)
+
+    @property
+    def max_correction_rad(self) -> float:
+        return math.radians(self.max_correction_deg)
 
 
 class GuidanceConfig(_S):

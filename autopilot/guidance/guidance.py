@@ -598,7 +598,11 @@ class Guidance:
                                           nav.current_e_m_s)
             self._sk.step(dt, force)
             psi, rate = self._sk.predict(times)
-            sx, sy = self._sk_point if self._sk_point is not None else (nav.x_m, nav.y_m)
+            px, py = self._sk_point if self._sk_point is not None else (nav.x_m, nav.y_m)
+            sx, sy, dpsi = station_reference(px, py, float(psi[0]), nav.x_m, nav.y_m,
+                                             self.cfg.station_keeping.lookahead_m,
+                                             self.cfg.station_keeping.max_correction_rad)
+            psi = psi + dpsi
             arrays = {
                 "x_m": np.full(k, sx), "y_m": np.full(k, sy), "psi_rad": psi,
                 "u_m_s": np.zeros(k), "v_m_s": np.zeros(k), "r_rad_s": rate,
@@ -653,6 +657,25 @@ class Guidance:
             hold_x_m=hx,
             hold_y_m=hy,
         )
+
+
+def station_reference(
+    px: float, py: float, psi_h: float, x: float, y: float, lookahead_m: float,
+    max_correction_rad: float,
+) -> tuple[float, float, float]:
+    """The station-keeping reference for an underactuated hull: (x_d, y_d, Δψ).
+
+    The hull cannot push sideways, so guidance closes the lateral loop: with e the boat's
+    offset from the hold axis (the line through the hold point P along the weathervane heading
+    ψ_h, positive to starboard), the reference heading is ψ_h − atan(e / Δ) (clipped), which
+    tilts the thrust that balances the disturbance towards the axis, and the reference point
+    is P moved abeam of the boat, so the controller sees only the along-axis error it can close
+    with surge. On the axis (e = 0) it is P itself with heading ψ_h.
+    """
+    c, s = math.cos(psi_h), math.sin(psi_h)
+    e = -(x - px) * s + (y - py) * c
+    corr = max(-max_correction_rad, min(max_correction_rad, -math.atan(e / lookahead_m)))
+    return px - e * s, py + e * c, corr
 
 
 def _rate_of(y: np.ndarray, dt_s: float) -> np.ndarray:
