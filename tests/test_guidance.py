@@ -164,8 +164,8 @@ def test_turn_radius_respected_at_the_planned_speed(setup, speed):
     radius = 1.0 / k[curved]
     need = np.array([g.table.min_radius_m(v) for v in plan.speed_m_s[curved]])
     assert np.all(radius >= need - 1e-6)
-    # the corners were planned at R_min(cruise) where the legs allow it (never tighter)
-    assert min(plan.corner_radii_m) >= g.table.min_radius_m(g.cfg.speed.min_speed_m_s)
+    # the legs are long enough: every corner is planned at R_min(cruise), not tighter or slower
+    assert plan.corner_radii_m == pytest.approx([g.table.min_radius_m(speed)] * 4)
 
 
 def test_plan_is_continuous(setup):
@@ -205,7 +205,8 @@ def test_speed_profile_limits(setup):
 
 
 def test_sharp_turn_becomes_a_stop(setup):
-    plan, _g = _plan(setup, [(100.0, 0.0), (0.0, 10.0), (0.0, 100.0)], 3.0)
+    # a 100° turn whose fillet would fit (R_min(3 m/s) tan 50° = 52 m on legs of 100 and 200 m)
+    plan, _g = _plan(setup, [(100.0, 0.0), (65.3, 197.0), (30.0, 400.0)], 3.0)
     assert plan.waypoints[-1].seq == 1 and plan.waypoints[-1].stop and plan.truncated
     assert plan.speed_m_s[-1] == 0.0
 
