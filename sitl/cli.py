@@ -20,6 +20,7 @@ from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 SUBCOMMAND_MODULES: list[str] = [
     "sitl.maneuvers", "sitl.schedule", "sitl.control_cli", "sitl.mission_run",
+    "sitl.limits_cli",
 ]
 
 EXIT_CONFIG_ERROR = 2

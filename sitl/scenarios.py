@@ -35,6 +35,8 @@ from autopilot.control.params import (
 from autopilot.messages import WrenchDemand
 from autopilot.trajectory import (
     Trajectory,
+    _integrate_kinematics,
+    _test2_r,
     curvature_reference,
     initial_pose_from_error,
     large_manoeuvre_reference,
@@ -71,7 +73,19 @@ SCENARIOS: dict[str, Scenario] = {
 INITIAL_ERROR = (5.0, 2.0, 0.0)
 
 
-def reference_for(s: Scenario) -> Trajectory:
+def reference_for(s: Scenario, speed_m_s: float | None = None) -> Trajectory:
+    """The scenario's reference; ``speed_m_s`` replaces the constant u_d = 5 m/s of Tests 2 and
+    3 (same r_d(t); the speed frontier of docs/limits.md). Test 1's path fixes its own speed."""
+    if speed_m_s is not None:
+        if s.reference == "sinusoid":
+            raise ValueError("reference_speed_m_s applies to Tests 2 and 3 (constant u_d); "
+                             "Test 1's speed follows from its path")
+        if not (math.isfinite(speed_m_s) and 0.0 < speed_m_s <= 8.0):
+            raise ValueError(f"reference_speed_m_s must be in (0, 8] m/s, got {speed_m_s!r}")
+        r_fn = _test2_r if s.reference == "curvature" else (
+            lambda t: 0.1 * np.exp(-0.004 * np.asarray(t)) - 0.1)
+        return _integrate_kinematics(f"{s.name}-u{speed_m_s:g}", s.duration_s,
+                                     lambda t: np.full_like(t, speed_m_s), r_fn, 0.01)
     if s.reference == "sinusoid":
         return sinusoid_reference(s.duration_s)
     if s.reference == "curvature":
@@ -156,6 +170,7 @@ def run_scenario(
     alloc: Allocator | None = None,
     limits: InputLimits | None = None,
     current_feed: str = "none",
+    reference_speed_m_s: float | None = None,
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
     leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``."""
@@ -166,7 +181,7 @@ def run_scenario(
     sc = SCENARIOS[scenario]
     if duration_s is not None:
         sc = replace(sc, duration_s=duration_s)
-    ref = reference_for(sc)
+    ref = reference_for(sc, reference_speed_m_s)
     nominal = HullParams.from_config(cfg.vessel)
     plant_hull = nominal.perturbed(sc.parameter_perturbation)
     geom = ThrusterGeometry.from_config(cfg.thrusters)
@@ -241,6 +256,8 @@ def run_scenario(
     )
     if rho_zeta is not None:
         metrics["rho_zeta"] = rho_zeta
+    if reference_speed_m_s is not None:
+        metrics["reference_speed_m_s"] = reference_speed_m_s
     return RunResult(scenario, controller, seed, as_printed, metrics, log)
 
 
