@@ -152,6 +152,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--speed-scale", type=_nonneg_float, default=1.0,
                    help="disturbance scale (all components) of the speed frontier")
     p.add_argument("--held-fraction", type=_nonneg_float, default=0.9)
+    p.add_argument("--duration-s", type=_nonneg_float, default=None,
+                   help="shorten every run (tests, quick looks; not a frontier)")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS")
     p.add_argument("--workers", type=_positive_int, default=2)
     p.add_argument("--out", default="frontier_runs.csv",

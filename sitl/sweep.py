@@ -304,6 +304,12 @@ def _prepare_table(path: Path) -> set[str]:
     return {r["run_id"] for r in ok}
 
 
+def make_client(scheduler: str | None, n_workers: int):
+    """A client of ``scheduler``, or of a new LocalCluster on 127.0.0.1 (dashboard off);
+    returns (client, cluster or None). Close both when done."""
+    return _make_client(scheduler, n_workers)
+
+
 def _make_client(scheduler: str | None, n_workers: int):
     from dask.distributed import Client, LocalCluster
 
@@ -317,8 +323,11 @@ def _make_client(scheduler: str | None, n_workers: int):
 
 def run_sweep(spec: SweepSpec, out: str | Path, *, cfg_path: str | None = None,
               scheduler: str | None = None, n_workers: int = 2, progress: bool = True,
-              runs: list[Run] | None = None) -> dict[str, Any]:
+              runs: list[Run] | None = None, client=None) -> dict[str, Any]:
     """Run every grid cell not already ``ok`` in ``out``; append rows as they finish.
+
+    ``runs`` replaces the spec's grid (the frontier builds its own); ``client`` is an open
+    ``distributed.Client`` to use (and leave open) instead of making one.
 
     Returns a summary: ``done`` (new rows), ``skipped``, ``failed``, ``wall_s``,
     ``runs_per_min``, ``workers``.
@@ -338,7 +347,9 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, cfg_path: str | None = None,
     failed = done = 0
     workers = 0
     if todo:
-        client, cluster = _make_client(scheduler, n_workers)
+        own = client is None
+        if own:
+            client, cluster = _make_client(scheduler, n_workers)
         try:
             workers = len(client.scheduler_info().get("workers", {}))
             futs = {client.submit(run_one, r, cfg_abs, version, pure=False,
@@ -364,9 +375,10 @@ def run_sweep(spec: SweepSpec, out: str | Path, *, cfg_path: str | None = None,
                     bar.update(1)
             bar.close()
         finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
+            if own:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
     wall = time.perf_counter() - t0
     return {"done": done, "skipped": len(runs) - len(todo), "failed": failed, "wall_s": wall,
             "runs_per_min": (done / wall * 60.0) if wall > 0 and done else 0.0,
