@@ -15,9 +15,27 @@ import json
 import statistics
 from pathlib import Path
 
+import numpy as np
+
 from autopilot.config import load_config
 from sitl.oracle import solve_oracle
 from sitl.scenarios import CONTROLLERS, run_scenario
+
+
+def _warm_start(out: Path, test: str, seed: int, w: str):
+    """IPOPT's starting point: an earlier solution of the same test (the same seed without
+    waves, else another seed), or of Test 2 for Test 3 (the same reference for 150 s)."""
+    cands = [f"{test}_s{seed}_waves-off"] if w == "on" else []
+    cands += [f"{test}_s{s}_waves-{w}" for s in (1, 2, 3, 4, 5) if s != seed]
+    cands += [f"{test}_s{s}_waves-off" for s in (1, 2, 3, 4, 5) if s != seed]
+    if test == "test3":
+        cands += [f"test2_s{s}_waves-{x}" for x in (w, "off") for s in (seed, 1, 2, 3)]
+    for c in cands:
+        f = out / f"{c}.npz"
+        if f.exists():
+            d = np.load(f)
+            return d["states"], d["U_N"], c
+    return None
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -40,9 +58,12 @@ def main(argv: list[str] | None = None) -> int:
                 if f.exists():
                     rows.append(json.loads(f.read_text()))
                     continue
-                o = solve_oracle(cfg, test, seed=seed, waves=waves)
-                o.pop("U_N")
-                o.pop("states")
+                init = _warm_start(out, test, seed, w)
+                o = solve_oracle(cfg, test, seed=seed, waves=waves, init=init[:2] if init
+                                 else None)
+                np.savez_compressed(out / f"{test}_s{seed}_waves-{w}.npz", U_N=o.pop("U_N"),
+                                    states=o.pop("states"))
+                o["warm_start"] = None if init is None else init[2]
                 row = {"test": test, "seed": seed, "waves": waves, "oracle": o, "controllers": {}}
                 for name in args.controllers.split(","):
                     m = run_scenario(cfg, test, name, seed=seed, waves=waves).metrics

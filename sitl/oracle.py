@@ -279,13 +279,18 @@ def _steady_thrust_N(hull: HullParams, u: np.ndarray) -> np.ndarray:
 def solve_oracle(cfg: ExplorerConfig, scenario: str, *, seed: int = 1, waves: bool = True,
                  environment: bool = True, duration_s: float | None = None, substeps: int = 1,
                  max_iter: int = 400, refine_check: bool = True, verbose: bool = False,
-                 setup: OracleSetup | None = None) -> dict:
+                 setup: OracleSetup | None = None,
+                 init: tuple[np.ndarray, np.ndarray] | None = None) -> dict:
     """Solve the oracle problem and score its trajectory as :func:`score_run` scores a run.
 
     Returns the metrics (``cumulative_cost``, ``error_cost``, ``input_change_cost``, ``held``,
     ``max_cross_track_m``, ``rms_cross_track_m``, ``final_position_error_m``, ``solve_s``,
     ``ipopt_status``, ``max_defect``, ``refined_cost``), the inputs ``U_N`` (n, 2) and the states
     ``states`` (n + 1, 8; forces in N).
+
+    ``init`` = (states, U_N) of an earlier solution (another seed, another test with the same
+    reference, the same seed without waves) as IPOPT's starting point, cut or padded to this
+    horizon; it changes where IPOPT starts, not the problem. Default: on the reference.
     """
     ca = _require_casadi()
     if not isinstance(substeps, int) or substeps < 1:
@@ -325,8 +330,19 @@ def solve_oracle(cfg: ExplorerConfig, scenario: str, *, seed: int = 1, waves: bo
     thr = np.clip(_steady_thrust_N(su.hull, su.ref[3]), lim.tau_u_min_N, lim.tau_u_max_N)
     guess = np.vstack([guess, thr / _KN, np.zeros(n + 1)])
     guess[:, 0] = su.s0
+    uguess = np.vstack([thr[:-1] / _KN, np.zeros(n)])
+    if init is not None:
+        xs, us = np.asarray(init[0], dtype=float), np.asarray(init[1], dtype=float)
+        if xs.ndim != 2 or xs.shape[1] != 8 or us.ndim != 2 or us.shape[1] != 2 \
+                or len(xs) != len(us) + 1:
+            raise ValueError("init must be (states (m + 1, 8), U_N (m, 2)) of a solution, got "
+                             f"shapes {xs.shape}, {us.shape}")
+        m = min(n, len(us))
+        guess[:, : m + 1] = (xs[: m + 1] / np.r_[np.ones(6), _KN, _KN]).T
+        uguess[:, :m] = (us[:m] / _KN).T
+        guess[:, 0] = su.s0
     opti.set_initial(X, guess)
-    opti.set_initial(U, np.vstack([thr[:-1] / _KN, np.zeros(n)]))
+    opti.set_initial(U, uguess)
     opts = {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
             "ipopt.acceptable_tol": 1e-6, "ipopt.print_level": 5 if verbose else 0,
             "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"}

@@ -59,6 +59,8 @@ class Scenario:
     parameter_perturbation: float  # plant vs the controllers' nominal model
     observer_k: float | None  # Test 3 sets k_u = k_r = 4
     reference: str  # which reference generator
+    environment_schedule: str | None = None  # sitl/observer_scenarios.py (current-turn, ...)
+    thrust_loss: bool = False  # port drive at 70 % from 60 s (sitl/observer_scenarios.py)
 
 
 SCENARIOS: dict[str, Scenario] = {
@@ -67,6 +69,14 @@ SCENARIOS: dict[str, Scenario] = {
     "test2": Scenario("test2", 250.0, 0.0, None, "curvature"),
     # Section 4: Test 3 "with parameter variation"; we use the same 10 % as Test 1.
     "test3": Scenario("test3", 150.0, 0.1, 4.0, "large"),
+    # Where the observer should earn its place (issue 12; sitl/observer_scenarios.py)
+    "obs-current-turn": Scenario("obs-current-turn", 200.0, 0.0, None, "sinusoid",
+                                 environment_schedule="current-turn"),
+    "obs-gust-front": Scenario("obs-gust-front", 200.0, 0.0, None, "sinusoid",
+                               environment_schedule="gust-front"),
+    "obs-hull-20": Scenario("obs-hull-20", 200.0, 0.2, None, "sinusoid"),
+    "obs-thrust-loss": Scenario("obs-thrust-loss", 200.0, 0.0, None, "sinusoid",
+                                thrust_loss=True),
 }
 
 # X(0) = [5, 2, 0, 0, 0, 0] (Section 4)
@@ -203,6 +213,11 @@ def run_scenario(
     )
     eta0 = initial_pose_from_error(ref.sample(0.0), *INITIAL_ERROR)
     plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, nu0=(0.0, 0.0, 0.0), toggles=toggles)
+    if sc.environment_schedule or sc.thrust_loss:
+        from sitl import observer_scenarios as obs
+
+        if sc.environment_schedule:
+            obs.install_schedule(plant, sc.environment_schedule, sc.duration_s)
     ts = ctrl.period_s
     n = round(sc.duration_s / ts)
     log = RunLog()
@@ -222,7 +237,8 @@ def run_scenario(
         d = out.demand
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)
         log.step_ms.append((time.perf_counter() - c0) * 1e3)
-        sample = plant.step(res.command, ts)
+        sample = plant.step(obs.degrade_command(res.command, t) if sc.thrust_loss
+                            else res.command, ts)
         prev_cmd = res.command
         applied = WrenchDemand(t_s=t, tau_u_N=res.tau_u_N, tau_r_Nm=res.tau_r_Nm)
         state = sample.state
