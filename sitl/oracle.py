@@ -433,7 +433,9 @@ def validate_model(cfg: ExplorerConfig, scenario: str, *, seed: int = 1, waves: 
     ctrl = make_controller(controller, HullParams.from_config(cfg.vessel), su.limits,
                            observer_k=sc.observer_k)
     toggles = EnvironmentToggles(current=True, wind=True, waves=waves)
-    plant = Plant(cfg, seed=seed, hull=su.hull, eta0=tuple(su.s0[:3]), nu0=(0.0, 0.0, 0.0),
+    # the plant's hull built as run_scenario builds it, not taken from the oracle's setup
+    plant_hull = HullParams.from_config(cfg.vessel).perturbed(sc.parameter_perturbation)
+    plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=tuple(su.s0[:3]), nu0=(0.0, 0.0, 0.0),
                   toggles=toggles)
     ref = reference_for(replace(sc, duration_s=su.n * PERIOD_S))
     prev, applied = None, None
