@@ -6,7 +6,7 @@
 # qemu-system-x86_64 with software emulation (no KVM needed), from a small busybox initramfs
 # that loads virtio + 9p + CAN modules, mounts this machine's root file system READ-ONLY over
 # virtio-9p, brings up lo and vcan0, and runs pytest from this repository's .venv inside a
-# chroot of it (tmpfs on /tmp, no bytecode or pytest cache written). The guest's exit status is
+# chroot of it (scratch on a guest tmpfs, no bytecode or pytest cache written). The guest's exit status is
 # read from its serial console.
 #
 # Usage: scripts/vcan_qemu.sh [PYTEST ARGS...]
@@ -88,10 +88,17 @@ cat > "$INITRD/run.sh" <<EOF
 ip link set lo up
 ip link add dev vcan0 type vcan && ip link set up vcan0
 cd '$ROOT'
-export HOME=/tmp PYTHONDONTWRITEBYTECODE=1 CI="\${CI:-}"
+# Scratch space on the guest's own tmpfs at /run: the host's /tmp stays visible (read-only)
+# when the checkout itself lives under /tmp, as CI clones may.
+export HOME=/run/vcan-home TMPDIR=/run/vcan-tmp PYTHONDONTWRITEBYTECODE=1 CI="\${CI:-}"
+mkdir -p "\$HOME" "\$TMPDIR"
 .venv/bin/python -m pytest$ARGS
 echo "VCAN_QEMU_RESULT=\$?"
 EOF
+case "$ROOT" in
+    /tmp|/tmp/*) echo no ;;
+    *) echo yes ;;
+esac > "$INITRD/tmp_overlay"
 cat > "$INITRD/init" <<'EOF'
 #!/bin/sh
 mount -t proc proc /proc
@@ -103,11 +110,12 @@ mount -t 9p -o trans=virtio,version=9p2000.L,ro,msize=524288,cache=loose hostroo
 mount -t proc proc /host/proc
 mount -t sysfs sys /host/sys
 mount -t devtmpfs dev /host/dev
-mount -t tmpfs tmp /host/tmp
-mount -t tmpfs run /host/run 2>/dev/null
-cat /run.sh > /host/tmp/run.sh
+mount -t tmpfs run /host/run || { echo "VCAN_QEMU_RESULT=boot-run"; poweroff -f; }
+# A fresh /tmp only when the checkout is not under it (else it would hide the checkout).
+[ "$(cat /tmp_overlay)" = yes ] && mount -t tmpfs tmp /host/tmp
+cat /run.sh > /host/run/run.sh
 echo "vcan_qemu: guest $(cat /proc/version | cut -d' ' -f1-3) up"
-chroot /host /bin/sh /tmp/run.sh
+chroot /host /bin/sh /run/run.sh
 sync
 poweroff -f
 EOF
