@@ -29,9 +29,9 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from autopilot.config import ConfigError, load_yaml_mapping
 from sitl.scenarios import CONTROLLERS, SCENARIOS
 
 #: parameters a spec may vary besides controller-config overrides (``controller.<dotted key>``)
@@ -124,13 +124,10 @@ def load_spec(path: str | Path) -> SweepSpec:
     """Read and validate a sweep spec; :class:`SpecError` names file, key and rule."""
     p = Path(path)
     try:
-        data = yaml.safe_load(p.read_text())
-    except OSError as exc:
-        raise SpecError(f"{p}: cannot read: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise SpecError(f"{p}: not valid YAML: {exc}") from None
-    if not isinstance(data, dict):
-        raise SpecError(f"{p}: the spec must be a mapping of keys to values")
+        # The project's one YAML reader: a duplicated key is an error, not a silent overwrite.
+        data = load_yaml_mapping(p)
+    except ConfigError as exc:
+        raise SpecError(str(exc)) from None
     try:
         return SweepSpec.model_validate(data)
     except ValidationError as exc:

@@ -57,6 +57,19 @@ def test_unknown_keys_are_named(tmp_path):
                                    "seeds: [1]\nscales: [{current: -1}]\n"))
 
 
+def test_a_spec_that_is_not_a_clean_mapping_is_refused_naming_the_file(tmp_path):
+    """A duplicated key would silently keep the last value; a list or bad YAML is no spec."""
+    with pytest.raises(SpecError, match=r"spec\.yaml.*duplicate key 'seeds'"):
+        load_spec(_write(tmp_path, "name: x\nscenarios: [test1]\ncontrollers: [mpc]\n"
+                                   "seeds: [1]\nseeds: [2]\n"))
+    with pytest.raises(SpecError, match=r"spec\.yaml.*mapping"):
+        load_spec(_write(tmp_path, "- test1\n"))
+    with pytest.raises(SpecError, match=r"spec\.yaml.*not valid YAML"):
+        load_spec(_write(tmp_path, "name: [x\n"))
+    with pytest.raises(SpecError, match=r"missing\.yaml.*cannot read"):
+        load_spec(tmp_path / "missing.yaml")
+
+
 def _listening_addresses(pids: set[int]) -> set[str]:
     import psutil
 
