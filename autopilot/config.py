@@ -19,8 +19,9 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from autopilot.vehicle_config import VehicleConfig
+from explorer_config import default_path
 
-DEFAULT_CONFIG_PATH = Path(__file__).resolve().parent.parent / "config" / "explorer.yaml"
+DEFAULT_CONFIG_PATH = default_path("explorer.yaml")  # shipped as package data
 
 
 class ConfigError(ValueError):

@@ -293,8 +293,8 @@ class _TcpServerTransport(_Transport):
 class _SerialTransport(_Transport):
     def __init__(self, url: str, device: str, baud: int) -> None:
         try:
-            import serial  # pyserial: a MAVProxy dependency, only needed for serial links
-        except ImportError as exc:  # pragma: no cover - pyserial ships with mavproxy
+            import serial  # pyserial, a core dependency; imported only when a serial link opens
+        except ImportError as exc:  # pragma: no cover - pyserial is a declared dependency
             raise LinkError(f"link {url!r}: serial links need pyserial ({exc})") from None
         try:
             self.port = serial.Serial(device, baudrate=baud, timeout=0, write_timeout=0)

@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
-# Set up a fresh machine: a virtual environment in .venv with the project and its pinned
-# dependencies (runtime + dev). Safe to run again.
+# Set up a fresh machine in one command: a virtual environment in .venv with the project
+# (editable) and its runtime, simulator and dev dependencies at the exact versions of
+# requirements.lock (installed as constraints, so the install is reproducible). Safe to run
+# again. To change a dependency: edit pyproject.toml, run `bash scripts/lock.sh`, commit both.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -10,5 +12,5 @@ if ! "$PY" -c 'import sys; sys.exit(sys.version_info < (3, 11))'; then
 fi
 [ -x .venv/bin/python ] || "$PY" -m venv .venv
 .venv/bin/python -m pip install --quiet --upgrade pip==24.3.1
-.venv/bin/python -m pip install --quiet -e '.[dev]'
+.venv/bin/python -m pip install --quiet -c requirements.lock -e '.[dev]'
 echo "setup: ready (.venv)"

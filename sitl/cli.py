@@ -16,6 +16,7 @@ import importlib
 import sys
 
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
+from sitl.extras import MissingExtraError
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 SUBCOMMAND_MODULES: list[str] = [
@@ -23,6 +24,7 @@ SUBCOMMAND_MODULES: list[str] = [
 ]
 
 EXIT_CONFIG_ERROR = 2
+EXIT_MISSING_EXTRA = 3
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -48,6 +50,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"usv-sim: error: {exc}", file=sys.stderr)
         return EXIT_CONFIG_ERROR
+    except MissingExtraError as exc:
+        print(f"usv-sim: error: {exc}", file=sys.stderr)
+        return EXIT_MISSING_EXTRA
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ import numpy as np
 
 from autopilot.config import ExplorerConfig
 from autopilot.vessel import HullParams
+from sitl.extras import tqdm
 from sitl.scenarios import CONTROLLERS, SCENARIOS, RunResult, observer_scores, run_scenario
 
 PAPER_TABLE4 = {  # Section 4, Table 4: cumulative Σ J_k
@@ -127,7 +128,6 @@ def _one(job: tuple) -> dict:
 
 
 def _run_jobs(jobs: list[tuple], n_jobs: int, label: str) -> list[dict]:
-    from tqdm import tqdm
 
     show = sys.stderr.isatty()
     if n_jobs <= 1:

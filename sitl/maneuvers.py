@@ -37,6 +37,7 @@ from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.messages import ActuatorCommand
 from autopilot.vessel import HullParams, steady_surge_speed_m_s, sway_yaw_growth_rate_s
+from sitl.extras import pyplot
 from sitl.plant import Plant, PlantSample
 
 DT_S = 0.1  # s; command period of the manoeuvre rig (the plant integrates at its own step)
@@ -320,10 +321,7 @@ def growth_rates(cfg: ExplorerConfig, speeds_m_s: list[float] | None = None) -> 
 
 # --------------------------------------------------------------------------- plots
 def _plot_turning(res: dict, rec: Record, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k0 = res["execute_index"]
     x, y = rec.array("x_m") - rec.x_m[k0], rec.array("y_m") - rec.y_m[k0]
@@ -350,10 +348,7 @@ def _plot_turning(res: dict, rec: Record, path: Path) -> None:
 
 
 def _plot_zigzag(res: dict, rec: Record, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     k0 = res["execute_index"]
     t = rec.array("t_s")[k0:] - rec.t_s[k0]
@@ -381,10 +376,7 @@ def _plot_zigzag(res: dict, rec: Record, path: Path) -> None:
 
 
 def _plot_speed(res: dict, rec: Record, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     fig, ax = plt.subplots(figsize=(6.0, 3.2), dpi=90)
     ax.plot(rec.t_s, rec.u_m_s, "C0", label="surge speed")

@@ -4,19 +4,17 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt
 import numpy as np
 
 from autopilot.config import ExplorerConfig
 from autopilot.vessel import HullParams
+from sitl.extras import pyplot
 from sitl.scenarios import RunResult, input_limits
 
 
 def plot_run(res: RunResult, cfg: ExplorerConfig, out_dir: Path) -> list[Path]:
     """Write path, errors, inputs, observer and slack figures; return the paths written."""
+    plt = pyplot()
     out_dir.mkdir(parents=True, exist_ok=True)
     log = res.log
     t = np.asarray(log.t_s)

@@ -33,6 +33,7 @@ from autopilot.config import (
     load_yaml_mapping,
 )
 from autopilot.messages import ActuatorCommand
+from sitl.extras import pyplot, tqdm
 from sitl.maneuvers import Record
 from sitl.plant import Plant
 
@@ -126,7 +127,6 @@ def load_schedule(path: str | Path, cfg: ExplorerConfig) -> Schedule:
 def run_schedule(cfg: ExplorerConfig, sched: Schedule, *, env: bool = False,
                  seed: int | None = None, progress: bool = False) -> Record:
     """Run the plant through the schedule; returns the record (one row per sample period)."""
-    from tqdm import tqdm
 
     plant = Plant(cfg, seed=seed, env_enabled=env, nu0=(sched.initial_surge_m_s, 0.0, 0.0))
     rec = Record()
@@ -140,10 +140,7 @@ def run_schedule(cfg: ExplorerConfig, sched: Schedule, *, env: bool = False,
 
 def plot_record(rec: Record, path: str | Path, title: str) -> None:
     """Trajectory, velocities and actuator signals of a run, as one PNG."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     import numpy as np
 
     t = rec.array("t_s")

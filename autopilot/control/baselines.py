@@ -16,8 +16,9 @@ from autopilot.control.asmc import AsmcController, AsmcParams
 from autopilot.control.base import InputLimits
 from autopilot.control.los_pid import LosPidController, LosPidParams
 from autopilot.vessel import HullParams
+from explorer_config import default_path
 
-DEFAULT_BASELINES_PATH = Path(__file__).resolve().parents[2] / "config" / "baselines.yaml"
+DEFAULT_BASELINES_PATH = default_path("baselines.yaml")  # shipped as package data
 
 
 class ControllerBaselines(BaseModel):

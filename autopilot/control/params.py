@@ -17,8 +17,9 @@ from autopilot.control.mpc import MpcSettings
 from autopilot.control.observer import ObserverSettings
 from autopilot.control.rdo_mpc import CompositeSettings, RdoMpcController
 from autopilot.vessel import HullParams
+from explorer_config import default_path
 
-DEFAULT_CONTROLLER_CONFIG = Path(__file__).resolve().parents[2] / "config" / "controller.yaml"
+DEFAULT_CONTROLLER_CONFIG = default_path("controller.yaml")  # shipped as package data
 
 
 class _S(BaseModel):

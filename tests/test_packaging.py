@@ -1,0 +1,181 @@
+"""Packaging: declared dependencies match what the code imports, the lock pins them all within
+their ranges, and the default configs come from package data.
+
+The wheel itself (built, installed outside the checkout, run) is exercised by ``.ci/run``.
+"""
+
+from __future__ import annotations
+
+import ast
+import re
+import sys
+import tomllib
+from functools import cache
+from importlib.metadata import packages_distributions
+from pathlib import Path
+
+import pytest
+from packaging.requirements import Requirement
+
+from explorer_config import default_path
+
+ROOT = Path(__file__).resolve().parent.parent
+OURS = {"autopilot", "sitl", "drivers", "mission", "explorer_config", "scripts", "tests"}
+#: Where each extra may be used: the boat's code only the core.
+CORE_DIRS = ("autopilot", "drivers", "mission", "config")
+SIM_DIRS = ("sitl",)
+#: Modules that sitl/extras.py imports by name (strings, so ast does not see them).
+SIM_GUARDED = {"matplotlib", "tqdm"}
+
+
+def _norm(name: str) -> str:
+    return re.sub(r"[-_.]+", "-", name).lower()
+
+
+def _pyproject() -> dict:
+    return tomllib.loads((ROOT / "pyproject.toml").read_text())
+
+
+def _declared(group: str) -> dict[str, Requirement]:
+    proj = _pyproject()["project"]
+    reqs = proj["dependencies"] if group == "core" else proj["optional-dependencies"][group]
+    out = {}
+    for text in reqs:
+        r = Requirement(text)
+        if _norm(r.name) != "explorer-usv":  # dev pulls in the sim extra
+            out[_norm(r.name)] = r
+    return out
+
+
+def _third_party_imports(dirs: tuple[str, ...]) -> dict[str, set[str]]:
+    """Top-level third-party module → files importing it (module level or inside functions)."""
+    found: dict[str, set[str]] = {}
+    for d in dirs:
+        for f in (ROOT / d).rglob("*.py"):
+            for node in ast.walk(ast.parse(f.read_text(), str(f))):
+                if isinstance(node, ast.Import):
+                    names = [a.name for a in node.names]
+                elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                    names = [node.module]
+                else:
+                    continue
+                for n in names:
+                    top = n.split(".")[0]
+                    if top not in sys.stdlib_module_names and top not in OURS | {"__future__"}:
+                        found.setdefault(top, set()).add(str(f.relative_to(ROOT)))
+    return found
+
+
+@cache
+def _module_dists() -> dict[str, list[str]]:
+    return packages_distributions()  # reads every installed RECORD: once
+
+
+def _dist_of(module: str) -> str:
+    dists = _module_dists().get(module)
+    assert dists, f"module {module!r} is imported but no installed distribution provides it"
+    return _norm(dists[0])
+
+
+def test_boat_code_imports_only_core_dependencies() -> None:
+    core = _declared("core")
+    for mod, files in _third_party_imports(CORE_DIRS).items():
+        dist = _dist_of(mod)
+        assert dist in core, (
+            f"{sorted(files)} import {mod!r} (distribution {dist!r}), which is not a core "
+            "dependency in pyproject.toml: add it with a bounded range, then "
+            "`bash scripts/lock.sh`")
+
+
+def test_simulator_imports_are_declared_and_sim_extras_are_guarded() -> None:
+    allowed = _declared("core") | _declared("sim")
+    for mod, files in _third_party_imports(SIM_DIRS).items():
+        dist = _dist_of(mod)
+        assert dist in allowed, (
+            f"{sorted(files)} import {mod!r} ({dist!r}), declared neither in the core "
+            "dependencies nor in the 'sim' extra")
+        assert mod not in SIM_GUARDED or files == {"sitl/extras.py"}, (
+            f"{sorted(files)} import {mod!r} directly: use sitl.extras so that a boat install "
+            "without the 'sim' extra gets an error naming the extra")
+
+
+def test_every_declared_runtime_dependency_is_used() -> None:
+    """A dependency nothing imports comes in with the code that uses it, not before."""
+    used = {_dist_of(m) for m in _third_party_imports(CORE_DIRS + SIM_DIRS)}
+    used |= {_dist_of(m) for m in SIM_GUARDED}
+    for name in [*_declared("core"), *_declared("sim")]:
+        assert name in used, f"{name} is declared in pyproject.toml but nothing imports it"
+
+
+def test_tests_and_scripts_imports_are_declared() -> None:
+    allowed = _declared("core") | _declared("sim") | _declared("dev")
+    # pytest itself brings packaging; hypothesis brings sortedcontainers.
+    indirect = {"packaging"}
+    for mod, files in _third_party_imports(("tests", "scripts")).items():
+        if mod in indirect:
+            continue
+        dist = _dist_of(mod)
+        assert dist in allowed, f"{sorted(files)} import {mod!r} ({dist!r}), not declared"
+
+
+def _lock() -> dict[str, str]:
+    pins: dict[str, str] = {}
+    for line in (ROOT / "requirements.lock").read_text().splitlines():
+        line = line.split("#")[0].strip()
+        if line:
+            r = Requirement(line)
+            (spec,) = r.specifier
+            assert spec.operator == "==", f"requirements.lock: {line!r} is not an exact pin"
+            pins[_norm(r.name)] = spec.version
+    return pins
+
+
+def test_lock_pins_every_declared_dependency_within_its_range() -> None:
+    pins = _lock()
+    for group in ("core", "sim", "dev"):
+        for name, req in _declared(group).items():
+            assert name in pins, (
+                f"{name} ({group}) is in pyproject.toml but not in requirements.lock: "
+                "run `bash scripts/lock.sh` and commit the lock")
+            assert req.specifier.contains(pins[name], prereleases=True), (
+                f"requirements.lock pins {name}=={pins[name]} outside pyproject's "
+                f"{req.specifier}: run `bash scripts/lock.sh`")
+
+
+def test_every_declared_dependency_has_a_bounded_range() -> None:
+    for group in ("core", "sim", "dev"):
+        for name, req in _declared(group).items():
+            ops = {s.operator for s in req.specifier}
+            assert "==" in ops or ({">=", "<"} <= ops), (
+                f"{name} ({group}): {req.specifier or 'no version'}; give a range "
+                "'>=known,<next-major' (exact only for tools whose new releases break CI)")
+
+
+def test_default_configs_are_package_data_not_checkout_paths() -> None:
+    import autopilot.config
+    import autopilot.control.baselines
+    import autopilot.control.params
+
+    for path in (autopilot.config.DEFAULT_CONFIG_PATH,
+                 autopilot.control.params.DEFAULT_CONTROLLER_CONFIG,
+                 autopilot.control.baselines.DEFAULT_BASELINES_PATH):
+        assert path.is_file()
+        assert path == default_path(path.name)
+    shipped = _pyproject_setup_globs()
+    for f in (ROOT / "config").rglob("*.yaml"):
+        rel = f.relative_to(ROOT / "config").as_posix()
+        assert any(Path(rel).match(g) for g in shipped), (
+            f"config/{rel} would not be in the wheel: add it to package_data in setup.py")
+
+
+def _pyproject_setup_globs() -> list[str]:
+    tree = ast.parse((ROOT / "setup.py").read_text())
+    for node in ast.walk(tree):
+        if isinstance(node, ast.keyword) and node.arg == "package_data":
+            return ast.literal_eval(node.value)["explorer_config"]
+    raise AssertionError("setup.py has no package_data for explorer_config")
+
+
+def test_unknown_default_config_names_the_shipped_ones() -> None:
+    with pytest.raises(FileNotFoundError, match=r"'nope\.yaml'.*explorer\.yaml"):
+        default_path("nope.yaml")
