@@ -11,5 +11,5 @@ setup(
         "explorer_config",
     ],
     package_dir={"explorer_config": "config"},
-    package_data={"explorer_config": ["*.yaml", "schedules/*.yaml"]},
+    package_data={"explorer_config": ["*.yaml", "*.dbc", "schedules/*.yaml"]},
 )

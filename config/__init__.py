@@ -4,12 +4,20 @@ In the source tree they live in ``config/``; ``setup.py`` maps that folder to th
 package ``explorer_config`` so that a wheel installed anywhere carries them (package data) and
 finds them through :mod:`importlib.resources`, not through a path relative to the checkout.
 A user's own file is passed with ``--config FILE`` (or ``--controller-config FILE``).
+
+Data only: this package imports nothing of ours, so every layer (``drivers/`` and ``mission/``
+included) may read its defaults from here.
 """
 
 from __future__ import annotations
 
 from importlib.resources import files
 from pathlib import Path
+
+
+def default_dir() -> Path:
+    """The installed folder of the default files (relative names in them resolve here)."""
+    return Path(str(files(__name__)))
 
 
 def default_path(name: str) -> Path:
@@ -33,7 +41,7 @@ def default_path(name: str) -> Path:
     resource = files(__name__).joinpath(*name.split("/"))
     if not resource.is_file():
         shipped = sorted(
-            p.name for p in files(__name__).iterdir() if p.name.endswith((".yaml", ".yml"))
+            p.name for p in files(__name__).iterdir() if p.name.endswith((".yaml", ".dbc"))
         )
         raise FileNotFoundError(
             f"no default config {name!r} in package {__name__}; shipped: {', '.join(shipped)}"

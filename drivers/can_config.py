@@ -16,8 +16,9 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from drivers.can_bus import BusConfig, format_validation_error
 from drivers.nav_can import NavCanConfig
 from drivers.thruster_can import ThrusterDriverConfig
+from explorer_config import default_dir
 
-CONFIG_DIR = Path(__file__).resolve().parent.parent / "config"
+CONFIG_DIR = default_dir()  # the shipped defaults (package data)
 DEFAULT_CAN_CONFIG_PATH = CONFIG_DIR / "can.yaml"
 
 

@@ -29,7 +29,9 @@ from cantools.database.can.formats.arxml.end_to_end_properties import (
 )
 from cantools.database.can.formats.arxml.message_specifics import AutosarMessageSpecifics
 
-DEFAULT_DBC_PATH = Path(__file__).resolve().parent.parent / "config" / "explorer.dbc"
+from explorer_config import default_path
+
+DEFAULT_DBC_PATH = default_path("explorer.dbc")  # shipped as package data
 
 #: Messages the codecs rely on; a DBC without one of them is rejected at load time.
 REQUIRED_MESSAGES = (

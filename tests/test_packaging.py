@@ -162,8 +162,10 @@ def test_default_configs_are_package_data_not_checkout_paths() -> None:
         assert path.is_file()
         assert path == default_path(path.name)
     shipped = _pyproject_setup_globs()
-    for f in (ROOT / "config").rglob("*.yaml"):
+    for f in (ROOT / "config").rglob("*"):
         rel = f.relative_to(ROOT / "config").as_posix()
+        if f.is_dir() or f.suffix in {".py", ".pyc"} or "__pycache__" in rel:
+            continue
         assert any(Path(rel).match(g) for g in shipped), (
             f"config/{rel} would not be in the wheel: add it to package_data in setup.py")
 
