@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.config import ExplorerConfig
+from autopilot.flight_log import FlightLogError, FlightLogWriter
 from autopilot.vessel import HullParams
 from sitl.extras import tqdm
 from sitl.scenarios import CONTROLLERS, SCENARIOS, RunResult, observer_scores, run_scenario
@@ -82,16 +83,31 @@ def _nonneg_float(text: str) -> float:
 
 # --------------------------------------------------------------------------- run
 def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
-    res = run_scenario(
-        cfg,
-        args.scenario,
-        args.controller,
-        seed=args.seed,
-        as_printed=args.as_printed,
-        rho_zeta=args.rho_zeta,
-        waves=not args.no_waves,
-        environment=not args.calm,
-    )
+    flight_log = None
+    if args.flight_log:
+        try:
+            flight_log = FlightLogWriter(args.flight_log, meta={
+                "scenario": args.scenario, "controller": args.controller, "seed": args.seed,
+                "as_printed": args.as_printed, "waves": not args.no_waves,
+                "environment": not args.calm})
+        except FlightLogError as exc:
+            print(f"usv-sim run: error: {exc}", file=sys.stderr)
+            return 2
+    try:
+        res = run_scenario(
+            cfg,
+            args.scenario,
+            args.controller,
+            seed=args.seed,
+            as_printed=args.as_printed,
+            rho_zeta=args.rho_zeta,
+            waves=not args.no_waves,
+            environment=not args.calm,
+            flight_log=flight_log,
+        )
+    finally:
+        if flight_log is not None:
+            flight_log.close()
     out = dict(res.metrics)
     if args.controller == "rdo-mpc":
         out["observer"] = observer_scores(res.log, HullParams.from_config(cfg.vessel))
@@ -303,6 +319,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calm", action="store_true", help="no environment at all")
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plots", metavar="DIR")
+    p.add_argument("--flight-log", metavar="FILE",
+                   help="write the per-tick flight log (a new file; read it with plot-log)")
     p.set_defaults(handler=_cmd_run)
 
     p = sub.add_parser("table4", help="Tests 1 and 2 for every controller over seeds")

@@ -32,6 +32,7 @@ from autopilot.control.params import (
     build_mpc_family,
     load_controller_config,
 )
+from autopilot.flight_log import FlightLogWriter, record_from_tick
 from autopilot.messages import WrenchDemand
 from autopilot.trajectory import (
     Trajectory,
@@ -156,9 +157,14 @@ def run_scenario(
     alloc: Allocator | None = None,
     limits: InputLimits | None = None,
     current_feed: str = "none",
+    flight_log: FlightLogWriter | None = None,
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
-    leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``."""
+    leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``.
+
+    ``flight_log``: a :class:`~autopilot.flight_log.FlightLogWriter` that gets one record per
+    control period (estimate, reference, demand, allocation, QP status, d̂); the caller
+    closes it."""
     if current_feed not in ("none", "truth"):
         raise ValueError(f"current_feed must be 'none' or 'truth', got {current_feed!r}")
     if scenario not in SCENARIOS:
@@ -207,6 +213,8 @@ def run_scenario(
         d = out.demand
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)
         log.step_ms.append((time.perf_counter() - c0) * 1e3)
+        if flight_log is not None:
+            flight_log.write(record_from_tick(t, state, ref.sample(t), d, res, out.status))
         sample = plant.step(res.command, ts)
         prev_cmd = res.command
         applied = WrenchDemand(t_s=t, tau_u_N=res.tau_u_N, tau_r_Nm=res.tau_r_Nm)
