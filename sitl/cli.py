@@ -20,10 +20,8 @@ from sitl.extras import MissingExtraError
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
 SUBCOMMAND_MODULES: list[str] = [
-SUBCOMMAND_MODULES: list[str] = [
     "sitl.maneuvers", "sitl.schedule", "sitl.control_cli", "sitl.mission_run",
-    "sitl.flight_log_cli",
-]
+    "sitl.flight_log_cli", "sitl.config_cli",
 ]
 
 EXIT_CONFIG_ERROR = 2

@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from autopilot.config import ExplorerConfig
+from autopilot.control.params import ControllerConfig, load_controller_config
 from autopilot.flight_log import FlightLogError, FlightLogWriter
 from autopilot.vessel import HullParams
 from sitl.extras import tqdm
@@ -81,6 +82,21 @@ def _nonneg_float(text: str) -> float:
     return v
 
 
+def _controller_config(args: argparse.Namespace) -> ControllerConfig | None:
+    """``--controller-config FILE`` loaded and validated (``None``: the shipped default).
+
+    A bad file raises :class:`~autopilot.config.ConfigError` naming the file and the key;
+    ``usv-sim`` turns it into exit status 2."""
+    path = getattr(args, "controller_config", None)
+    return load_controller_config(path) if path else None
+
+
+def _add_controller_config(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--controller-config", metavar="FILE", default=None,
+                   help="your own controller parameters (a copy of the shipped "
+                        "controller.yaml; `usv-sim show-config controller` prints it)")
+
+
 # --------------------------------------------------------------------------- run
 def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     flight_log = None
@@ -103,6 +119,7 @@ def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
             rho_zeta=args.rho_zeta,
             waves=not args.no_waves,
             environment=not args.calm,
+            controller_cfg=_controller_config(args),
             flight_log=flight_log,
         )
     finally:
@@ -133,9 +150,10 @@ def _print_run(m: dict) -> None:
 
 # --------------------------------------------------------------------------- table 4
 def _one(job: tuple) -> dict:
-    cfg, scenario, controller, seed, as_printed, waves, rho = job
+    cfg, scenario, controller, seed, as_printed, waves, rho, cc = job
     r = run_scenario(
-        cfg, scenario, controller, seed=seed, as_printed=as_printed, waves=waves, rho_zeta=rho
+        cfg, scenario, controller, seed=seed, as_printed=as_printed, waves=waves, rho_zeta=rho,
+        controller_cfg=cc,
     )
     m = dict(r.metrics)
     if controller == "rdo-mpc":
@@ -221,7 +239,8 @@ def _print_table4(rows: list[dict], as_printed: bool, waves: bool) -> None:
 def _cmd_table4(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     waves = not args.no_waves
     jobs = [
-        (cfg, scen, ctrl, seed, args.as_printed and ctrl in ("mpc", "rdo-mpc"), waves, None)
+        (cfg, scen, ctrl, seed, args.as_printed and ctrl in ("mpc", "rdo-mpc"), waves, None,
+         _controller_config(args))
         for scen in ("test1", "test2")
         for ctrl in TABLE4_CONTROLLERS
         for seed in range(1, args.seeds + 1)
@@ -237,7 +256,7 @@ def _cmd_table4(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
 # --------------------------------------------------------------------------- sensitivity
 def _cmd_sensitivity(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     jobs = [
-        (cfg, args.scenario, "rdo-mpc", seed, False, True, rho)
+        (cfg, args.scenario, "rdo-mpc", seed, False, True, rho, _controller_config(args))
         for rho in RHO_SWEEP
         for seed in range(1, args.seeds + 1)
     ]
@@ -321,6 +340,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--plots", metavar="DIR")
     p.add_argument("--flight-log", metavar="FILE",
                    help="write the per-tick flight log (a new file; read it with plot-log)")
+    _add_controller_config(p)
     p.set_defaults(handler=_cmd_run)
 
     p = sub.add_parser("table4", help="Tests 1 and 2 for every controller over seeds")
@@ -329,6 +349,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--no-waves", action="store_true")
     p.add_argument("--jobs", type=_positive_int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--json", metavar="FILE")
+    _add_controller_config(p)
     p.set_defaults(handler=_cmd_table4)
 
     p = sub.add_parser("sensitivity", help="Section 4.3: ρ_ζ sweep (Test 3 by default)")
@@ -336,6 +357,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--seeds", type=_positive_int, default=3)
     p.add_argument("--jobs", type=_positive_int, default=min(2, os.cpu_count() or 1))
     p.add_argument("--json", metavar="FILE")
+    _add_controller_config(p)
     p.set_defaults(handler=_cmd_sensitivity)
 
     p = sub.add_parser("bench", help="per-step cost of each controller and real-time factor")
