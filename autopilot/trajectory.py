@@ -2,8 +2,8 @@
 
 A :class:`Trajectory` gives, for any time, the reference pose η_d = [x_d, y_d, ψ_d] (NED) and
 velocity ν_d = [u_d, v_d, r_d] (body of the reference vessel), plus u̇_d, ṙ_d for feedforward.
-The paper's test references (Section 4) are built here; the mission-to-trajectory planner of a
-later issue produces the same type.
+The paper's test references (Section 4) are built here; a mission-to-trajectory planner is to
+produce the same type.
 
 All references are precomputed on a fine grid (``grid_step_s``) by integrating the kinematics
 with RK4 and interpolated linearly, so sampling is cheap and vectorised.

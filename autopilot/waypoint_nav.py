@@ -1,7 +1,7 @@
 """Simple waypoint navigation: LOS guidance and speed/heading PID → (τ_u, τ_r).
 
-This is the mission controller of the autopilot's tick (``autopilot/autopilot.py``) until the
-RDO-MPC and its trajectory pipeline are wired to the mission (a later issue). Like ArduPilot's
+This is the mission controller of the autopilot's tick (``autopilot/autopilot.py``): the one
+that sails missions (the RDO-MPC is not wired to missions). Like ArduPilot's
 navigation library it only turns a target into a demand; it never touches thrusters (allocation
 does).
 

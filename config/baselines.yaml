@@ -1,4 +1,4 @@
-# Baseline tracking controllers of issue 3: ASMC and LOS-PID (docs/baselines.md).
+# Baseline tracking controllers: ASMC and LOS-PID (docs/baselines.md).
 #
 # Every key is required, unknown keys are errors (autopilot/control/baselines.py). Units are in
 # the key names; "_nondim" marks a dimensionless ratio. The gains marked TUNED came from

@@ -2,8 +2,8 @@
 
 One period (T_s = 0.1 s) of the loop, in the order data flows on the boat:
 
-1. the controller reads the plant's ground-truth state (the estimator arrives in a later
-   issue) and the reference, and demands a total wrench (τ_u, τ_r);
+1. the controller reads the plant's ground-truth state (no estimator in this loop) and the
+   reference, and demands a total wrench (τ_u, τ_r);
 2. the allocation turns it into thrusts and rudder angles, honouring the thrusters' limits;
 3. the plant integrates the actuators, hull and environment over the period.
 
@@ -253,7 +253,7 @@ def run_scenario(
 
 
 def score_run(log: RunLog, limits: InputLimits, ts: float, diverged: bool) -> dict:
-    """The metrics of issue 3, the same for every controller."""
+    """The tracking metrics (docs/controller.md), the same for every controller."""
     err = np.asarray(log.err, dtype=float).reshape(-1, 3)
     app = np.asarray(log.applied, dtype=float).reshape(-1, 3)[:, [0, 2]]
     dem = np.asarray(log.demand, dtype=float).reshape(-1, 2)
