@@ -16,6 +16,7 @@ import importlib
 import sys
 
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
+from autopilot.logs import add_logging_options, configure_logging, level_from_args
 from sitl.extras import MissingExtraError
 
 #: Modules that contribute subcommands, in the order they appear in ``--help``.
@@ -36,15 +37,19 @@ def build_parser() -> argparse.ArgumentParser:
     )
     ap.add_argument("--config", default=None, metavar="FILE",
                     help=f"vessel/simulation config (default {DEFAULT_CONFIG_PATH})")
+    add_logging_options(ap, "warning")
     sub = ap.add_subparsers(dest="command", required=True, metavar="<subcommand>")
     for name in SUBCOMMAND_MODULES:
         importlib.import_module(name).register(sub)
+    for p in sub.choices.values():
+        add_logging_options(p, "warning", subcommand=True)
     return ap
 
 
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``usv-sim`` console script."""
     args = build_parser().parse_args(argv)
+    configure_logging(level_from_args(args))
     try:
         cfg = load_config(args.config)
         return int(args.handler(args, cfg) or 0)

@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import json
+import logging
 import math
 import os
 import sys
@@ -33,6 +34,7 @@ PAPER_TABLE4 = {  # Section 4, Table 4: cumulative Σ J_k
 }
 TABLE4_CONTROLLERS = ("mpc", "mpc-wf", "asmc", "rdo-mpc", "los-pid")
 RHO_SWEEP = (0.0, 1.0, 10.0, 100.0)
+log = logging.getLogger(__name__)
 
 
 def _write_json(path: str | None, data: dict) -> None:
@@ -42,6 +44,7 @@ def _write_json(path: str | None, data: dict) -> None:
         tmp = p.with_suffix(p.suffix + ".tmp")
         tmp.write_text(json.dumps(data, indent=2, default=_json_default) + "\n")
         os.replace(tmp, p)
+        log.info("wrote %s", p)
 
 
 def _json_default(o):
@@ -134,7 +137,7 @@ def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
         from sitl.plots import plot_run
 
         for p in plot_run(res, cfg, Path(args.plots)):
-            print(f"wrote {p}")
+            log.info("wrote %s", p)
     return 0
 
 

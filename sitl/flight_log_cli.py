@@ -137,7 +137,7 @@ def _cmd_plot_log(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
           f"t {summary['t_start_s']:.1f}..{summary['t_end_s']:.1f} s, "
           f"QP not solved {summary['qp_not_solved']} of {summary['qp_ticks']}")
     for p in summary["figures"]:
-        print(f"wrote {p}")
+        log.info("wrote %s", p)
     if args.json:
         Path(args.json).write_text(json.dumps(summary, indent=2) + "\n")
     return 0
