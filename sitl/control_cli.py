@@ -27,6 +27,7 @@ from autopilot.flight_log import FlightLogError, FlightLogWriter
 from autopilot.vessel import HullParams
 from sitl.extras import tqdm
 from sitl.scenarios import CONTROLLERS, SCENARIOS, RunResult, observer_scores, run_scenario
+from sitl.study_plots import figures_beside, path_of
 
 PAPER_TABLE4 = {  # Section 4, Table 4: cumulative Σ J_k
     1: {"mpc": 781_050.0, "asmc": 771_000.0, "rdo-mpc": 753_200.0},
@@ -161,16 +162,19 @@ def _one(job: tuple) -> dict:
     m = dict(r.metrics)
     if controller == "rdo-mpc":
         m["observer"] = observer_scores(r.log, HullParams.from_config(cfg.vessel))
+    m["path_ned"] = path_of(r)  # for the figures; not written to the JSON
     return m
 
 
-def _run_jobs(jobs: list[tuple], n_jobs: int, label: str) -> list[dict]:
+def _run_jobs(jobs: list[tuple], n_jobs: int, label: str, fn=None) -> list[dict]:
+    """Run ``fn(job)`` (default: one scenario) for every job, with a progress bar on a tty."""
+    fn = fn or _one
 
     show = sys.stderr.isatty()
     if n_jobs <= 1:
-        return [_one(j) for j in tqdm(jobs, desc=label, disable=not show)]
+        return [fn(j) for j in tqdm(jobs, desc=label, disable=not show)]
     with ProcessPoolExecutor(max_workers=n_jobs) as ex:
-        return list(tqdm(ex.map(_one, jobs), total=len(jobs), desc=label, disable=not show))
+        return list(tqdm(ex.map(fn, jobs), total=len(jobs), desc=label, disable=not show))
 
 
 def table4_rows(results: list[dict], seeds: int) -> list[dict]:
@@ -251,8 +255,11 @@ def _cmd_table4(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     results = _run_jobs(jobs, args.jobs, "table4")
     rows = table4_rows(results, args.seeds)
     _print_table4(rows, args.as_printed, waves)
+    paths = [m.pop("path_ned", None) for m in results]
     _write_json(args.json, {"as_printed": args.as_printed, "waves": waves, "rows": rows,
                             "runs": results})
+    if args.json:
+        figures_beside(args.json, results, paths)
     return 0
 
 
@@ -285,8 +292,11 @@ def _cmd_sensitivity(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
               f"{row['lost_tracks']:>4}")
     mono = all(a["mean_slack"] >= b["mean_slack"] for a, b in itertools.pairwise(rows))
     print(f"slack usage falls monotonically with ρ_ζ: {mono}")
+    paths = [m.pop("path_ned", None) for m in results]
     _write_json(args.json, {"scenario": args.scenario, "rows": rows, "monotone": mono,
                             "runs": results})
+    if args.json:
+        figures_beside(args.json, results, paths)
     return 0
 
 
