@@ -26,6 +26,8 @@ CORE_DIRS = ("autopilot", "drivers", "mission", "config")
 SIM_DIRS = ("sitl",)
 #: Modules that sitl/extras.py imports by name (strings, so ast does not see them).
 SIM_GUARDED = {"matplotlib", "tqdm"}
+#: Declared for a library of ours to use, not imported by our code: distribution → who needs it.
+USED_INDIRECTLY = {"msgpack": "python-can's udp_multicast interface (drivers/can_bus.py)"}
 
 
 def _norm(name: str) -> str:
@@ -102,7 +104,7 @@ def test_simulator_imports_are_declared_and_sim_extras_are_guarded() -> None:
 def test_every_declared_runtime_dependency_is_used() -> None:
     """A dependency nothing imports comes in with the code that uses it, not before."""
     used = {_dist_of(m) for m in _third_party_imports(CORE_DIRS + SIM_DIRS)}
-    used |= {_dist_of(m) for m in SIM_GUARDED}
+    used |= {_dist_of(m) for m in SIM_GUARDED} | set(USED_INDIRECTLY)
     for name in [*_declared("core"), *_declared("sim")]:
         assert name in used, f"{name} is declared in pyproject.toml but nothing imports it"
 
