@@ -20,6 +20,7 @@ this same loop).
 from __future__ import annotations
 
 import argparse
+import logging
 import math
 import os
 import signal
@@ -34,6 +35,7 @@ from pydantic import BaseModel
 from autopilot.autopilot import Autopilot, Estimator, MissionController
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, ExplorerConfig, load_config
 from autopilot.hardware import NoEstimate, NoHardware, VehicleIO
+from autopilot.logs import add_logging_options, configure_logging, level_from_args
 from autopilot.messages import ActuatorCommand
 from autopilot.vehicle.mission_glue import MissionGlue, make_mission_protocol
 from autopilot.vehicle.param_table import ConfigParamSource, ParamTable, explorer_source
@@ -49,6 +51,7 @@ DEFAULT_LINK = "udpout:127.0.0.1:14550"  # where QGroundControl and Mission Plan
 DEFAULT_RATE_HZ = 50.0  # control tick (LOS + PID); the links are served at least this often
 MAX_WAIT_S = 0.02  # the loop serves the links at least every 20 ms of the clock in use
 OVERRUN_LOG_INTERVAL_S = 10.0  # at most one "tick overran" log line per interval
+_LOG = logging.getLogger("autopilot.main")
 SIGNING_KEY_FILE = "signing.key"  # in the state dir, written by SETUP_SIGNING (mode 0600)
 PARAMS_FILE = "params.json"
 
@@ -76,6 +79,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="MAVLink 2 signing key file: 32 raw bytes, 64 hex digits or a passphrase")
     p.add_argument("--rate-hz", type=float, default=DEFAULT_RATE_HZ,
                    help="control tick rate (default 50 Hz)")
+    add_logging_options(p, "info")  # a service: its start-up lines are the operator's record
     return p
 
 
@@ -93,7 +97,7 @@ class VehicleRunner:
     controller
         The mission controller; default the LOS + PID waypoint navigation.
     log
-        Where log lines go (default stderr).
+        Where log lines go (default: the ``autopilot.main`` logger, info; problems at warning).
 
     Tests run it in a thread (``run(stop_event.is_set)``) with a ``udpin:127.0.0.1:0`` link and
     read the bound port from :attr:`links`.
@@ -108,7 +112,8 @@ class VehicleRunner:
         controller: MissionController | None = None,
         log: Callable[[str], None] | None = None,
     ):
-        self.log = log or (lambda s: print(s, file=sys.stderr, flush=True))
+        self.log = log or _LOG.info
+        self.log_problem = log or _LOG.warning
         if not (math.isfinite(args.rate_hz) and 1.0 <= args.rate_hz <= 500.0):
             raise ValueError(f"--rate-hz {args.rate_hz}: allowed 1 … 500 Hz")
         self.period_s = 1.0 / args.rate_hz
@@ -212,7 +217,7 @@ class VehicleRunner:
                                                 loopback=inb.loopback, link=inb.link)
             except Exception as exc:  # one bad message must not stop the boat: log, go on
                 self.handle_errors += 1
-                self.log(f"usv-autopilot: error handling {inb.msg.get_type()} from "
+                self.log_problem(f"usv-autopilot: error handling {inb.msg.get_type()} from "
                          f"{inb.link}: {exc!r}")
                 continue
             for m in replies:
@@ -228,8 +233,9 @@ class VehicleRunner:
         st = out.status
         if (st.overruns > self._overruns_logged
                 and t - self._last_overrun_log >= OVERRUN_LOG_INTERVAL_S):
-            self.log(f"usv-autopilot: control tick overran its deadline {st.overruns} time(s) "
-                     f"({st.missed_periods_total} period(s) missed of {st.tick} ticks)")
+            self.log_problem(
+                f"usv-autopilot: control tick overran its deadline {st.overruns} time(s) "
+                f"({st.missed_periods_total} period(s) missed of {st.tick} ticks)")
             self._overruns_logged, self._last_overrun_log = st.overruns, t
 
     def run(self, should_stop: Callable[[], bool]) -> None:
@@ -268,6 +274,7 @@ def _origin(cfg: ExplorerConfig):
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    configure_logging(level_from_args(args))
     try:
         runner = VehicleRunner(args)
     except (ConfigError, LinkError, SigningKeyError, ValueError, OSError) as exc:

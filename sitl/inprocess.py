@@ -32,6 +32,7 @@ from typing import Any
 
 from autopilot.autopilot import Autopilot, TickOutput
 from autopilot.config import ConfigError, ExplorerConfig
+from autopilot.logs import configure_logging, level_from_args
 from autopilot.main import VehicleRunner, build_parser, run_until_signal
 from autopilot.messages import ActuatorCommand, VesselState
 from drivers.mavlink_link import LinkError
@@ -212,6 +213,7 @@ def make_runner(
 
 def main(argv: list[str] | None = None) -> int:
     args = build_launcher_parser().parse_args(argv)
+    configure_logging(level_from_args(args))
     try:
         runner = make_runner(args)
     except (ConfigError, LinkError, SigningKeyError, ValueError, OSError) as exc:

@@ -75,3 +75,13 @@ def test_usv_sim_is_quiet_by_default_and_says_more_with_v(tmp_path, capsys):
     assert len(err) == 3 and all(LINE.match(e) and "sitl.flight_log_cli: wrote" in e
                                  for e in err)
     configure_logging("warning")
+
+
+def test_the_autopilot_logs_at_info_by_default():
+    from autopilot.main import build_parser as autopilot_parser
+    from sitl.inprocess import build_launcher_parser
+
+    for build in (autopilot_parser, build_launcher_parser):
+        assert level_from_args(build().parse_args([])) == logging.INFO
+        assert level_from_args(build().parse_args(["--log-level", "warning"])) == logging.WARNING
+        assert level_from_args(build().parse_args(["-v"])) == logging.DEBUG
