@@ -340,10 +340,9 @@ def run_loiter(
 # ---------------------------------------------------------------------------- plots and CLI
 def _plots(log: MissionLog, items: tuple[MissionItem, ...] | None, directory: str,
            title: str) -> list[str]:
-    import matplotlib
+    from sitl.extras import pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
 
     d = Path(directory)
     d.mkdir(parents=True, exist_ok=True)

@@ -12,8 +12,9 @@ from pathlib import Path
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from autopilot.config import ConfigError, format_validation_error, load_yaml_mapping
+from explorer_config import default_path
 
-DEFAULT_GUIDANCE_CONFIG = Path(__file__).resolve().parents[2] / "config" / "guidance.yaml"
+DEFAULT_GUIDANCE_CONFIG = default_path("guidance.yaml")  # shipped as package data
 
 
 class _S(BaseModel):
