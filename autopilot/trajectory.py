@@ -62,6 +62,16 @@ class Trajectory:
             raise ValueError("trajectory arrays must match the time grid and be finite")
 
     @property
+    def t_grid_s(self) -> np.ndarray:
+        """The reference's own time grid (a copy)."""
+        return self._t.copy()
+
+    def grid_values(self) -> np.ndarray:
+        """(8, n) every field on :attr:`t_grid_s`, in :data:`_FIELDS` order (a copy; exact,
+        where :meth:`sample_many` at the last grid time blends the last two points)."""
+        return self._data.copy()
+
+    @property
     def t_end_s(self) -> float:
         return float(self._t[-1])
 

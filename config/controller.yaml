@@ -73,6 +73,17 @@ as_printed:
     wave_notch_period_s: 0.0       # no wave filter on the feedback in the paper
     wave_notch_quality: 1.0        # (unused when the period is 0)
     current_aware: false           # the paper's model has no current
+  # The paper's tests start the boat at rest beside a reference already at u_d; the paper gives
+  # the controller that reference as it stands (Section 4). No governor.
+  governor:
+    enabled: false
+    applies_to: []
+    min_speed_deficit_m_s: 2.0
+    natural_frequency_rad_s: 0.4   # (unused when disabled)
+    accel_max_m_s2: 0.8
+    decel_max_m_s2: 0.6
+    speed_max_m_s: 6.0
+    jerk_max_m_s3: 0.29
 
 ours:
   mpc:
@@ -184,3 +195,39 @@ ours:
     wave_notch_period_s: 0.0
     wave_notch_quality: 1.0
     current_aware: false
+  # Feasible catch-up (ours; autopilot/guidance/catch_up.py, docs/controller.md "Why the earlier
+  # design lost Tests 2 and 3"): the controller tracks a virtual vessel on the reference's path,
+  # started at the boat (along the path, at its speed) and merging with the paper's reference
+  # vessel within the hull's means; the scenarios still score the error against the paper's
+  # reference (Eq. 33). Applied to every controller of a run (baselines too, so Table 4
+  # compares controllers, not references); `usv-sim run --no-governor` switches it off.
+  # Without it the RDO-MPC caught up at up to 8.3 m/s from rest and lost Test 2 on 3 of 5 seeds
+  # with current and wind (waves off). The limits are the hull's:
+  governor:
+    enabled: true
+    # Not asmc: its own Breivik–Fossen guidance is already a catch-up law (docs/baselines.md),
+    # and given a reference that starts at rest its approach vector is ill-defined (calm Test 1,
+    # 60 s: final error 66 m against 0.14 m; Test 1 waves off, seeds 1–3: J 4.9e6 against
+    # 3.3e6). los-pid follows the path, not the clock: it gets the governed reference too, at no
+    # change (J within 0.2 % on Test 1; Test 2 lost either way).
+    applies_to: [rdo-mpc, mpc, mpc-wf, los-pid]
+    # Engaged only when the reference starts at least this much faster than the boat: Tests 2
+    # and 3 (5 m/s from rest) yes; Test 1 (1.28 m/s from rest: a transient the MPC's own 6 s
+    # horizon absorbs) no. Engaged there too it changed little on the truth (median J +0.1 %,
+    # seeds 1–5) but moved a marginal EKF run (seed 1, heading errors of 1.5 rad in the
+    # default sea at 1 m/s even without it) from a cost ratio of 1.31 to 2.35.
+    min_speed_deficit_m_s: 2.0
+    # critically damped approach of the paper's vessel, time constant 1/ω = 2.5 s; 0.3 and 0.5
+    # gave the same held counts on seeds 1–5 (docs/controller.md)
+    natural_frequency_rad_s: 0.4
+    # (12 kN − 3.4 kN drag at 5 m/s) / m11 10 290 kg = 0.84 m/s²: what the thrust sustains up to
+    # the cruise speed. Measured: 0.3–0.5 hold every seed but lag far behind (J 7.6e7–4.5e8
+    # against 2.7e7 on Test 2); 0.8 is the fastest that held Test 2 on seeds 1–10.
+    accel_max_m_s2: 0.8
+    # (2 kN reverse + 4.6 kN drag at 6 m/s) / m11 = 0.64 m/s² (never binds in Tests 1–3)
+    decel_max_m_s2: 0.6
+    # 20 % over the 5 m/s cruise: the sway–yaw mode grows faster with speed (+1.45 s⁻¹ at
+    # 5 m/s); the offline bound itself reaches 7.6 m/s, the ungoverned RDO-MPC 8.3 m/s
+    speed_max_m_s: 6.0
+    # Table 2's τ_u rate 3000 N/s / m11: the thrust cannot ramp the acceleration faster
+    jerk_max_m_s3: 0.29

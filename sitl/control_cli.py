@@ -134,6 +134,7 @@ def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
             estimator=args.estimator,
             controller_cfg=_controller_config(args),
             flight_log=flight_log,
+            governor=False if args.no_governor else None,
         )
     finally:
         if flight_log is not None:
@@ -169,6 +170,7 @@ def _print_run(m: dict) -> None:
         f"seed {m['seed']}: cumulative_cost {m['cumulative_cost']:.4g} "
         f"(error term {m['error_cost']:.4g}), rms cross-track {m['rms_cross_track_m']:.2f} m, "
         f"max {m['max_abs_cross_track_m']:.2f} m, lost_track {m['lost_track']}, "
+        f"governor {'on' if m.get('governor') else 'off'}, "
         f"violations {m['actuator_violations']}, step median {m['step_time_ms']['median']:.3f} ms"
     )
 
@@ -387,6 +389,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rho-zeta", type=_nonneg_float, default=None, help="override ρ_ζ")
     p.add_argument("--no-waves", action="store_true", help="current and wind only")
     p.add_argument("--calm", action="store_true", help="no environment at all")
+    p.add_argument("--no-governor", action="store_true",
+                   help="give the controller the paper's reference as it stands, without the "
+                        "feasible catch-up of config/controller.yaml `governor` "
+                        "(docs/controller.md)")
     p.add_argument("--estimator", choices=ESTIMATORS, default="truth",
                    help="what the controller runs on: the true state (default, the paper's "
                         "tables) or the EKF on the simulated sensors (docs/estimation.md)")

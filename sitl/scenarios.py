@@ -34,11 +34,13 @@ from autopilot.control.params import (
     MPC_FAMILY,
     ControllerConfig,
     build_mpc_family,
+    catch_up_settings,
     load_controller_config,
 )
 from autopilot.estimation import NavigationFilter
 from autopilot.flight_log import FlightLogWriter, record_from_tick
 from autopilot.gnc import wrap_pi
+from autopilot.guidance.catch_up import along_track_start, catch_up_reference
 from autopilot.messages import AppliedWrench, WrenchDemand
 from autopilot.mission_mpc import mission_input_limits
 from autopilot.trajectory import (
@@ -219,6 +221,7 @@ def run_scenario(
     flight_log: FlightLogWriter | None = None,
     baselines_cfg: ControllerBaselines | None = None,
     load_body_N: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    governor: bool | None = None,
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
     leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``.
@@ -233,7 +236,13 @@ def run_scenario(
 
     ``baselines_cfg``: the ASMC / LOS-PID parameters (default ``config/baselines.yaml``);
     ``load_body_N``: a constant body-frame load (X N, Y N, N N·m) on the plant, on top of the
-    environment (``usv-sim tune-baselines``)."""
+    environment (``usv-sim tune-baselines``).
+
+    ``governor``: give the controller the feasible catch-up onto the reference
+    (autopilot/guidance/catch_up.py) instead of the reference itself; None = as the controller
+    set says (``governor.enabled``, ``applies_to`` and ``min_speed_deficit_m_s``: for ours,
+    Tests 2 and 3 but not Test 1; never as printed); True / False force it on / off. The run is
+    scored against the paper's reference either way."""
     if current_feed not in ("none", "truth"):
         raise ValueError(f"current_feed must be 'none' or 'truth', got {current_feed!r}")
     if estimator not in ESTIMATORS + DIAGNOSTIC_ESTIMATORS:
@@ -268,6 +277,21 @@ def run_scenario(
     eta0 = initial_pose_from_error(ref.sample(0.0), *INITIAL_ERROR)
     plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, nu0=(0.0, 0.0, 0.0), toggles=toggles,
                   load_body_N=load_body_N)
+    cc_all = controller_cfg or load_controller_config()
+    gov_params = (cc_all.as_printed if as_printed else cc_all.ours).governor
+    bad = [c for c in gov_params.applies_to if c not in CONTROLLERS]
+    if bad:
+        raise ValueError(f"controller config governor.applies_to: unknown controller(s) {bad}; "
+                         f"allowed: {list(CONTROLLERS)}")
+    s0_m, u0_m_s = along_track_start(ref, plant.state)
+    if governor is None:
+        governor = (gov_params.enabled and controller in gov_params.applies_to
+                    and ref.sample(0.0).u_m_s - u0_m_s >= gov_params.min_speed_deficit_m_s)
+    # what the controller is asked to track; the run is scored against ``ref``
+    ctrl_ref = ref
+    if governor:
+        gs = catch_up_settings(gov_params.model_copy(update={"enabled": True}))
+        ctrl_ref = catch_up_reference(ref, s0_m, u0_m_s, gs)
     if sc.environment_schedule or sc.thrust_loss:
         from sitl import observer_scenarios as obs
 
@@ -292,12 +316,12 @@ def run_scenario(
             # diagnostic: the plant's true current, as a perfect navigation filter would give
             cn, ce = plant.environment.current_velocity_ned_m_s
             state = replace(state, current_n_m_s=cn, current_e_m_s=ce)
-        out = ctrl.step(t, state, ref, applied)
+        out = ctrl.step(t, state, ctrl_ref, applied)
         d = out.demand
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)
         log.step_ms.append((time.perf_counter() - c0) * 1e3)
         if flight_log is not None:  # the estimate the controller ran on, as on the boat
-            flight_log.write(record_from_tick(t, state, ref.sample(t), d, res, out.status))
+            flight_log.write(record_from_tick(t, state, ctrl_ref.sample(t), d, res, out.status))
         if nav is not None:
             # the autopilot knows what it commanded (not what a degraded drive delivers)
             nav.filter.push_wrench(AppliedWrench(t, res.tau_u_N, res.tau_v_N, res.tau_r_Nm))
@@ -337,6 +361,7 @@ def run_scenario(
     if rho_zeta is not None:
         metrics["rho_zeta"] = rho_zeta
     metrics["estimator_kind"] = estimator
+    metrics["governor"] = bool(governor)
     if nav is not None:
         log.gnss_raw_err = nav.gnss_raw_err
         metrics["estimator"] = estimator_scores(log)

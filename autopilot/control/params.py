@@ -16,6 +16,7 @@ from autopilot.control.base import InputLimits
 from autopilot.control.mpc import MpcSettings
 from autopilot.control.observer import ObserverSettings
 from autopilot.control.rdo_mpc import CompositeSettings, RdoMpcController
+from autopilot.guidance.catch_up import CatchUpSettings
 from autopilot.vessel import HullParams
 from explorer_config import default_path
 
@@ -95,10 +96,26 @@ class CompositeParams(_S):
     current_aware: bool
 
 
+class GovernorParams(_S):
+    """The feasible catch-up onto a scenario's reference (autopilot/guidance/catch_up.py)."""
+
+    enabled: bool
+    # which controllers get it (sitl/scenarios.py checks the names)
+    applies_to: list[str] = Field(max_length=10)
+    # engaged only when the reference starts this much faster than the boat (m/s)
+    min_speed_deficit_m_s: float = Field(ge=0.0, le=20.0, **_F)
+    natural_frequency_rad_s: float = Field(gt=0.0, le=10.0, **_F)
+    accel_max_m_s2: float = Field(gt=0.0, le=10.0, **_F)
+    decel_max_m_s2: float = Field(gt=0.0, le=10.0, **_F)
+    speed_max_m_s: float = Field(gt=0.0, le=20.0, **_F)
+    jerk_max_m_s3: float = Field(gt=0.0, le=100.0, **_F)
+
+
 class ControllerSet(_S):
     mpc: MpcParams
     observer: ObserverParams
     composite: CompositeParams
+    governor: GovernorParams
 
 
 class ControllerConfig(_S):
@@ -113,6 +130,19 @@ def load_controller_config(path: str | Path | None = None) -> ControllerConfig:
         return ControllerConfig.model_validate(data)
     except ValidationError as exc:
         raise ConfigError(format_validation_error(path, exc)) from None
+
+
+def catch_up_settings(p: GovernorParams) -> CatchUpSettings | None:
+    """The set's catch-up settings, or None when its governor is off."""
+    if not p.enabled:
+        return None
+    return CatchUpSettings(
+        natural_frequency_rad_s=p.natural_frequency_rad_s,
+        accel_max_m_s2=p.accel_max_m_s2,
+        decel_max_m_s2=p.decel_max_m_s2,
+        speed_max_m_s=p.speed_max_m_s,
+        jerk_max_m_s3=p.jerk_max_m_s3,
+    )
 
 
 def mpc_settings(p: MpcParams, rho_zeta: float | None = None) -> MpcSettings:

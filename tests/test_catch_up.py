@@ -1,0 +1,177 @@
+"""The feasible catch-up (autopilot/guidance/catch_up.py) and its use in the scenarios."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.config import ConfigError, load_config
+from autopilot.control.params import load_controller_config
+from autopilot.guidance.catch_up import CatchUpSettings, along_track_start, catch_up_reference
+from autopilot.messages import VesselState
+from autopilot.trajectory import (
+    Trajectory,
+    curvature_reference,
+    large_manoeuvre_reference,
+    sinusoid_reference,
+)
+from sitl.scenarios import run_scenario
+
+GS = CatchUpSettings(natural_frequency_rad_s=0.4, accel_max_m_s2=0.8, decel_max_m_s2=0.6,
+                     speed_max_m_s=6.0, jerk_max_m_s3=0.29)
+
+
+def _state(x=0.0, y=0.0, psi=0.0, u=0.0, v=0.0):
+    return VesselState(t_s=0.0, x_m=x, y_m=y, psi_rad=psi, u_m_s=u, v_m_s=v, r_rad_s=0.0)
+
+
+def test_on_the_reference_at_its_speed_is_the_reference_itself():
+    ref = sinusoid_reference(60.0)
+    r0 = ref.sample(0.0)
+    g = catch_up_reference(ref, 0.0, r0.u_m_s, GS)
+    assert np.array_equal(g.grid_values(), ref.grid_values())
+
+
+@pytest.mark.parametrize("make", [curvature_reference, large_manoeuvre_reference])
+def test_catch_up_from_rest_keeps_the_limits_and_merges(make):
+    ref = make()
+    g = catch_up_reference(ref, 5.0, 0.0, GS)
+    t = ref.t_grid_s
+    d = g.sample_many(t)
+    u, a = d[3], d[6]
+    dt = t[1] - t[0]
+    # starts at the boat: 5 m along the path, at rest
+    assert u[0] == 0.0
+    assert math.hypot(d[0, 0] - 5.0, d[1, 0]) < 1e-3
+    # within the hull's means (the grid's own finite differences, 1 % numerical slack)
+    # (the jerk-limited approach of the speed limit overshoots it by the grid's discretisation)
+    assert u.max() <= GS.speed_max_m_s + 0.01
+    assert u.min() >= 0.0
+    assert a.max() <= GS.accel_max_m_s2 * 1.01 and a.min() >= -GS.decel_max_m_s2 * 1.01
+    jerk = np.diff(a) / dt
+    assert np.abs(jerk).max() <= GS.jerk_max_m_s3 * 1.01
+    # the speed is the integral of the acceleration it reports (to 1 mm/s over the run)
+    assert np.abs(np.cumsum(a[:-1] * dt) - u[1:]).max() < 1e-2
+    # the virtual vessel sails the reference's own path: ẋ = u cos ψ, ẏ = u sin ψ
+    vx = np.gradient(d[0], dt)
+    vy = np.gradient(d[1], dt)
+    assert np.abs(vx - u * np.cos(d[2]))[1:-1].max() < 2e-3
+    assert np.abs(vy - u * np.sin(d[2]))[1:-1].max() < 2e-3
+    # r = ψ̇ on the same pace
+    assert np.abs(np.gradient(d[2], dt) - d[5])[1:-1].max() < 1e-3
+    # and from the merge on it *is* the reference (within the first 60 s here)
+    late = t >= 60.0
+    assert np.array_equal(g.grid_values()[:, late], ref.grid_values()[:, late])
+
+
+def test_the_virtual_vessel_falls_behind_then_catches_up():
+    ref = curvature_reference()
+    g = catch_up_reference(ref, 5.0, 0.0, GS)
+    t = np.array([0.0, 5.0, 10.0, 20.0])
+    lag = [math.hypot(*(ref.sample_many([x])[:2, 0] - g.sample_many([x])[:2, 0])) for x in t]
+    assert lag[0] == pytest.approx(5.0, abs=1e-3)  # ahead by 5 m at the start
+    assert lag[2] > 10.0  # at rest it cannot keep up with a 5 m/s reference
+    assert lag[3] < lag[2]  # then it closes the gap
+
+
+def test_along_track_start_projects_on_the_start_tangent_and_clamps():
+    ref = curvature_reference(20.0)  # starts at (0, 0) heading north
+    assert along_track_start(ref, _state(x=5.0, y=2.0)) == pytest.approx((5.0, 0.0))
+    assert along_track_start(ref, _state(x=3.0, u=2.0)) == pytest.approx((3.0, 2.0))
+    # heading east at 2 m/s: no speed along a north-going path
+    assert along_track_start(ref, _state(psi=math.pi / 2, u=2.0))[1] == pytest.approx(0.0,
+                                                                                     abs=1e-12)
+    # behind the start, or backing: the virtual vessel starts at the reference's start, at rest
+    assert along_track_start(ref, _state(x=-4.0, u=-1.0)) == (0.0, 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        along_track_start(ref, _state(x=float("nan")))
+
+
+@pytest.mark.parametrize("field,value", [
+    ("natural_frequency_rad_s", 0.0), ("accel_max_m_s2", -1.0), ("decel_max_m_s2", float("inf")),
+    ("speed_max_m_s", float("nan")), ("jerk_max_m_s3", 0.0)])
+def test_bad_settings_name_the_key(field, value):
+    kw = dict(natural_frequency_rad_s=0.4, accel_max_m_s2=0.8, decel_max_m_s2=0.6,
+              speed_max_m_s=6.0, jerk_max_m_s3=0.29)
+    kw[field] = value
+    with pytest.raises(ValueError, match=field):
+        CatchUpSettings(**kw)
+
+
+def test_bad_start_and_a_reference_that_stops_are_errors():
+    ref = curvature_reference(20.0)
+    with pytest.raises(ValueError, match="s0_m"):
+        catch_up_reference(ref, -1.0, 0.0, GS)
+    with pytest.raises(ValueError, match="u0_m_s"):
+        catch_up_reference(ref, 0.0, float("nan"), GS)
+    t = np.linspace(0.0, 10.0, 101)
+    arrays = {f: np.zeros_like(t) for f in ("x_m", "y_m", "psi_rad", "u_m_s", "v_m_s",
+                                            "r_rad_s", "u_dot_m_s2", "r_dot_rad_s2")}
+    arrays["u_m_s"] = np.where(t < 5.0, 1.0, 0.0)
+    with pytest.raises(ValueError, match="moves forward"):
+        catch_up_reference(Trajectory(t, arrays, "stops"), 0.0, 0.0, GS)
+    with pytest.raises(TypeError):
+        catch_up_reference(ref, 0.0, 0.0, {"speed_max_m_s": 6.0})
+
+
+def test_governor_block_rejects_unknown_keys_and_bad_values(tmp_path):
+    from pathlib import Path
+
+    from autopilot.control.params import DEFAULT_CONTROLLER_CONFIG
+
+    text = Path(DEFAULT_CONTROLLER_CONFIG).read_text()
+    bad = tmp_path / "c.yaml"
+    bad.write_text(text.replace("    jerk_max_m_s3: 0.29\n", "    jerk_max_m_s3: 0.29\n"
+                                "    jerkk: 1.0\n", 1))
+    with pytest.raises(ConfigError, match="jerkk"):
+        load_controller_config(bad)
+    bad.write_text(text.replace("speed_max_m_s: 6.0", "speed_max_m_s: -6.0"))
+    with pytest.raises(ConfigError, match="speed_max_m_s"):
+        load_controller_config(bad)
+
+
+def test_shipped_sets_governor_on_for_ours_off_as_printed():
+    cc = load_controller_config()
+    assert cc.ours.governor.enabled and not cc.as_printed.governor.enabled
+
+
+def test_governor_holds_test2_where_the_bare_reference_loses_it():
+    """Test 2, seed 2, current and wind: given the paper's reference as it stands the RDO-MPC
+    catches up at over 8 m/s from rest and loses the heading (docs/controller.md); with the
+    catch-up it holds. Both runs are scored against the paper's reference."""
+    cfg = load_config()
+    bare = run_scenario(cfg, "test2", "rdo-mpc", seed=2, waves=False, governor=False)
+    gov = run_scenario(cfg, "test2", "rdo-mpc", seed=2, waves=False)
+    assert gov.metrics["governor"] and not bare.metrics["governor"]
+    assert bare.metrics["lost_track"]
+    assert not gov.metrics["lost_track"]
+    assert gov.metrics["max_abs_cross_track_m"] < 3.0
+    # scored against the paper's reference: the first period's error is the paper's X(0)
+    # (5 m ahead, 2 m aside) moved by one period, not the virtual vessel's (which starts at
+    # the boat, 0 m along)
+    for r in (bare, gov):
+        assert r.log.err[0][0] == pytest.approx(4.5, abs=0.05)
+        assert r.log.err[0][1] == pytest.approx(2.0, abs=0.05)
+    assert gov.metrics["actuator_violations"] == {"magnitude": 0, "rate": 0}
+
+
+def test_applies_to_names_are_checked_and_asmc_keeps_its_own_guidance():
+    cfg = load_config()
+    cc = load_controller_config()
+    gov = cc.ours.governor.model_copy(update={"applies_to": ["rdo-mpc", "pid"]})
+    bad = cc.model_copy(update={"ours": cc.ours.model_copy(update={"governor": gov})})
+    with pytest.raises(ValueError, match="pid"):
+        run_scenario(cfg, "test1", "mpc", duration_s=1.0, controller_cfg=bad)
+    r = run_scenario(cfg, "test2", "asmc", duration_s=1.0, environment=False)
+    assert not r.metrics["governor"]
+    r = run_scenario(cfg, "test2", "mpc", duration_s=1.0, environment=False)
+    assert r.metrics["governor"]
+    r = run_scenario(cfg, "test2", "mpc", duration_s=1.0, environment=False, as_printed=True)
+    assert not r.metrics["governor"]
+    # Test 1 starts 1.28 m/s short of its reference: below min_speed_deficit_m_s (2 m/s)
+    r = run_scenario(cfg, "test1", "mpc", duration_s=1.0, environment=False)
+    assert not r.metrics["governor"]
+    r = run_scenario(cfg, "test1", "mpc", duration_s=1.0, environment=False, governor=True)
+    assert r.metrics["governor"]
