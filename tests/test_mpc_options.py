@@ -128,3 +128,95 @@ def test_current_aware_works_with_both_mpc_formulations(cfg):
         assert res.metrics["qp"]["solves"] == 50
         assert res.metrics["qp"]["not_solved"] == len(unsolved)
         assert len(unsolved) <= 2, f"prestabilise={prestabilise}: {len(unsolved)} unsolved"
+
+
+def _augmented(a: np.ndarray, b: np.ndarray, s) -> tuple[np.ndarray, ...]:
+    """(Ã, B̃, Q̃, R) of ξ = [ΔX; Y] as IncrementalMpc._terminal_weight builds them."""
+    at = np.zeros((9, 9))
+    at[:6, :6], at[6:, :6], at[6:, 6:] = a, a[:3], np.eye(3)
+    bt = np.zeros((9, 2))
+    bt[:6], bt[6:] = b, b[:3]
+    qt = np.zeros((9, 9))
+    qt[6:, 6:] = np.diag(s.q_diag)
+    return at, bt, qt, np.diag(s.r_diag)
+
+
+# Operating points of the first solve (Test 2's first window): the current-aware model in a
+# 0.5 m/s current from four directions, and the plain model at 3 m/s and 5 m/s. With the scipy
+# of requirements.lock, scipy's DARE returns a non-stabilising solution (closed-loop eigenvalue
+# 1.0 to 1e-14, entries 1e14–1e15) for the last three currents and at 3 m/s, and raises for the
+# others.
+_FIRST_SOLVES = [(5.0, (0.35, 0.35)), (5.0, (-0.5, 0.0)), (5.0, (0.0, 0.5)), (5.0, (0.5, 0.0)),
+                 (3.0, None), (5.0, None)]
+
+
+def test_the_incremental_models_dare_has_no_stabilising_solution(cfg):
+    """ξ = [ΔX; Y] has three integrated outputs and two inputs: rank [Ã − I, B̃] = 8 < 9, an
+    eigenvalue at 1 that no input moves, so there is no stabilising DARE solution for any
+    model, and stabilising_dare says so instead of passing on what scipy returns."""
+    from autopilot.control.mpc import stabilising_dare
+
+    hull = HullParams.from_config(cfg.vessel)
+    s = mpc_settings(load_controller_config().ours.mpc)
+    for speed, cur in _FIRST_SOLVES:
+        win = curvature_reference(250.0).sample_many(0.1 * np.arange(61))
+        win[3] = speed
+        _, a, b, _ = step_model(hull, s, np.array([0.0, 0.0, 0.0, speed, 0.0, 0.0]), win,
+                                None, cur)
+        at, bt, qt, rt = _augmented(a, b, s)
+        assert np.linalg.matrix_rank(np.hstack([at - np.eye(9), 1e4 * bt])) == 8
+        assert stabilising_dare(at, bt, qt, rt) is None, (speed, cur)
+
+
+def test_first_terminal_weight_is_the_riccati_tail_from_q_not_a_non_stabilising_dare(cfg):
+    """The first solve's terminal weight, with or without the current-aware model, is
+    ``riccati_iterations`` Riccati steps from Q̃ (what the plain model always got, because
+    scipy raised there): before the fix the current-aware model took scipy's non-stabilising
+    DARE solution (entries ~4e14), which swamped the stage cost — full reverse thrust on the
+    reference and 4 of 5 Test 2 seeds lost."""
+    hull = HullParams.from_config(cfg.vessel)
+    s = mpc_settings(load_controller_config().ours.mpc)
+    for speed, cur in _FIRST_SOLVES:
+        win = curvature_reference(250.0).sample_many(0.1 * np.arange(61))
+        win[3] = speed
+        x = np.array([0.0, 0.0, 0.0, speed, 0.0, 0.0])
+        _, a, b, _ = step_model(hull, s, x, win, None, cur)
+        for fast in (True, False):
+            mpc = IncrementalMpc(hull, s, np.array([300.0, 500.0]))
+            mpc.fast = fast
+            p = mpc._terminal_weight(a, b).copy()
+            ref = IncrementalMpc(hull, s, np.array([300.0, 500.0]))
+            ref.fast = fast
+            ref._p_term = ref._qt.copy()
+            np.testing.assert_allclose(p, ref._terminal_weight(a, b), rtol=1e-12, atol=0.0)
+            assert float(np.abs(p).max()) < 1e8, (speed, cur, float(np.abs(p).max()))
+
+
+def test_current_aware_on_the_reference_moving_with_the_water_holds_test2(cfg, monkeypatch):
+    """Started on the Test 2 reference at 5 m/s through the water (relative sway 0) in the
+    seed-1 current (0.5 m/s) and 8 m/s wind, the current-aware rdo-mpc with the true current
+    does not brake (it needs ~+3 kN to hold 5 m/s ground speed) and holds the track over 30 s.
+    Before the fix (the non-stabilising terminal weight) it commanded τ_u = −2000 N within the
+    first second and was 5 m off the track at 11 s, lost at 25 s."""
+    import sitl.scenarios as scn
+
+    class OnReference(Plant):
+        def __init__(self, *a, **k):
+            super().__init__(*a, **k)
+            uc, vc = current_in_body(self.environment.current_velocity_ned_m_s,
+                                     self.state.psi_rad)
+            self._u, self._v, self._r = 5.0 + uc, vc, 0.0
+
+    monkeypatch.setattr(scn, "Plant", OnReference)
+    monkeypatch.setattr(scn, "INITIAL_ERROR", (0.0, 0.0, 0.0))
+    cc = load_controller_config()
+    comp = cc.ours.composite.model_copy(update={"current_aware": True})
+    ccfg = cc.model_copy(update={"ours": cc.ours.model_copy(update={"composite": comp})})
+    res = scn.run_scenario(cfg, "test2", "rdo-mpc", seed=1, waves=False, duration_s=30.0,
+                           current_feed="truth", controller_cfg=ccfg)
+    assert not res.metrics["lost_track"]
+    tau_u = np.array(res.log.demand)[:, 0]
+    assert tau_u[:20].min() > -100.0, tau_u[:20].min()
+    err = np.array(res.log.err)
+    assert np.abs(err[:, 1]).max() < 2.5, np.abs(err[:, 1]).max()
+    assert np.abs(err[:, 2]).max() < 0.3, np.abs(err[:, 2]).max()

@@ -230,6 +230,35 @@ def current_in_body(current_ned: tuple[float, float], psi_rad: float) -> tuple[f
     return (cn * c + ce * s_, -cn * s_ + ce * c)
 
 
+def stabilising_dare(
+    at: np.ndarray, bt: np.ndarray, qt: np.ndarray, rt: np.ndarray
+) -> np.ndarray | None:
+    """The stabilising solution P of the DARE for (Ã, B̃, Q̃, R), or None when there is none.
+
+    A solution is kept only if it is finite and Ã − B̃K, K = (R + B̃ᵀPB̃)⁻¹B̃ᵀPÃ, has all its
+    eigenvalues inside the unit circle. The incremental model's ξ = [ΔX; Y] never has one: the
+    Y columns of Ã − I are zero, so rank [Ã − I, B̃] ≤ 6 + 2 < 9 — an eigenvalue at exactly 1
+    that no ΔU moves (three integrated outputs, two inputs; a steady disturbance that needs a
+    standing ψ_e, such as a cross current, excites it). scipy then either raises or, depending on
+    rounding, returns a non-stabilising solution (closed-loop eigenvalue 1.0, entries up to
+    ~1e15) — with the current-aware Jacobian's v_c term (error_jacobians) at 4 of 5 Test 2 seeds,
+    and with the plain model at 2–4 m/s — which swamps the stage cost of the QP.
+    """
+    try:
+        p = scipy.linalg.solve_discrete_are(at, bt, qt, rt)
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+    if not np.all(np.isfinite(p)):
+        return None
+    try:
+        k = np.linalg.solve(rt + bt.T @ p @ bt, bt.T @ p @ at)
+    except np.linalg.LinAlgError:
+        return None
+    if float(np.max(np.abs(np.linalg.eigvals(at - bt @ k)))) >= 1.0 - 1e-7:
+        return None
+    return p
+
+
 def step_model(
     hull: HullParams,
     s: MpcSettings,
@@ -527,8 +556,9 @@ class IncrementalMpc:
 
     def _terminal_weight(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """LQR cost-to-go P of ξ_{k+1} = Ã ξ_k + B̃ ΔU_k (Eq. 29) for Q on Y and R on ΔU,
-        refined by a few Riccati iterations from the last step's P (the model changes slowly);
-        solved from scratch with the DARE at the first step."""
+        refined by a few Riccati iterations from the last step's P (the model changes slowly).
+        The first step starts from the DARE's stabilising solution when there is one, else from
+        Q̃ (:func:`stabilising_dare`: for this model there never is one)."""
         at = self._at  # its constant blocks (0 and I) were set at construction
         at[:6, :6] = a
         at[6:, :6] = a[:3]
@@ -537,10 +567,8 @@ class IncrementalMpc:
         bt[6:] = b[:3]
         qt, rt = self._qt, self._rt
         if self._p_term is None:
-            try:
-                self._p_term = scipy.linalg.solve_discrete_are(at, bt, qt, rt)
-            except (np.linalg.LinAlgError, ValueError):
-                self._p_term = qt.copy()
+            p0 = stabilising_dare(at, bt, qt, rt)
+            self._p_term = qt.copy() if p0 is None else p0
         if self.fast:
             p, ok = _kernels.riccati(self._p_term, at, bt, qt, rt, self.s.riccati_iterations)
             self._p_term = p if ok else qt.copy()
