@@ -220,3 +220,39 @@ def test_current_aware_on_the_reference_moving_with_the_water_holds_test2(cfg, m
     err = np.array(res.log.err)
     assert np.abs(err[:, 1]).max() < 2.5, np.abs(err[:, 1]).max()
     assert np.abs(err[:, 2]).max() < 0.3, np.abs(err[:, 2]).max()
+
+
+def test_current_aware_increment_leaves_out_the_currents_own_change(cfg):
+    """ΔX_k's relative velocities take both samples against the present current: a change of
+    the current between two samples (the water moved, not the hull) does not enter ΔX_k's
+    u_r, v_r (the model would extrapolate it as an acceleration); the rotation of the current
+    in body axes with the heading does."""
+    from autopilot.control.params import build_mpc_family
+    from autopilot.messages import VesselState
+    from sitl.scenarios import input_limits
+
+    cc = load_controller_config()
+    cs = cc.ours.model_copy(update={"composite": cc.ours.composite.model_copy(
+        update={"current_aware": True})})
+    hull = HullParams.from_config(cfg.vessel)
+    ref = curvature_reference(250.0)
+    r0 = ref.sample(20.0)
+
+    def increments(cur1, psi1):
+        ctrl = build_mpc_family("rdo-mpc", cs, hull, input_limits(cfg))
+        for k, (cur, psi) in enumerate((((0.3, 0.4), r0.psi_rad), (cur1, psi1))):
+            st = VesselState(t_s=20.0 + 0.1 * k, x_m=r0.x_m, y_m=r0.y_m, psi_rad=psi,
+                             u_m_s=5.0, v_m_s=0.1, r_rad_s=0.0, current_n_m_s=cur[0],
+                             current_e_m_s=cur[1])
+            ctrl.step(st.t_s, st, ref, None)
+        return ctrl._dx_used.copy()
+
+    same = increments((0.3, 0.4), r0.psi_rad)
+    moved = increments((0.32, 0.37), r0.psi_rad)  # the current changed, nothing else
+    np.testing.assert_allclose(moved[3:5], same[3:5], rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(same[3:5], 0.0, atol=1e-12)
+    # a heading change rotates the (unchanged) current in body axes: that stays in ΔX_k
+    turned = increments((0.3, 0.4), r0.psi_rad + 0.05)
+    uc0, vc0 = current_in_body((0.3, 0.4), r0.psi_rad)
+    uc1, vc1 = current_in_body((0.3, 0.4), r0.psi_rad + 0.05)
+    np.testing.assert_allclose(turned[3:5], [-(uc1 - uc0), -(vc1 - vc0)], atol=1e-12)

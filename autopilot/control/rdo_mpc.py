@@ -133,6 +133,9 @@ class RdoMpcController:
         )
         self._psi_e_unwrapped: float | None = None
         self._x_prev: np.ndarray | None = None
+        # current-aware: the current (NED) and heading of the last sample (see step 1 below)
+        self._current_prev: tuple[float, float] | None = None
+        self._psi_prev = 0.0
         self._dx_used = np.zeros(6)
         self._resid_lp = np.zeros(6)
         self._u_comp = np.zeros(2)
@@ -202,6 +205,19 @@ class RdoMpcController:
         else:
             dx_meas = x - self._x_prev
             dx_meas[2] = float(wrap_pi(dx_meas[2]))
+            if current is not None and self._current_prev is not None:
+                # Both samples' velocities against this sample's current: the current's own
+                # change since k−1 (the water moved, not the hull) is not motion the hull's
+                # dynamics explain, and the model would extrapolate it as an acceleration over
+                # the horizon (the simulated current drifts by ~1.7 mm/s per 0.1 s step: ~20× the
+                # one-step model error in u_r, v_r). The rotation of the current in body axes
+                # with the heading stays in ΔX_k.
+                duc, dvc = current_in_body(
+                    (current[0] - self._current_prev[0], current[1] - self._current_prev[1]),
+                    self._psi_prev,
+                )
+                dx_meas[3] += duc
+                dx_meas[4] += dvc
         tc = self.cs.residual_filter_time_constant_s
         if tc > 0.0 and self._last_model is not None:
             a, b = self._last_model
@@ -269,6 +285,8 @@ class RdoMpcController:
                 u_total = clipped
 
         self._x_prev = x
+        self._current_prev = current
+        self._psi_prev = state.psi_rad
         self._dx_used = dx_used
         self._u_comp = u_comp
         self._u_total_prev = u_total
