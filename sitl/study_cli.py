@@ -92,10 +92,12 @@ MPC_STEPS = [
 OBSERVER_STEP = ("observer: normalised inputs, gains, 5 s low-pass", None)
 COMPOSITE_STEP = ("composite: shifted bounds, rate-aware, compensation limits, projection",
                   None)
+GOVERNOR_STEP = ("feasible catch-up (reference governor) = ours", None)
 CASES = [
     ("test1", dict()),
     ("test1", dict(waves=False)),
     ("test2", dict(environment=False)),
+    ("test2", dict(waves=False)),
 ]
 
 
@@ -114,6 +116,8 @@ def configurations(cc: ControllerConfig) -> list[tuple[str, ControllerConfig]]:
     rows.append((OBSERVER_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
     cur = cur.model_copy(update=dict(composite=ours.composite, mpc=ours.mpc))
     rows.append((COMPOSITE_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
+    cur = cur.model_copy(update=dict(governor=ours.governor))
+    rows.append((GOVERNOR_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
     return rows
 
 

@@ -59,8 +59,9 @@ def test_ablation_rows(short_runs, tmp_path):
     assert main(["ablation", "--seeds", "1", "--jobs", "1", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert [r["row"] for r in data["rows"]] == list(range(len(data["rows"])))
-    assert data["rows"][0]["change"] == "as printed" and len(data["rows"]) == 7
-    assert len(data["runs"]) == 7 * len(study_cli.CASES)
+    assert data["rows"][0]["change"] == "as printed" and len(data["rows"]) == 8
+    assert data["rows"][-1]["change"].endswith("= ours")
+    assert len(data["runs"]) == 8 * len(study_cli.CASES)
 
 
 @pytest.mark.parametrize("argv, phrase", [
@@ -74,3 +75,12 @@ def test_bad_options_name_what_is_allowed(argv, phrase, capsys):
     with pytest.raises(SystemExit) as e:
         main(argv)
     assert e.value.code == 2 and phrase in capsys.readouterr().err
+
+
+def test_the_ablations_last_row_is_ours_exactly():
+    from autopilot.control.params import load_controller_config
+
+    cc = load_controller_config()
+    rows = study_cli.configurations(cc)
+    assert rows[-1][1].as_printed == cc.ours
+    assert all(r[1].as_printed != cc.ours for r in rows[:-1])

@@ -4,7 +4,7 @@
 name: observer
 scenarios: [obs-current-turn, obs-gust-front, obs-hull-20, obs-thrust-loss]
 controllers: [rdo-mpc, mpc, mpc-wf]
-seeds: [1]
+seeds: [1, 2, 3, 4, 5]
 scales:
   - {current: 1.0, wind: 1.0, waves: 1.0}
   - {current: 1.0, wind: 1.0, waves: 0.0}
