@@ -30,6 +30,7 @@ from sitl.scenarios import (
     CONTROLLERS,
     ESTIMATORS,
     SCENARIOS,
+    STARTS,
     RunResult,
     observer_scores,
     run_scenario,
@@ -135,6 +136,7 @@ def _cmd_run(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
             controller_cfg=_controller_config(args),
             flight_log=flight_log,
             governor=False if args.no_governor else None,
+            start=args.start,
         )
     finally:
         if flight_log is not None:
@@ -389,6 +391,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--rho-zeta", type=_nonneg_float, default=None, help="override ρ_ζ")
     p.add_argument("--no-waves", action="store_true", help="current and wind only")
     p.add_argument("--calm", action="store_true", help="no environment at all")
+    p.add_argument("--start", choices=STARTS, default="paper",
+                   help="paper: X(0) of Section 4, at rest (default); on-reference: on the "
+                        "reference, moving with the water at its speed (a diagnostic)")
     p.add_argument("--no-governor", action="store_true",
                    help="give the controller the paper's reference as it stands, without the "
                         "feasible catch-up of config/controller.yaml `governor` "

@@ -60,6 +60,7 @@ from sitl.plant import Plant
 from sitl.sensors import SensorSuite
 
 CONTROLLERS = ("rdo-mpc", "mpc", "mpc-wf", "asmc", "los-pid")
+STARTS = ("paper", "on-reference")
 ESTIMATORS = ("truth", "ekf")
 # Diagnostics (run_scenario only, docs/estimation.md): the controller gets the truth except one
 # group of states, taken from the filter's estimate — which estimated states cost what. The
@@ -222,6 +223,7 @@ def run_scenario(
     baselines_cfg: ControllerBaselines | None = None,
     load_body_N: tuple[float, float, float] = (0.0, 0.0, 0.0),
     governor: bool | None = None,
+    start: str = "paper",
 ) -> RunResult:
     """Run one scenario closed loop and score it. Never raises on divergence: a run that
     leaves the reference by more than 50 m or goes non-finite stops and is ``lost_track``.
@@ -237,6 +239,11 @@ def run_scenario(
     ``baselines_cfg``: the ASMC / LOS-PID parameters (default ``config/baselines.yaml``);
     ``load_body_N``: a constant body-frame load (X N, Y N, N N·m) on the plant, on top of the
     environment (``usv-sim tune-baselines``).
+
+    ``start``: "paper" = X(0) of Section 4 (at rest, 5 m ahead of and 2 m beside the reference);
+    "on-reference" = on the reference's pose, moving with the water at the reference's speed
+    through it (u_d forward, no sideslip through the water, r_d; the drives start at zero thrust)
+    — a diagnostic that separates the catch-up from the tracking (docs/controller.md).
 
     ``governor``: give the controller the feasible catch-up onto the reference
     (autopilot/guidance/catch_up.py) instead of the reference itself; None = as the controller
@@ -274,9 +281,22 @@ def run_scenario(
         if environment
         else EnvironmentToggles.none()
     )
-    eta0 = initial_pose_from_error(ref.sample(0.0), *INITIAL_ERROR)
+    if start not in STARTS:
+        raise ValueError(f"start must be one of {STARTS}, got {start!r}")
+    r0 = ref.sample(0.0)
+    if start == "paper":
+        eta0 = initial_pose_from_error(r0, *INITIAL_ERROR)
+    else:
+        eta0 = (r0.x_m, r0.y_m, r0.psi_rad)
     plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, nu0=(0.0, 0.0, 0.0), toggles=toggles,
                   load_body_N=load_body_N)
+    if start == "on-reference":
+        # the water's velocity at the start, in body axes, plus the reference's through it
+        cn, ce = plant.environment.current_velocity_ned_m_s
+        c, sn = math.cos(r0.psi_rad), math.sin(r0.psi_rad)
+        plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, toggles=toggles,
+                      load_body_N=load_body_N,
+                      nu0=(r0.u_m_s + c * cn + sn * ce, r0.v_m_s - sn * cn + c * ce, r0.r_rad_s))
     cc_all = controller_cfg or load_controller_config()
     gov_params = (cc_all.as_printed if as_printed else cc_all.ours).governor
     bad = [c for c in gov_params.applies_to if c not in CONTROLLERS]
@@ -362,6 +382,7 @@ def run_scenario(
         metrics["rho_zeta"] = rho_zeta
     metrics["estimator_kind"] = estimator
     metrics["governor"] = bool(governor)
+    metrics["start"] = start
     if nav is not None:
         log.gnss_raw_err = nav.gnss_raw_err
         metrics["estimator"] = estimator_scores(log)

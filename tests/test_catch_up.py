@@ -175,3 +175,19 @@ def test_applies_to_names_are_checked_and_asmc_keeps_its_own_guidance():
     assert not r.metrics["governor"]
     r = run_scenario(cfg, "test1", "mpc", duration_s=1.0, environment=False, governor=True)
     assert r.metrics["governor"]
+
+
+def test_on_reference_start_moves_with_the_water_and_holds_test2():
+    """The diagnostic start: on the reference's pose, at u_d through the water (so the velocity
+    over ground is u_d plus the current). From there the default RDO-MPC holds Test 2 with
+    current and wind (docs/controller.md: the catch-up, not the tracking, lost it)."""
+    cfg = load_config()
+    r = run_scenario(cfg, "test2", "rdo-mpc", seed=1, waves=False, start="on-reference",
+                     duration_s=60.0)
+    assert r.metrics["start"] == "on-reference" and not r.metrics["governor"]
+    x0, y0, _ = r.log.pose[0]
+    assert math.hypot(x0 - 0.5, y0) < 0.3  # one period along the reference at ≈ 5 m/s
+    assert not r.metrics["lost_track"]
+    assert r.metrics["max_abs_cross_track_m"] < 2.5
+    with pytest.raises(ValueError, match="start must be one of"):
+        run_scenario(cfg, "test2", "rdo-mpc", duration_s=1.0, start="moving")
