@@ -146,8 +146,8 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # --controller overrides it. Default los-pid: on the navigation filter's estimate, over
     # seeds 1-5 of the 6-waypoint demo (`usv-demo --inprocess --controller C --cruise U --seed
     # S`, docs/guidance.md "Measured"), guidance + RDO-MPC is better at 2 m/s (median RMS / max
-    # cross-track 2.8 / 10.3 m against 3.6 / 9.2 m) but loses its heading on 2 of 5 seeds at 3
-    # and 4 m/s (up to 91 m off; the LOS + PID at most 16 / 30 m), and holds a GUIDED point
+    # cross-track 2.7 / 8.8 m against 3.6 / 9.2 m) but loses its heading on seed 1 of 5 at 3
+    # and 4 m/s (48 / 76 m off; the LOS + PID at most 16 / 30 m), and holds a GUIDED point
     # worse. It becomes the default when it holds every speed.
     controller: los-pid
     # m/s; the hull is directionally unstable and the growth rate rises with speed

@@ -24,12 +24,13 @@ from sitl.scenarios import CONTROLLERS, run_scenario
 
 def _warm_start(out: Path, test: str, seed: int, w: str):
     """IPOPT's starting point: an earlier solution of the same test (the same seed without
-    waves, else another seed), or of Test 2 for Test 3 (the same reference for 150 s)."""
+    waves, else another seed), else None (on the reference)."""
     cands = [f"{test}_s{seed}_waves-off"] if w == "on" else []
     cands += [f"{test}_s{s}_waves-{w}" for s in (1, 2, 3, 4, 5) if s != seed]
     cands += [f"{test}_s{s}_waves-off" for s in (1, 2, 3, 4, 5) if s != seed]
-    if test == "test3":
-        cands += [f"test2_s{s}_waves-{x}" for x in (w, "off") for s in (seed, 1, 2, 3)]
+    # (Test 3 is not started from Test 2's solution: the same reference for 100 s, but its
+    # hull is perturbed, and from there IPOPT stopped at 400 iterations on seeds 1–3, where a
+    # cold start converges in 41–62 s)
     for c in cands:
         f = out / f"{c}.npz"
         if f.exists():
@@ -59,8 +60,8 @@ def main(argv: list[str] | None = None) -> int:
                     rows.append(json.loads(f.read_text()))
                     continue
                 init = _warm_start(out, test, seed, w)
-                o = solve_oracle(cfg, test, seed=seed, waves=waves, init=init[:2] if init
-                                 else None)
+                o = solve_oracle(cfg, test, seed=seed, waves=waves, max_iter=2000,
+                                 init=init[:2] if init else None)
                 np.savez_compressed(out / f"{test}_s{seed}_waves-{w}.npz", U_N=o.pop("U_N"),
                                     states=o.pop("states"))
                 o["warm_start"] = None if init is None else init[2]
