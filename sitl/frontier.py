@@ -209,6 +209,8 @@ def plot_frontier(out: dict[str, Any], plots_dir: str | Path) -> str:
             ax.set_title(f"{t}, {a}" + (" together" if a == "all" else " alone"), fontsize=9)
             ax.set_xlabel("disturbance scale")
             ax.set_ylim(-0.05, 1.05)
+            # every panel on the same scale axis (a test lost at the first level has one point)
+            ax.set_xlim(0.0, 1.05 * max(float(x) for x in out["scales"]))
             if j == 0:
                 ax.set_ylabel("held fraction")
         if out["speed_rows"] and i == 0:
@@ -221,6 +223,8 @@ def plot_frontier(out: dict[str, Any], plots_dir: str | Path) -> str:
             ax.set_title(f"test2 speed, scale {out['speed_rows'][0]['disturbance_scale']:g}",
                          fontsize=9)
             ax.set_xlabel("u_d (m/s)")
+            speeds = [float(k) for r in out["speed_rows"] for k in r["held_fraction"]]
+            ax.set_xlim(min(speeds) - 0.3, max(speeds) + 0.3)
         elif out["speed_rows"]:
             axs[i][-1].axis("off")
     axs[0][0].legend(fontsize=7)

@@ -315,8 +315,11 @@ def _make_client(scheduler: str | None, n_workers: int):
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None
+    # dashboard_address=None does not switch the scheduler's HTTP server off
+    # (dask/distributed#8136: it lands on :8787); keep it on loopback at a free port, so two
+    # sweeps never collide and nothing listens beyond 127.0.0.1
     cluster = LocalCluster(n_workers=n_workers, threads_per_worker=1, processes=True,
-                           host="127.0.0.1", dashboard_address=None, protocol="tcp",
+                           host="127.0.0.1", dashboard_address="127.0.0.1:0", protocol="tcp",
                            worker_dashboard_address=None, silence_logs=40)
     return Client(cluster), cluster
 
