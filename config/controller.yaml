@@ -115,10 +115,12 @@ ours:
     # LQR terminal cost on ξ_N (Eq. 29 model, Q on Y, R on ΔU): the infinite-horizon tail an
     # open-loop-unstable plant needs; 3 Riccati steps per solve track the slowly varying P.
     riccati_iterations: 3
-    # Pre-stabilised prediction ΔU = −Kξ + c (autopilot/control/mpc_closed_loop.py). It is the
-    # only variant that holds Test 2 in calm water (the open-loop prediction of the unstable
-    # sway–yaw mode over 6 s grows e^(1.45·6) ≈ 6000× at 5 m/s and swamps the QP), but it loses
-    # Test 1 under the default disturbance, so it is off by default (docs/controller.md).
+    # Pre-stabilised prediction ΔU = −Kξ + c (autopilot/control/mpc_closed_loop.py): the
+    # open-loop prediction of the unstable sway–yaw mode over 6 s grows e^(1.45·6) ≈ 6000× at
+    # 5 m/s. Its terminal LQR took scipy's non-stabilising DARE solutions until 2026-12-15; with
+    # the stabilising check (seeds 1–5, Test 1): median J 7.5e7 with waves (off: 4.3e7) and
+    # 1.91e6 without (off: 2.01e6); Test 2 with current + wind and the catch-up 2 of 3 seeds
+    # (off: 3 of 3). Worse with waves, so it stays off.
     prestabilise: false
     prestabiliser_r_factor: 10000.0 # K from an LQR with R × 1e4: gentle enough for the rate limits
     constrained_steps: 3            # rate (hard) and magnitude (soft) limits on 3 moves

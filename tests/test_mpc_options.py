@@ -256,3 +256,29 @@ def test_current_aware_increment_leaves_out_the_currents_own_change(cfg):
     uc0, vc0 = current_in_body((0.3, 0.4), r0.psi_rad)
     uc1, vc1 = current_in_body((0.3, 0.4), r0.psi_rad + 0.05)
     np.testing.assert_allclose(turned[3:5], [-(uc1 - uc0), -(vc1 - vc0)], atol=1e-12)
+
+
+def test_prestabilised_mpc_first_terminal_weight_is_not_a_non_stabilising_dare():
+    """The pre-stabilised MPC's LQR (mpc_closed_loop._lqr) had the same unchecked DARE as the
+    incremental MPC: on Test 1 scipy returned a non-stabilising P (~1e14) that swamped the QP
+    (median J 7.0e8 without waves, seeds 1-5; 1.9e6 with the check)."""
+    from autopilot.config import load_config
+    from autopilot.control.params import build_mpc_family, load_controller_config
+    from autopilot.messages import VesselState
+    from autopilot.trajectory import initial_pose_from_error
+    from autopilot.vessel import HullParams
+    from sitl.scenarios import SCENARIOS, input_limits, reference_for
+
+    cfg = load_config()
+    cc = load_controller_config()
+    ours = cc.ours.model_copy(update={"mpc": cc.ours.mpc.model_copy(
+        update={"prestabilise": True})})
+    hull = HullParams.from_config(cfg.vessel)
+    ctrl = build_mpc_family("mpc", ours, hull, input_limits(cfg))
+    ref = reference_for(SCENARIOS["test1"])
+    x, y, psi = initial_pose_from_error(ref.sample(0.0), 5.0, 2.0, 0.0)
+    st = VesselState(t_s=0.0, x_m=x, y_m=y, psi_rad=psi, u_m_s=0.0, v_m_s=0.0, r_rad_s=0.0)
+    ctrl.step(0.0, st, ref, None)
+    p = ctrl._mpc._p_term
+    assert p is not None and np.all(np.isfinite(p))
+    assert np.abs(p).max() < 1e8

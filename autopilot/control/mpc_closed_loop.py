@@ -27,7 +27,6 @@ import time
 
 import numpy as np
 import osqp
-import scipy.linalg
 import scipy.sparse as sp
 
 from autopilot.control.mpc import (
@@ -37,6 +36,7 @@ from autopilot.control.mpc import (
     MpcSettings,
     MpcSolution,
     _daqp,
+    stabilising_dare,
     step_model,
 )
 from autopilot.gnc import sat
@@ -94,10 +94,10 @@ class PrestabilisedMpc:
         qt[6:, 6:] = np.diag(self._q)
         rt = np.diag(self._r_lqr)
         if self._p_term is None:
-            try:
-                self._p_term = scipy.linalg.solve_discrete_are(at, bt, qt, rt)
-            except (np.linalg.LinAlgError, ValueError):
-                self._p_term = qt + np.eye(9)
+            # only a stabilising DARE solution (there is none for this model: mpc.py,
+            # stabilising_dare); scipy's non-stabilising ones reach ~1e14
+            p0 = stabilising_dare(at, bt, qt, rt)
+            self._p_term = qt + np.eye(9) if p0 is None else p0
         p = self._p_term
         for _ in range(self.s.riccati_iterations):
             pb = p @ bt
