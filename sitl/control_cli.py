@@ -16,7 +16,6 @@ import logging
 import math
 import os
 import sys
-from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -192,14 +191,29 @@ def _one(job: tuple) -> dict:
 
 
 def _run_jobs(jobs: list[tuple], n_jobs: int, label: str, fn=None) -> list[dict]:
-    """Run ``fn(job)`` (default: one scenario) for every job, with a progress bar on a tty."""
+    """Run ``fn(job)`` (default: one scenario) for every job, in order, with a progress bar on
+    a tty: in this process for ``n_jobs`` = 1, else on a Dask LocalCluster of ``n_jobs``
+    workers on 127.0.0.1 (sitl/sweep.py, ``make_client``; the ``study`` extra), the engine the
+    sweeps use. Results come back in the order of ``jobs``."""
     fn = fn or _one
 
     show = sys.stderr.isatty()
     if n_jobs <= 1:
         return [fn(j) for j in tqdm(jobs, desc=label, disable=not show)]
-    with ProcessPoolExecutor(max_workers=n_jobs) as ex:
-        return list(tqdm(ex.map(fn, jobs), total=len(jobs), desc=label, disable=not show))
+    from sitl.sweep import make_client
+
+    client, cluster = make_client(None, n_jobs)
+    try:
+        from dask.distributed import as_completed
+
+        futures = client.map(fn, jobs, pure=False)
+        for _ in tqdm(as_completed(futures), total=len(futures), desc=label, disable=not show):
+            pass
+        return client.gather(futures)
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 def table4_rows(results: list[dict], seeds: int) -> list[dict]:

@@ -302,8 +302,8 @@ def _prepare_table(path: Path) -> set[str]:
 
 
 def make_client(scheduler: str | None, n_workers: int):
-    """A client of ``scheduler``, or of a new LocalCluster on 127.0.0.1 (dashboard off);
-    returns (client, cluster or None). Close both when done."""
+    """A client of ``scheduler``, or of a new LocalCluster on 127.0.0.1 (its dashboard on
+    127.0.0.1 at a free port); returns (client, cluster or None). Close both when done."""
     return _make_client(scheduler, n_workers)
 
 

@@ -84,3 +84,21 @@ def test_the_ablations_last_row_is_ours_exactly():
     rows = study_cli.configurations(cc)
     assert rows[-1][1].as_printed == cc.ours
     assert all(r[1].as_printed != cc.ours for r in rows[:-1])
+
+
+def test_parallel_jobs_run_on_dask_in_order(monkeypatch):
+    """--jobs > 1 runs on a Dask LocalCluster (the sweeps' engine, not a pool of our own) and
+    gives the results in the jobs' order."""
+    from sitl import sweep
+
+    made = []
+    real = sweep.make_client
+
+    def spy(scheduler, n):
+        made.append(n)
+        return real(scheduler, n)
+
+    monkeypatch.setattr(sweep, "make_client", spy)
+    jobs = [-3, 1, -2, 5, -8]
+    assert control_cli._run_jobs(jobs, 2, "test", fn=abs) == [3, 1, 2, 5, 8]
+    assert made == [2]
