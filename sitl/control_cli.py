@@ -200,14 +200,15 @@ def _run_jobs(jobs: list[tuple], n_jobs: int, label: str, fn=None) -> list[dict]
     show = sys.stderr.isatty()
     if n_jobs <= 1:
         return [fn(j) for j in tqdm(jobs, desc=label, disable=not show)]
+    from sitl.extras import require
     from sitl.sweep import make_client
 
+    dd = require("dask.distributed", "--jobs > 1 (runs on Dask)", extra="study")
     client, cluster = make_client(None, n_jobs)
     try:
-        from dask.distributed import as_completed
-
         futures = client.map(fn, jobs, pure=False)
-        for _ in tqdm(as_completed(futures), total=len(futures), desc=label, disable=not show):
+        for _ in tqdm(dd.as_completed(futures), total=len(futures), desc=label,
+                      disable=not show):
             pass
         return client.gather(futures)
     finally:
