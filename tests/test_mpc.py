@@ -18,6 +18,7 @@ from autopilot.control.params import (
 )
 from autopilot.trajectory import curvature_reference, sinusoid_reference
 from autopilot.vessel import HullParams, eta_dot, nu_dot_decoupled
+from tests.mpc_helpers import recorded_solves
 
 DU = np.array([300.0, 500.0])  # Table 2 rates × T_s
 U_MIN = np.array([-9000.0, -20000.0])
@@ -120,20 +121,8 @@ def test_first_move_matches_tight_reference_solve(cfg, hull, ccfg):
     """The applied move at our OSQP settings agrees with a tight-tolerance, polished solve of
     the same QP within 0.01 N / 0.01 N·m (the issue asks ≤ 1) over the 300 QPs of a recorded
     closed-loop run (Test 1, 30 s, default environment, seed 1)."""
-    from sitl import scenarios
 
-    recorded = []
-    orig = IncrementalMpc.solve
-
-    def recording(self, *args, **kw):
-        recorded.append((args, kw))
-        return orig(self, *args, **kw)
-
-    IncrementalMpc.solve = recording
-    try:
-        scenarios.run_scenario(cfg, "test1", "mpc", seed=1, duration_s=30.0)
-    finally:
-        IncrementalMpc.solve = orig
+    recorded = recorded_solves("mpc", 30.0)
     assert len(recorded) == 300
     s = mpc_settings(ccfg.ours.mpc)
     tight = type(s)(**{**{k: getattr(s, k) for k in s.__slots__},

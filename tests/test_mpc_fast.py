@@ -20,6 +20,7 @@ from autopilot.control.mpc import (
 )
 from autopilot.control.params import load_controller_config, mpc_settings
 from autopilot.vessel import HullParams
+from tests.mpc_helpers import random_qp, recorded_solves
 
 DU = np.array([300.0, 500.0])
 RTOL = 1e-9
@@ -106,17 +107,6 @@ def test_fast_step_model_matches_the_reference(cfg, about):
             _close(n_, r_, f"{name} ({about}, trial {trial})")
 
 
-def _random_qp(rng, n=9, m_box=9, m_gen=8):
-    l_ = rng.normal(size=(n, n))
-    p = l_ @ l_.T + 0.1 * np.eye(n)
-    q = rng.normal(scale=3.0, size=n)
-    a = np.vstack([np.eye(n)[:m_box], rng.normal(size=(m_gen, n))])
-    lo = np.concatenate([-rng.uniform(0.1, 1.0, m_box), -rng.uniform(0.5, 2.0, m_gen)])
-    hi = np.concatenate([rng.uniform(0.1, 1.0, m_box), rng.uniform(0.5, 2.0, m_gen)])
-    lo[m_box::2] = -np.inf
-    return p, q, a, lo, hi
-
-
 def test_fast_refinement_matches_the_reference_on_random_qps():
     """Same verdict, same number of working-set changes and the same point (1e-9) from the
     same primal–dual guesses (OSQP at eps 1e-3, as is or perturbed); both refuse the same
@@ -124,7 +114,7 @@ def test_fast_refinement_matches_the_reference_on_random_qps():
     rng = np.random.default_rng(8)
     accepted = refused = changed = 0
     for _ in range(300):
-        p, q, a, lo, hi = _random_qp(rng)
+        p, q, a, lo, hi = random_qp(rng, 9, 9, 8)
         prob = osqp.OSQP()
         prob.setup(sp.triu(sp.csc_matrix(p), format="csc"), q, sp.csc_matrix(a), lo, hi,
                    verbose=False, eps_abs=1e-3, eps_rel=1e-3, polishing=False)
@@ -152,20 +142,8 @@ def test_fast_and_reference_solves_give_the_same_move(cfg):
     replayed through the fast and the reference implementation (each with its own warm-started
     OSQP problem): the same refinement outcome, the first move within 1e-6 N / N·m (measured
     ≤ 1.2e-10) and the predicted outputs within 1e-9."""
-    from sitl import scenarios
 
-    recorded = []
-    orig = IncrementalMpc.solve
-
-    def recording(self, *args, **kw):
-        recorded.append((args, kw))
-        return orig(self, *args, **kw)
-
-    IncrementalMpc.solve = recording
-    try:
-        scenarios.run_scenario(cfg, "test1", "rdo-mpc", seed=1, duration_s=20.0)
-    finally:
-        IncrementalMpc.solve = orig
+    recorded = recorded_solves("rdo-mpc", 20.0)
     assert len(recorded) == 200
     hull = HullParams.from_config(cfg.vessel)
     s = _settings("ours")
@@ -186,20 +164,9 @@ def test_fast_and_reference_solves_give_the_same_move(cfg):
 def test_daqp_gives_the_moves_of_osqp_with_the_refinement(cfg):
     """qp_solver: daqp on the 200 QPs of a recorded Test 1 run (as above): every QP solved and
     the first move within 1e-6 N / N·m of OSQP + the exact refinement (measured ≤ 1e-10)."""
-    from sitl import scenarios
 
-    recorded = []
-    orig = IncrementalMpc.solve
-
-    def recording(self, *args, **kw):
-        recorded.append((args, kw))
-        return orig(self, *args, **kw)
-
-    IncrementalMpc.solve = recording
-    try:
-        scenarios.run_scenario(cfg, "test1", "rdo-mpc", seed=1, duration_s=20.0)
-    finally:
-        IncrementalMpc.solve = orig
+    recorded = recorded_solves("rdo-mpc", 20.0)
+    assert len(recorded) == 200
     hull = HullParams.from_config(cfg.vessel)
     s = _settings("ours")
     lim = recorded[0][0][4].du_max
@@ -226,18 +193,9 @@ def test_prestabilised_mpc_with_daqp_solves_its_qp_exactly(cfg, monkeypatch):
     move. (OSQP's own answer at eps 1e-10 is not: this QP's Hessian has condition ~6e7, and
     measured, OSQP's "solved" first move is up to 147 N·m off with a higher objective.)"""
     from autopilot.control import mpc_closed_loop
-    from sitl import scenarios
 
-    recorded = []
-    orig = IncrementalMpc.solve
-
-    def recording(self, *args, **kw):
-        recorded.append((args, kw))
-        return orig(self, *args, **kw)
-
-    monkeypatch.setattr(IncrementalMpc, "solve", recording)
-    scenarios.run_scenario(cfg, "test1", "rdo-mpc", seed=1, duration_s=10.0)
-    monkeypatch.setattr(IncrementalMpc, "solve", orig)
+    recorded = recorded_solves("rdo-mpc", 10.0)
+    assert len(recorded) == 100
 
     real = mpc_closed_loop._daqp()
     captured = {}

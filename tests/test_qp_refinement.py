@@ -14,18 +14,7 @@ import scipy.sparse as sp
 from autopilot.control.mpc import IncrementalMpc, refine_active_set
 from autopilot.control.params import load_controller_config, mpc_settings
 from autopilot.vessel import HullParams
-
-
-def _random_qp(rng, n=8, m_box=8, m_gen=6):
-    """A strictly convex QP with box rows and general rows, some bounds infinite."""
-    l_ = rng.normal(size=(n, n))
-    p = l_ @ l_.T + 0.1 * np.eye(n)
-    q = rng.normal(scale=3.0, size=n)
-    a = np.vstack([np.eye(n)[:m_box], rng.normal(size=(m_gen, n))])
-    lo = np.concatenate([-rng.uniform(0.1, 1.0, m_box), -rng.uniform(0.5, 2.0, m_gen)])
-    hi = np.concatenate([rng.uniform(0.1, 1.0, m_box), rng.uniform(0.5, 2.0, m_gen)])
-    lo[m_box::2] = -np.inf
-    return p, q, a, lo, hi
+from tests.mpc_helpers import random_qp
 
 
 def _osqp(p, q, a, lo, hi, eps):
@@ -41,7 +30,7 @@ def test_refinement_recovers_the_exact_minimiser_from_a_loose_solve():
     rng = np.random.default_rng(3)
     misses = 0
     for _ in range(200):
-        p, q, a, lo, hi = _random_qp(rng)
+        p, q, a, lo, hi = random_qp(rng, 8, 8, 6)
         loose = _osqp(p, q, a, lo, hi, 1e-3)
         exact = _osqp(p, q, a, lo, hi, 1e-10)
         assert exact.info.status == "solved"
@@ -63,7 +52,7 @@ def test_refinement_corrects_a_wrong_working_set():
     rng = np.random.default_rng(5)
     found = 0
     for _ in range(50):
-        p, q, a, lo, hi = _random_qp(rng)
+        p, q, a, lo, hi = random_qp(rng, 8, 8, 6)
         exact = _osqp(p, q, a, lo, hi, 1e-10)
         n_active = int(np.sum(np.isclose(a @ exact.x, lo) | np.isclose(a @ exact.x, hi)))
         z, changes = refine_active_set(p, q, a, lo, hi, np.zeros(p.shape[0]),
@@ -79,7 +68,7 @@ def test_refinement_refuses_what_it_cannot_verify():
     """A dependent working set (the same bound twice), or too few changes allowed: None, never a
     wrong point."""
     rng = np.random.default_rng(7)
-    p, q, a, lo, hi = _random_qp(rng)
+    p, q, a, lo, hi = random_qp(rng, 8, 8, 6)
     exact = _osqp(p, q, a, lo, hi, 1e-10)
     act = np.flatnonzero(np.isclose(a @ exact.x, lo, atol=1e-7)
                          | np.isclose(a @ exact.x, hi, atol=1e-7))
