@@ -266,6 +266,12 @@ def run_scenario(
     geom = ThrusterGeometry.from_config(cfg.thrusters)
     alloc = alloc or Allocator(geom)
     limits = limits or input_limits(cfg, alloc)
+    cc_all = controller_cfg or load_controller_config()  # the MPC sets and the governor
+    gov_params = (cc_all.as_printed if as_printed else cc_all.ours).governor
+    bad = [c for c in gov_params.applies_to if c not in CONTROLLERS]
+    if bad:
+        raise ValueError(f"controller config governor.applies_to: unknown controller(s) {bad}; "
+                         f"allowed: {list(CONTROLLERS)}")
     ctrl = make_controller(
         controller,
         nominal,
@@ -273,7 +279,7 @@ def run_scenario(
         as_printed=as_printed,
         rho_zeta=rho_zeta,
         observer_k=sc.observer_k,
-        controller_cfg=controller_cfg,
+        controller_cfg=cc_all,
         baselines_cfg=baselines_cfg,
     )
     toggles = (
@@ -297,12 +303,6 @@ def run_scenario(
         plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, toggles=toggles,
                       load_body_N=load_body_N,
                       nu0=(r0.u_m_s + c * cn + sn * ce, r0.v_m_s - sn * cn + c * ce, r0.r_rad_s))
-    cc_all = controller_cfg or load_controller_config()
-    gov_params = (cc_all.as_printed if as_printed else cc_all.ours).governor
-    bad = [c for c in gov_params.applies_to if c not in CONTROLLERS]
-    if bad:
-        raise ValueError(f"controller config governor.applies_to: unknown controller(s) {bad}; "
-                         f"allowed: {list(CONTROLLERS)}")
     s0_m, u0_m_s = along_track_start(ref, plant.state)
     if governor is None:
         governor = (gov_params.enabled and controller in gov_params.applies_to

@@ -191,3 +191,16 @@ def test_on_reference_start_moves_with_the_water_and_holds_test2():
     assert r.metrics["max_abs_cross_track_m"] < 2.5
     with pytest.raises(ValueError, match="start must be one of"):
         run_scenario(cfg, "test2", "rdo-mpc", duration_s=1.0, start="moving")
+
+
+def test_run_cli_start_and_governor_options(capsys):
+    """`usv-sim run --start` takes only the named starts (the error lists them); `--no-governor`
+    reaches the run (its summary line says governor off)."""
+    from sitl.cli import main
+
+    with pytest.raises(SystemExit) as e:
+        main(["run", "test2", "--controller", "mpc", "--start", "moving"])
+    err = capsys.readouterr().err
+    assert e.value.code == 2 and "'moving'" in err and "paper" in err and "on-reference" in err
+    assert main(["run", "test2", "--controller", "mpc", "--no-governor", "--calm"]) == 0
+    assert "governor off" in capsys.readouterr().out
