@@ -67,6 +67,30 @@ rejoin:
   along_track_weight: 0.6   # cost of a join: Dubins length − this × path length it skips
 
 station_keeping:
+  # How the hold heading is found (docs/guidance.md, "Station keeping"):
+  #   pendulum: the boat's own offset from the hold axis turns the hold heading, so the bow
+  #     swings into whatever pushes it, like a pendulum hanging in the disturbance (Fossen and
+  #     Strand's weather-optimal positioning: a hull that cannot push sideways is at rest only
+  #     bow-on to the resultant force, and needs no estimate of that force). Measured in the
+  #     default sea, LOITER 300 s, seeds 1–5 (usv-demo --inprocess --loiter-s 300).
+  #   force: turn towards the direction of an estimated force (the caller's, or the current
+  #     the integral estimate below learns) with the gains below; the earlier law, kept as an
+  #     option (p95 15–19 m in the same runs: its current estimate overshoots to 1.3 m/s).
+  heading_law: pendulum
+  pendulum:
+    # ψ̇_h = sat(k · c, ±r_max), c = −atan((e + T_e ė) / lookahead_m) clipped to
+    # ±max_correction_deg, e the offset from the axis through P along ψ_h (starboard +), ė its
+    # rate over ground; the rate ψ̇_h reaches a new value within rate_slew_time_s.
+    # Linearised about the rest point (a bow δ off the force drifts the boat at ė ≈ a δ, a ≈
+    # 0.3 m/s per rad in the default sea) with the reference heading ψ_h + c followed:
+    # s² + (a/L)(1 + k T_e) s + k a/L = 0, ω = √(k a/L) ≈ 0.12 rad/s (a ≈ 60 s period, the
+    # limit cycle measured with T_e = 0) and ζ = (a/L)(1 + k T_e)/(2ω) ≈ 0.7 at T_e = 10 s.
+    heading_gain_per_s: 0.5
+    # rad/s; a turn on the spot the thrusters give at rest (0.15 rad/s: 150° in ≈ 20 s)
+    max_turn_rate_rad_s: 0.15
+    rate_slew_time_s: 1.0      # s; 10 s (the force law's) put a lag in the loop: 5–6.5 m p95
+    lateral_rate_time_s: 10.0  # s; T_e above (0: a lightly damped loop, ζ ≈ 0.12)
+  # The force law's gains (heading_law: force):
   # Weathervane: the hold heading turns towards the direction the resultant disturbance comes
   # from at rate gain × error, at most max_turn_rate (rad/s), with a slow filter on the force.
   heading_gain_per_s: 0.05

@@ -272,7 +272,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     assert isinstance(wall, _WallOfSteps)
     wall.step_s = io.node.step_s
     lines: list[str] = []
-    runner = VehicleRunner(args, io=io, log=lines.append, estimator=NavigationFilter(cfg, origin))
+    nav_filter = _LastEstimate(NavigationFilter(cfg, origin))
+    runner = VehicleRunner(args, io=io, log=lines.append, estimator=nav_filter)
     truth = TruthCsv(run_dir / "truth.csv", origin)
     ap = runner.autopilot
     name = ap.controller.name
@@ -311,7 +312,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         while io.now() is None:  # the plant's first System Time
             step()
         if loiter_s is not None:
-            return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log), True
+            return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log,
+                           nav_filter), True
         # upload: MISSION_COUNT → MISSION_REQUEST_INT … → MISSION_ACK
         n = len(pts) + 1
         replies = say(mav2.MAVLink_mission_count_message(1, 1, n, 0))
@@ -385,7 +387,25 @@ def _arm(io, say, step, limit_s: float = 120.0) -> None:
             step()
 
 
-def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log) -> dict:
+class _LastEstimate:
+    """The navigation filter, keeping the estimate it last gave the tick (for the report)."""
+
+    def __init__(self, inner) -> None:
+        self.inner = inner
+        self.last = None
+
+    def push(self, m) -> None:
+        self.inner.push(m)
+
+    def estimate(self, t_s: float):
+        self.last = self.inner.estimate(t_s)
+        return self.last
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+
+def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_filter) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
 
     _arm(io, say, step)
@@ -394,12 +414,17 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log) -> d
         raise RuntimeError("LOITER refused")
     p0 = io.node.plant.state
     t0 = io.node.t_s
+    e0 = nav_filter.last.state if nav_filter.last is not None else None
     log(f"usv-demo: LOITER at sim t = {t0:.1f} s ({name}), holding for {loiter_s:g} s")
     d: list[tuple[float, float]] = []
+    d_est: list[float] = []  # the estimate's distance from the point it was at (what control sees)
     while io.node.t_s < t0 + loiter_s:
         step()
         s_ = io.node.plant.state
         d.append((s_.t_s - t0, math.hypot(s_.x_m - p0.x_m, s_.y_m - p0.y_m)))
+        e_ = nav_filter.last.state if nav_filter.last is not None else None
+        if e0 is not None and e_ is not None:
+            d_est.append(math.hypot(e_.x_m - e0.x_m, e_.y_m - e0.y_m))
     truth.close()
     dist = sorted(x for _, x in d)
     late = sorted(x for t, x in d if t >= 60.0)
@@ -409,7 +434,8 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log) -> d
 
     summary = {"mode": "LOITER", "controller": name, "duration_s": loiter_s,
                "p95_distance_m": p95(dist), "max_distance_m": round(dist[-1], 3),
-               "p95_distance_after_60s_m": p95(late), "sim_time_s": io.node.t_s,
+               "p95_distance_after_60s_m": p95(late),
+               "p95_estimate_distance_m": p95(sorted(d_est)), "sim_time_s": io.node.t_s,
                "harness": "inprocess-lockstep", "seed": seed, "calm": calm}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary

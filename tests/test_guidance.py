@@ -490,9 +490,62 @@ def test_weathervane_converges_into_the_current(setup):
         assert float(wrap_pi(wv.psi_rad - math.radians(225.0))) == pytest.approx(0.0, abs=0.03)
 
 
+def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
+                     t_end_s: float = 400.0, dt: float = 0.1):
+    """LOITER at the origin with a kinematic hull in a current: the boat moves at its speed
+    through the water along its heading plus the current (it cannot push sideways), turns
+    towards the reference heading with a 3 s lag (≤ 0.2 rad/s) and closes the along-axis error
+    to the reference point with surge (the MPC's job, here with the current's axial part known).
+    Returns (t, x, y, ψ, ψ_h) per tick."""
+    x = y = 0.0
+    psi = psi0
+    cn, ce = current_ne
+    out = []
+    t = 0.0
+    ug = vg = r = 0.0
+    while t <= t_end_s + 1e-9:
+        nav = VesselState(t, x, y, psi, ug, vg, r)
+        o = g.update(t, nav, GuidanceRequest(t, GuidanceMode.LOITER, 2.0,
+                                             target_ned_m=(0.0, 0.0)))
+        ref = o.reference.sample(t)
+        out.append((t, x, y, psi, o.status.hold_heading_rad))
+        c, s_ = math.cos(psi), math.sin(psi)
+        r = max(-0.2, min(0.2, float(wrap_pi(ref.psi_rad - psi)) / 3.0))
+        e_ax = (ref.x_m - x) * c + (ref.y_m - y) * s_
+        u_w = max(-0.5, min(1.5, 0.3 * e_ax - (cn * c + ce * s_)))
+        vn, ve = u_w * c + cn, u_w * s_ + ce
+        ug, vg = vn * c + ve * s_, -vn * s_ + ve * c
+        x, y, psi = x + vn * dt, y + ve * dt, float(wrap_pi(psi + r * dt))
+        t += dt
+    return np.array(out)
+
+
+def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup):
+    """The default law (station_keeping.heading_law: pendulum) finds the weathervane heading
+    from the boat's own drift: a 0.5 m/s current flowing towards the north-east, never told to
+    guidance, must leave the bow facing south-west (225°) and the boat on its point."""
+    assert setup[3].station_keeping.heading_law == "pendulum"
+    p = setup[3].station_keeping.pendulum
+    cur = (0.5 * math.cos(math.radians(45)), 0.5 * math.sin(math.radians(45)))
+    for psi0 in (0.0, 2.0, -2.5):
+        g = _guidance(setup)
+        run = _hold_in_current(g, psi0, cur)
+        late = run[run[:, 0] >= 300.0]
+        assert np.all(np.abs(wrap_pi(late[:, 3] - math.radians(225.0))) < 0.05), psi0
+        assert np.hypot(late[:, 1], late[:, 2]).max() < 0.5, psi0
+        # transient: pushed off while it turns up to 180°, never beyond 8 m (4.7 m measured)
+        assert np.hypot(run[:, 1], run[:, 2]).max() < 8.0, psi0
+        rate = np.diff(np.unwrap(run[:, 4])) / 0.1
+        assert np.abs(rate).max() <= p.max_turn_rate_rad_s + 1e-9
+
+
 @pytest.mark.slow
 def test_loiter_reference_weathervanes(setup):
-    g = _guidance(setup)
+    # the force law (heading_law: force) turns to the force it is given
+    hull, alloc, limits, gcfg = setup
+    sk = gcfg.station_keeping.model_copy(update={"heading_law": "force"})
+    g = Guidance(hull, limits, ORIGIN, gcfg.model_copy(update={"station_keeping": sk}),
+                 alloc=alloc)
 
     def req(t):
         return GuidanceRequest(t, GuidanceMode.LOITER, 2.0, target_ned_m=(0.0, 0.0),

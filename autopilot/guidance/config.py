@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
+from typing import Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -89,7 +90,17 @@ class RejoinParams(_S):
         return self
 
 
+class PendulumParams(_S):
+    # the hold heading turned by the boat's own offset from the hold axis (station.py)
+    heading_gain_per_s: float = _f(0.0, 10.0, open_lo=True)
+    max_turn_rate_rad_s: float = _f(0.0, 1.0, open_lo=True)
+    rate_slew_time_s: float = _f(0.0, 600.0, open_lo=True)
+    lateral_rate_time_s: float = _f(0.0, 600.0)
+
+
 class StationKeepingParams(_S):
+    heading_law: Literal["pendulum", "force"]
+    pendulum: PendulumParams
     heading_gain_per_s: float = _f(0.0, 10.0, open_lo=True)
     max_turn_rate_rad_s: float = _f(0.0, 1.0, open_lo=True)
     force_filter_time_s: float = _f(0.0, 600.0)

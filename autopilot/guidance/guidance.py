@@ -40,7 +40,12 @@ from autopilot.control.base import InputLimits
 from autopilot.gnc import sat, wrap_pi
 from autopilot.guidance.config import GuidanceConfig, load_guidance_config
 from autopilot.guidance.plan import Plan, PlanWaypoint, StartState, accel_limits, build_plan
-from autopilot.guidance.station import Weathervane, current_force_ned
+from autopilot.guidance.station import (
+    PendulumHeading,
+    Weathervane,
+    current_force_ned,
+    hold_axis_offset,
+)
 from autopilot.guidance.turning import TurnTable
 from autopilot.messages import VesselState
 from autopilot.trajectory import Trajectory
@@ -292,7 +297,7 @@ class Guidance:
         self._wp_index = 0
         self._key: tuple | None = None
         self._mode: GuidanceMode | None = None
-        self._sk: Weathervane | None = None
+        self._sk: PendulumHeading | Weathervane | None = None
         self._sk_point: tuple[float, float] | None = None
         self._plan_count = 0
         self._last_ref: tuple[float, float, float, float, float] | None = None
@@ -452,7 +457,9 @@ class Guidance:
 
     def _start_station(self, t_s: float, x: float, y: float, psi: float,
                        events: list[GuidanceEvent]) -> None:
-        self._sk = Weathervane(self.cfg.station_keeping, psi)
+        sk = self.cfg.station_keeping
+        self._sk = (PendulumHeading(sk.pendulum, sk.lookahead_m, sk.max_correction_rad, psi)
+                    if sk.heading_law == "pendulum" else Weathervane(sk, psi))
         self._sk_int = 0.0
         self._pivot = None
         self._sk_point = (x, y)
@@ -733,6 +740,19 @@ class Guidance:
         if self._sk is not None:
             sk = self.cfg.station_keeping
             px, py = self._sk_point if self._sk_point is not None else (nav.x_m, nav.y_m)
+            if isinstance(self._sk, PendulumHeading):
+                cb, sb = math.cos(nav.psi_rad), math.sin(nav.psi_rad)
+                e, e_dot = hold_axis_offset(px, py, self._sk.psi_rad, nav.x_m, nav.y_m,
+                                            nav.u_m_s * cb - nav.v_m_s * sb,
+                                            nav.u_m_s * sb + nav.v_m_s * cb)
+                self._sk.step(dt, e, e_dot)
+                ph, rate0 = self._sk.psi_rad, self._sk.rate_rad_s
+                # the reference point P moved abeam of the boat (only the along-axis error is
+                # the MPC's), the heading ψ_h + c at the offset now, turning at ψ̇_h
+                sx, sy, c_now = station_reference(px, py, ph, nav.x_m, nav.y_m,
+                                                  sk.lookahead_m, sk.max_correction_rad)
+                return self._still_window(t_s, times, sx, sy, ph + c_now + rate0 * times,
+                                          np.full(times.size, rate0), "station", nav, events)
             if dt > 0.0 and sk.current_gain_per_s2 > 0.0:
                 # the boat's offset across its heading: a current pushing it that way
                 c, s_ = math.cos(nav.psi_rad), math.sin(nav.psi_rad)

@@ -1,5 +1,9 @@
 """Station keeping: hold a point with the bow into the resultant disturbance (weathervaning).
 
+Two laws find that heading (``station_keeping.heading_law``): :class:`PendulumHeading` (the
+default) turns the hold heading by the boat's own offset from the hold axis and needs no force
+estimate; :class:`Weathervane` turns it towards an estimated force. The second law:
+
 The hull cannot push sideways on its own (τ_v = 0 in the controller's model), so a boat that
 holds a point must turn until the environment's resultant force F lies along its axis, bow
 first: ψ_wv = atan2(−F_e, −F_n), the direction F comes from. Turning straight to ψ_wv would
@@ -23,8 +27,8 @@ import math
 
 import numpy as np
 
-from autopilot.gnc import wrap_pi
-from autopilot.guidance.config import StationKeepingParams
+from autopilot.gnc import sat, wrap_pi
+from autopilot.guidance.config import PendulumParams, StationKeepingParams
 from autopilot.vessel import HullParams, current_load
 
 
@@ -106,3 +110,55 @@ class Weathervane:
             p += r * dt
             psi[k], rate[k] = p, r
         return psi, rate
+
+
+def hold_axis_offset(px: float, py: float, psi_h: float, state_x_m: float, state_y_m: float,
+                     vn_m_s: float = 0.0, ve_m_s: float = 0.0) -> tuple[float, float]:
+    """The boat's offset e from the hold axis (the line through P along ψ_h, positive to
+    starboard) and its rate ė for a ground velocity (v_N, v_E)."""
+    c, s = math.cos(psi_h), math.sin(psi_h)
+    return -(state_x_m - px) * s + (state_y_m - py) * c, -vn_m_s * s + ve_m_s * c
+
+
+class PendulumHeading:
+    """The hold heading ψ_h turned by the boat's offset from the hold axis (the default law).
+
+    A hull that cannot push sideways is at rest at a point only with the resultant disturbance
+    along its axis: held at a heading δ off it, the side component pushes it across the hold axis
+    at ė ≈ a δ. Turning the hold heading by that offset,
+
+        ψ̇_h = sat(k c, ±r_max),   c = sat(−atan((e + T_e ė) / Δ), ±c_max),
+
+    with the reference heading ψ_h + c (the ferry glide of :func:`~autopilot.guidance.guidance.
+    station_reference`), swings the bow into whatever pushes the boat, the way a pendulum hangs in
+    gravity (cf. Fossen and Strand's weather-optimal positioning control, Automatica 2001, where
+    the vessel is kept bow-on to the unmeasured environmental force by the same geometry). No force
+    or current estimate enters, so nothing can be learnt wrong; ``T_e`` damps the loop (config
+    comments: without it the loop is an undamped double integrator, ζ ≈ 0.12, and limit-cycles at
+    ≈ 60 s). The rate reaches a new value within ``rate_slew_time_s``.
+    """
+
+    def __init__(self, params: PendulumParams, lookahead_m: float, max_correction_rad: float,
+                 psi_rad: float) -> None:
+        self.p = params
+        self.lookahead_m = float(lookahead_m)
+        self.max_correction_rad = float(max_correction_rad)
+        self.psi_rad = float(psi_rad)
+        self.rate_rad_s = 0.0
+
+    def correction_rad(self, e_m: float, e_dot_m_s: float) -> float:
+        """c: the heading correction for the offset e (m, starboard +) and its rate."""
+        c = -math.atan((e_m + self.p.lateral_rate_time_s * e_dot_m_s) / self.lookahead_m)
+        return sat(c, -self.max_correction_rad, self.max_correction_rad)
+
+    def step(self, dt_s: float, e_m: float, e_dot_m_s: float) -> float:
+        """Advance by ``dt_s`` with the offset from the current hold axis; returns c."""
+        c = self.correction_rad(e_m, e_dot_m_s)
+        if dt_s <= 0.0:
+            return c
+        p = self.p
+        want = sat(p.heading_gain_per_s * c, -p.max_turn_rate_rad_s, p.max_turn_rate_rad_s)
+        slew = p.max_turn_rate_rad_s / p.rate_slew_time_s * dt_s
+        self.rate_rad_s = sat(want, self.rate_rad_s - slew, self.rate_rad_s + slew)
+        self.psi_rad += self.rate_rad_s * dt_s
+        return c
