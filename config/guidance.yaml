@@ -65,6 +65,14 @@ rejoin:
   far_distance_m: 25.0
   min_join_distance_m: 5.0  # m; the join point is at least this far along the path
   along_track_weight: 0.6   # cost of a join: Dubins length − this × path length it skips
+  # A plan from the boat (a mission start, a mode change) that finds it this close to the path
+  # and its course this close to the path's starts *on* the path, at the boat's projection, and
+  # leaves the offset to the tracking controller (the paper's tests start 2 m off). Within the
+  # receiver's own uncertainty (eph 1.8 m: 95 % of fixes within ≈ 3.7 m) an offset is not one to
+  # steer round: the Dubins S-curve at R_min(min speed) = 10 m it got before slowed the start
+  # to 0.5 m/s on two 5° arcs (measured: demo mission at 3 m/s, 0.4 m off at AUTO).
+  direct_join_distance_m: 3.0
+  direct_join_heading_deg: 20.0
 
 station_keeping:
   # How the hold heading is found (docs/guidance.md, "Station keeping"):

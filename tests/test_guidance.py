@@ -150,6 +150,56 @@ def _plan(setup, points, speed=3.0, start=None, stop_last=True):
     return build_plan(st, None, wps, g.table, hull, limits, gcfg), g
 
 
+def test_a_start_from_the_boat_just_off_the_leg_starts_on_it(setup):
+    """A mission started 0.4 m beside its first leg (the estimate's offset at AUTO, measured)
+    starts on the leg at the boat's projection, at the leg's speed profile: no rejoin S-curve
+    at R_min(min speed), which slowed the start to 0.5 m/s on two 5° arcs. From the reference
+    (continuity), further off, or pointing away, the rejoin curve stays."""
+    hull, _alloc, limits, gcfg = setup
+    g = _guidance(setup)
+    rj = gcfg.rejoin
+    wps = [PlanWaypoint(1, 100.0, 0.0, 3.0, False), PlanWaypoint(2, 150.0, 86.6, 3.0, True)]
+    origin = (0.0, 0.38)
+    start = StartState(0.0, 0.0, 0.0, 0.0, 0.0)
+    direct = build_plan(start, origin, wps, g.table, hull, limits, gcfg, direct_join=True)
+    assert direct.join_s_m == 0.0
+    # its first point is the boat's projection on the leg, and the first 40 m are straight
+    assert math.hypot(direct.x_m[0] - 0.0, direct.y_m[0] - 0.38) < 0.01
+    first = direct.s_m <= 40.0
+    assert np.all(np.abs(direct.kappa_per_m[first]) < 1e-9)
+    # the speed only rises from rest until the leg's cruise speed
+    v = direct.speed_m_s[first]
+    assert np.all(np.diff(v) >= -1e-9) and v[-1] == pytest.approx(3.0)
+    curved = build_plan(start, origin, wps, g.table, hull, limits, gcfg, direct_join=False)
+    assert curved.join_s_m > 1.0
+    assert np.max(np.abs(curved.kappa_per_m[curved.s_m <= 10.0])) > 0.05
+    assert np.any(np.diff(curved.speed_m_s[curved.s_m <= 10.0]) < -1e-3)  # the old slow-down
+    # beyond the distance, or pointing away, a rejoin curve
+    far = StartState(0.0, 0.38 - rj.direct_join_distance_m - 0.5, 0.0, 0.0, 0.0)
+    assert build_plan(far, origin, wps, g.table, hull, limits, gcfg,
+                      direct_join=True).join_s_m > 1.0
+    turned = StartState(0.0, 0.0, rj.direct_join_heading_rad + 0.05, 0.0, 0.0)
+    assert build_plan(turned, origin, wps, g.table, hull, limits, gcfg,
+                      direct_join=True).join_s_m > 1.0
+
+
+def test_guidance_starts_a_mission_from_the_boat_on_the_leg(setup):
+    """A mission started 0.4 m beside its first leg: guidance plans from the boat with
+    direct_join (only a plan from the boat gets it; from the reference it would be a jump), so
+    the reference starts on the leg abeam of the boat."""
+    g = _guidance(setup)
+    seq = MissionSequencer(_mission([(100.0, 0.0), (150.0, 86.6)]))
+    seq.update(0.0, *ORIGIN.to_geodetic(0.0, 0.0))  # the position at the start: home
+    seq.start(0.0)  # so the first leg starts at home
+    assert seq.target.origin_lat_deg is not None
+    nav = VesselState(0.0, 0.0, 0.4, 0.0, 0.0, 0.0, 0.0)  # 0.4 m east of the leg, along it
+    out = g.update(0.0, nav, GuidanceRequest(0.0, GuidanceMode.AUTO, 3.0), seq)
+    assert [e.start for e in out.events if isinstance(e, Replanned)] == ["boat"]
+    assert g.plan.join_s_m == 0.0
+    r = out.reference.sample(0.0)
+    assert math.hypot(r.x_m - 0.0, r.y_m - 0.0) < 0.01  # on the leg, abeam of the boat
+
+
 SQUAREISH = [(200.0, 0.0), (300.0, 160.0), (220.0, 330.0), (300.0, 500.0), (180.0, 620.0)]
 SHORT = [(100.0, 0.0), (160.0, 80.0), (110.0, 170.0), (160.0, 250.0), (100.0, 320.0)]
 

@@ -75,6 +75,12 @@ class RejoinParams(_S):
     far_distance_m: float = _f(0.0, 10000.0, open_lo=True)
     min_join_distance_m: float = _f(0.0, 1000.0, open_lo=True)
     along_track_weight: float = _f(0.0, 0.99)
+    direct_join_distance_m: float = _f(0.0, 100.0)
+    direct_join_heading_deg: float = _f(0.0, 90.0)
+
+    @property
+    def direct_join_heading_rad(self) -> float:
+        return math.radians(self.direct_join_heading_deg)
 
     @property
     def replan_heading_rad(self) -> float:

@@ -367,7 +367,8 @@ class Guidance:
                 events.append(Replanned(t_s, reason + ": turn on the spot first", kind,
                                         0.0, w.seq))
                 return
-        plan = build_plan(start, origin, wps, self.table, self.hull, self.limits, self.cfg)
+        plan = build_plan(start, origin, wps, self.table, self.hull, self.limits, self.cfg,
+                          direct_join=kind == "boat")
         self._set_plan(plan, origin if origin is not None else (start.x_m, start.y_m))
         events.append(Replanned(t_s, reason, kind, plan.length_m, wps[0].seq if wps else -1))
 

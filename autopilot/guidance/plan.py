@@ -218,6 +218,8 @@ def build_plan(
     limits: InputLimits,
     cfg: GuidanceConfig,
     pivot_turn_rad: float = math.radians(90.0),
+    *,
+    direct_join: bool = False,
 ) -> Plan:
     """Plan from ``start`` through ``waypoints`` to the first stop (see the module docstring).
 
@@ -228,6 +230,9 @@ def build_plan(
     waypoints : in order; the last one is treated as a stop whatever its flag.
     table, hull, limits, cfg : the turn table, hull, controller box and guidance parameters.
     pivot_turn_rad : sharper turns stop at the waypoint.
+    direct_join : a start within ``rejoin.direct_join_distance_m`` of the path and
+        ``direct_join_heading_deg`` of its course starts on the path at its projection (no
+        rejoin curve). Only for a plan from the boat: from the reference it would be a jump.
     """
     if not waypoints:
         raise ValueError("a plan needs at least one waypoint")
@@ -302,24 +307,31 @@ def build_plan(
     # the water and skips that waypoint and the ones after it; the sequencer then counts them
     # by their passed lines wherever the boat crosses those, far from the waypoints.
     s_first = float(vertex_s[1])
-    lo = min(s_p + d_min, s_first)
-    hi = min(base.length_m, s_p + d_max, s_first)
-    if lo >= base.length_m:
-        cands = np.array([base.length_m])
+    course_p = float(base.evaluate(np.array([s_p]))[2][0])
+    if direct_join and dist <= rj.direct_join_distance_m \
+            and abs(float(wrap_pi(chi0 - course_p))) <= rj.direct_join_heading_rad:
+        # close to the path and along it: start on it (the controller takes the offset out)
+        s_j, dub, dub_len = min(s_p, s_first), [], 0.0
     else:
-        cands = np.linspace(lo, max(hi, lo), max(2, min(120, int((hi - lo) / 1.0) + 1)))
-    cx, cy, cc, _ck = base.evaluate(cands)
-    best = None
-    for sj, gx, gy, gc in zip(cands, cx, cy, cc, strict=True):
-        res = dubins_csc((start.x_m, start.y_m, chi0), (float(gx), float(gy), float(gc)), rho)
-        if res is None:
-            continue
-        cost = res[1] - rj.along_track_weight * (sj - s_p)
-        if best is None or cost < best[0]:
-            best = (cost, float(sj), res[0], res[1])
-    if best is None:  # cannot happen for CSC words with the same-side pair; keep it explicit
-        raise ValueError("no Dubins curve joins the start pose to the path")
-    _cost, s_j, dub, dub_len = best
+        lo = min(s_p + d_min, s_first)
+        hi = min(base.length_m, s_p + d_max, s_first)
+        if lo >= base.length_m:
+            cands = np.array([base.length_m])
+        else:
+            cands = np.linspace(lo, max(hi, lo), max(2, min(120, int((hi - lo) / 1.0) + 1)))
+        cx, cy, cc, _ck = base.evaluate(cands)
+        best = None
+        for sj, gx, gy, gc in zip(cands, cx, cy, cc, strict=True):
+            res = dubins_csc((start.x_m, start.y_m, chi0), (float(gx), float(gy), float(gc)),
+                             rho)
+            if res is None:
+                continue
+            cost = res[1] - rj.along_track_weight * (sj - s_p)
+            if best is None or cost < best[0]:
+                best = (cost, float(sj), res[0], res[1])
+        if best is None:  # cannot happen for CSC words with the same-side pair; keep it explicit
+            raise ValueError("no Dubins curve joins the start pose to the path")
+        _cost, s_j, dub, dub_len = best
     # the path from s_j on, its course shifted by whole turns to continue the Dubins end course
     tail: list[Primitive] = []
     for i, p in enumerate(base.primitives):
