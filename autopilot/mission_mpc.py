@@ -36,7 +36,12 @@ from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.attainable_set import controller_limits
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import InputLimits
-from autopilot.control.params import ControllerConfig, build_mpc_family, load_controller_config
+from autopilot.control.params import (
+    ControllerConfig,
+    ControllerSet,
+    build_mpc_family,
+    load_controller_config,
+)
 from autopilot.control.rdo_mpc import RdoMpcController
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest, LocalFrame, MissionView
 from autopilot.guidance.config import GuidanceConfig
@@ -50,6 +55,20 @@ MISSION_CONTROLLERS = ("rdo-mpc", "los-pid")  # the first is the default
 TAU_U_RANGE_N = (-2000.0, 12000.0)
 _TIME_TOL_S = 1e-6
 EVENTS_KEPT = 200  # guidance events kept for logs
+
+
+def mission_controller_set(ccfg: ControllerConfig, gcfg: GuidanceConfig) -> ControllerSet:
+    """The mission controller's RDO-MPC set: ``ours`` of config/controller.yaml with the changes
+    of config/guidance.yaml's ``mission_mpc`` (the surge-error weight, the residual and notch
+    filters). The lockstep guidance harness (``usv-sim mission|loiter``) uses the same."""
+    cs = ccfg.ours
+    mm = gcfg.mission_mpc
+    return cs.model_copy(update={
+        "mpc": cs.mpc.model_copy(update={"q_u_error": mm.q_u_error}),
+        "composite": cs.composite.model_copy(
+            update={"residual_filter_time_constant_s": mm.residual_filter_time_constant_s,
+                    "wave_notch_period_s": mm.wave_notch_period_s}),
+    })
 
 
 def mission_input_limits(cfg: ExplorerConfig, alloc: Allocator | None = None) -> InputLimits:
@@ -159,15 +178,8 @@ class MpcMissionController:
         self._reset_loop()
 
     def _new_mpc(self) -> RdoMpcController:
-        cs = self._ccfg.ours
-        mm = self.guidance.cfg.mission_mpc
-        cs = cs.model_copy(update={
-            "mpc": cs.mpc.model_copy(update={"q_u_error": mm.q_u_error}),
-            "composite": cs.composite.model_copy(
-                update={"residual_filter_time_constant_s": mm.residual_filter_time_constant_s,
-                        "wave_notch_period_s": mm.wave_notch_period_s}),
-        })
-        return build_mpc_family("rdo-mpc", cs, self.hull, self.limits)
+        return build_mpc_family("rdo-mpc", mission_controller_set(self._ccfg, self.guidance.cfg),
+                                self.hull, self.limits)
 
     def _reset_loop(self) -> None:
         self._active = False

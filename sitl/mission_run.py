@@ -36,9 +36,11 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import TrackingController
+from autopilot.control.params import build_mpc_family, load_controller_config
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest
 from autopilot.guidance.config import GuidanceConfig
 from autopilot.messages import VesselState, WrenchDemand
+from autopilot.mission_mpc import mission_controller_set
 from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vessel import HullParams
 from mission.items import NAV_COMMANDS, MissionItem, position_deg
@@ -122,6 +124,16 @@ def _nav_items(items: tuple[MissionItem, ...]) -> int:
     return sum(1 for it in items[1:] if it.command in NAV_COMMANDS)
 
 
+def _controller(name: str, hull: HullParams, limits, guid: Guidance) -> TrackingController:
+    """The controller the harness flies: ``rdo-mpc`` exactly as the product's mission controller
+    runs it (:func:`autopilot.mission_mpc.mission_controller_set`: ``ours`` with guidance.yaml's
+    ``mission_mpc`` changes), the others as the lockstep scenarios build them."""
+    if name == "rdo-mpc":
+        return build_mpc_family("rdo-mpc", mission_controller_set(load_controller_config(),
+                                                                  guid.cfg), hull, limits)
+    return make_controller(name, hull, limits)
+
+
 def run_mission(
     cfg: ExplorerConfig,
     items: tuple[MissionItem, ...],
@@ -148,8 +160,8 @@ def run_mission(
     geom = ThrusterGeometry.from_config(cfg.thrusters)
     alloc = Allocator(geom)
     limits = input_limits(cfg, alloc)
-    ctrl: TrackingController = make_controller(controller, nominal, limits)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
+    ctrl: TrackingController = _controller(controller, nominal, limits, guid)
     seqr = MissionSequencer(
         items, default_acceptance_radius_m=cfg.vehicle.navigation.acceptance_radius_m,
         default_loiter_radius_m=cfg.vehicle.navigation.loiter_radius_m,
@@ -275,9 +287,9 @@ def run_loiter(
     nominal = HullParams.from_config(cfg.vessel)
     alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
     limits = input_limits(cfg, alloc)
-    ctrl = make_controller(controller, nominal, limits)
     origin = GeoOrigin(cfg.vehicle.home.latitude_deg, cfg.vehicle.home.longitude_deg)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
+    ctrl = _controller(controller, nominal, limits, guid)
     plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad), nu0=(0.0, 0.0, 0.0))
     ts = ctrl.period_s
     n = round(duration_s / ts)
