@@ -80,10 +80,11 @@ station_keeping:
   #     swings into whatever pushes it, like a pendulum hanging in the disturbance (Fossen and
   #     Strand's weather-optimal positioning: a hull that cannot push sideways is at rest only
   #     bow-on to the resultant force, and needs no estimate of that force). Measured in the
-  #     default sea, LOITER 300 s, seeds 1–5 (usv-demo --inprocess --loiter-s 300).
+  #     default sea, LOITER 300 s (usv-demo --inprocess --loiter-s 300): p95 2.9–5.1 m, seeds
+  #     1–10.
   #   force: turn towards the direction of an estimated force (the caller's, or the current
   #     the integral estimate below learns) with the gains below; the earlier law, kept as an
-  #     option (p95 15–19 m in the same runs: its current estimate overshoots to 1.3 m/s).
+  #     option (p95 13–19 m on seeds 1–5: its current estimate overshoots to 1.3 m/s).
   heading_law: pendulum
   pendulum:
     # ψ̇_h = sat(k · c, ±r_max), c = −atan((e + T_e ė) / lookahead_m) clipped to

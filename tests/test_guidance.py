@@ -628,6 +628,16 @@ def test_bad_requests_and_config(setup, tmp_path):
     bad.write_text(text.replace("min_radius_m: 10.0", "min_radius_m: 10.0\n  min_radus: 3"))
     with pytest.raises(ConfigError, match="unknown key"):
         load_guidance_config(bad)
+    # the hold-heading law is one of the two named; its rate slew must be positive
+    bad.write_text(text.replace("heading_law: pendulum", "heading_law: weathervane"))
+    with pytest.raises(ConfigError, match=r"key 'station_keeping.heading_law'.*pendulum.*force"):
+        load_guidance_config(bad)
+    bad.write_text(text.replace("rate_slew_time_s: 1.0", "rate_slew_time_s: 0.0"))
+    with pytest.raises(ConfigError, match=r"key 'station_keeping.pendulum.rate_slew_time_s'"):
+        load_guidance_config(bad)
+    bad.write_text(text.replace("direct_join_distance_m: 3.0", "direct_join_distance_m: -1.0"))
+    with pytest.raises(ConfigError, match=r"key 'rejoin.direct_join_distance_m'"):
+        load_guidance_config(bad)
 
 
 def test_station_reference_closes_the_lateral_loop_by_heading():
