@@ -209,8 +209,8 @@ def test_loiter_on_the_product_path_holds_its_point_in_the_default_sea(tmp_path)
     wind 8 m/s, waves H_s 0.5 m; the boat at rest heading north, the disturbance from ≈ −150°):
     the pendulum hold heading swings the bow round and holds the point. Measured on seeds 1–10:
     true p95 2.9–5.1 m, 1.9–4.5 m after the first minute, the estimate's p95 2.8–4.4 m; the force
-    law it replaced: 13–19 m (seeds 1–5). The bounds leave room for the receiver's wandering error (2-D p95
-    ≈ 3.7 m by itself) and fail for the force law."""
+    law it replaced: 13–19 m (seeds 1–5). The bounds leave room for the receiver's wandering
+    error (2-D p95 ≈ 3.7 m by itself) and fail for the force law."""
     from sitl.usv_demo import run_inprocess
 
     summary, completed = run_inprocess(tmp_path / "run", controller="rdo-mpc", seed=1,
