@@ -133,10 +133,10 @@ class PendulumHeading:
     :func:`~autopilot.guidance.guidance.station_reference`), swings the bow into whatever pushes
     the boat, the way a pendulum hangs in gravity (cf. Fossen and Strand's weather-optimal
     positioning control, Automatica 2001, where the vessel is kept bow-on to the unmeasured
-    environmental force by the same geometry). No force
-    or current estimate enters, so nothing can be learnt wrong; ``T_e`` damps the loop (config
-    comments: without it the loop is an undamped double integrator, ζ ≈ 0.12, and limit-cycles at
-    ≈ 60 s). The rate reaches a new value within ``rate_slew_time_s``.
+    environmental force by the same geometry). No force or current estimate enters, so nothing
+    can be learnt wrong; ``T_e`` damps the loop (config comments: without it the loop is lightly
+    damped, ζ ≈ 0.12, and limit-cycles at ≈ 60 s). The rate reaches a new value within
+    ``rate_slew_time_s``.
     """
 
     def __init__(self, params: PendulumParams, lookahead_m: float, max_correction_rad: float,
