@@ -296,8 +296,8 @@ def build_plan(
     chi0 = start.psi_rad + start.beta_rad
     s_target = vertex_s[1]
     s_p, _d = _nearest(base, start.x_m, start.y_m, 0.0, s_target)
-    dist = math.hypot(start.x_m - float(base.evaluate(np.array([s_p]))[0][0]),
-                      start.y_m - float(base.evaluate(np.array([s_p]))[1][0]))
+    px_, py_, pchi_, _pk = base.evaluate(np.array([s_p]))
+    dist = math.hypot(start.x_m - float(px_[0]), start.y_m - float(py_[0]))
     rj = cfg.rejoin
     d_min = rj.min_join_distance_m
     d_max = max(8.0 * rho, 3.0 * dist + 4.0 * rho, 50.0)
@@ -307,9 +307,8 @@ def build_plan(
     # the water and skips that waypoint and the ones after it; the sequencer then counts them
     # by their passed lines wherever the boat crosses those, far from the waypoints.
     s_first = float(vertex_s[1])
-    course_p = float(base.evaluate(np.array([s_p]))[2][0])
     if direct_join and dist <= rj.direct_join_distance_m \
-            and abs(float(wrap_pi(chi0 - course_p))) <= rj.direct_join_heading_rad:
+            and abs(float(wrap_pi(chi0 - float(pchi_[0])))) <= rj.direct_join_heading_rad:
         # close to the path and along it: start on it (the controller takes the offset out)
         s_j, dub, dub_len = min(s_p, s_first), [], 0.0
     else:
