@@ -42,9 +42,13 @@ class Trajectory:
     t_s : (n,) uniform grid starting at ``t_s[0]``.
     arrays : mapping of the :data:`_FIELDS` names to (n,) arrays.
     name : human-readable label.
+    catch_up_end_s : when the trajectory is a catch-up onto another reference
+        (autopilot/guidance/catch_up.py), the time from which it is that reference; before it,
+        a controller may act as in a catch-up (``mpc.r_tau_r_catch_up``). None: not a catch-up.
     """
 
-    def __init__(self, t_s: np.ndarray, arrays: dict[str, np.ndarray], name: str = "") -> None:
+    def __init__(self, t_s: np.ndarray, arrays: dict[str, np.ndarray], name: str = "",
+                 *, catch_up_end_s: float | None = None) -> None:
         t_s = np.asarray(t_s, dtype=float)
         if t_s.ndim != 1 or t_s.size < 2 or not np.all(np.diff(t_s) > 0):
             raise ValueError("trajectory time grid must be 1-D, increasing, with >= 2 points")
@@ -52,6 +56,12 @@ class Trajectory:
         if missing:
             raise ValueError(f"trajectory is missing fields {missing}; required: {list(_FIELDS)}")
         self.name = name
+        if catch_up_end_s is not None and not (
+            isinstance(catch_up_end_s, int | float) and math.isfinite(catch_up_end_s)
+        ):
+            raise ValueError(f"catch_up_end_s must be a finite time in s or None, "
+                             f"got {catch_up_end_s!r}")
+        self.catch_up_end_s = None if catch_up_end_s is None else float(catch_up_end_s)
         self._t0 = float(t_s[0])
         self._dt = float(t_s[1] - t_s[0])
         self._n = t_s.size

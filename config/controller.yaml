@@ -16,6 +16,7 @@ as_printed:
     q_u_error: 0.0
     r_tau_u: 0.1           # Table 3, R = diag(0.1, 0.1) on ΔU in N and N·m
     r_tau_r: 0.1
+    r_tau_r_catch_up: null # the paper has no catch-up (its governor is off)
     # ρ_ζ is not given in Table 3; Section 4.3 sweeps {0, 1, 10, 100} and calls the weight
     # "large". We take the largest swept value.
     rho_zeta: 100.0
@@ -104,6 +105,16 @@ ours:
     q_u_error: 0.0
     r_tau_u: 0.1           # Table 3 (a lighter R, 1e-2 or 1e-3, chatters at the rate limit)
     r_tau_r: 0.1
+    # R on Δτ_r while the reference is the governor's catch-up (the first ≈ 60 s of Tests 2/3
+    # from the paper's X(0); never in Test 1 or a mission). Accelerating from rest to 5–6 m/s
+    # across a 0.5 m/s current, the boat meets a current yaw moment that rises by ≈ 3.5 kN·m/s
+    # (7 → 28 kN·m in 6 s, Test 3 seed 1), 70 % of the 5 kN·m/s rate limit, while its sway–yaw
+    # mode turns unstable; with R = 0.1 the MPC unwinds τ_r too slowly and the heading departs
+    # at the end of the acceleration (t ≈ 10 s). Chosen from {0.03, 0.04, 0.05, 0.07} on seeds
+    # 1–30 (0.03 and 0.04 held Tests 2 and 3 on 30/30, 0.05 and 0.07 lost Test 3 seed 19) as
+    # the lightest change that held all; on seeds 31–60, not used to choose, Test 3 is held on
+    # 30/30 (25/30 without). docs/controller.md, "The catch-up's weight on Δτ_r".
+    r_tau_r_catch_up: 0.04
     rho_zeta: 100.0
     scale_variables: true           # ΔU in units of the per-step rate limit: O(1) variables
     # About the reference, as Section 2.4 prints. Measured (5 seeds, docs/controller.md):

@@ -92,7 +92,8 @@ MPC_STEPS = [
 OBSERVER_STEP = ("observer: normalised inputs, gains, 5 s low-pass", None)
 COMPOSITE_STEP = ("composite: shifted bounds, rate-aware, compensation limits, projection",
                   None)
-GOVERNOR_STEP = ("feasible catch-up (reference governor) = ours", None)
+GOVERNOR_STEP = ("feasible catch-up (reference governor)", None)
+CATCH_UP_R_STEP = ("R on Δτ_r 0.04 during the catch-up = ours", None)
 CASES = [
     ("test1", dict()),
     ("test1", dict(waves=False)),
@@ -114,10 +115,14 @@ def configurations(cc: ControllerConfig) -> list[tuple[str, ControllerConfig]]:
         rows.append((label, cc.model_copy(update=dict(as_printed=cur))))
     cur = cur.model_copy(update=dict(observer=ours.observer))
     rows.append((OBSERVER_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
-    cur = cur.model_copy(update=dict(composite=ours.composite, mpc=ours.mpc))
+    cur = cur.model_copy(update=dict(
+        composite=ours.composite,
+        mpc=ours.mpc.model_copy(update=dict(r_tau_r_catch_up=cc.as_printed.mpc.r_tau_r_catch_up))))
     rows.append((COMPOSITE_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
     cur = cur.model_copy(update=dict(governor=ours.governor))
     rows.append((GOVERNOR_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
+    cur = cur.model_copy(update=dict(mpc=ours.mpc))
+    rows.append((CATCH_UP_R_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
     return rows
 
 

@@ -12,6 +12,7 @@ from autopilot.control.params import load_controller_config
 from autopilot.guidance.catch_up import CatchUpSettings, along_track_start, catch_up_reference
 from autopilot.messages import VesselState
 from autopilot.trajectory import (
+    _FIELDS,
     Trajectory,
     curvature_reference,
     large_manoeuvre_reference,
@@ -204,3 +205,108 @@ def test_run_cli_start_and_governor_options(capsys):
     assert e.value.code == 2 and "'moving'" in err and "paper" in err and "on-reference" in err
     assert main(["run", "test2", "--controller", "mpc", "--no-governor", "--calm"]) == 0
     assert "governor off" in capsys.readouterr().out
+
+
+def test_the_catch_up_reference_says_when_it_ends():
+    """The re-timed reference carries the merge time; from then on it is the reference."""
+    ref = curvature_reference()
+    g = catch_up_reference(ref, 5.0, 0.0, GS)
+    end = g.catch_up_end_s
+    assert end is not None and 30.0 < end < 90.0
+    t = ref.t_grid_s
+    after, before = t >= end, t < end
+    assert np.array_equal(g.grid_values()[:, after], ref.grid_values()[:, after])
+    # just before the merge it still differs (the virtual vessel is not yet there)
+    assert not np.array_equal(g.grid_values()[:, before][:, -5:],
+                              ref.grid_values()[:, before][:, -5:])
+    # a start on the reference merges at once; a plain reference is no catch-up
+    assert catch_up_reference(ref, 0.0, ref.sample(0.0).u_m_s, GS).catch_up_end_s == t[0]
+    assert ref.catch_up_end_s is None
+    arrays = dict(zip(_FIELDS, ref.grid_values(), strict=True))
+    with pytest.raises(ValueError, match="catch_up_end_s"):
+        Trajectory(t, arrays, "bad", catch_up_end_s=float("nan"))
+
+
+@pytest.mark.parametrize("prestabilise", [False, True])
+def test_the_mpc_uses_the_catch_up_weight_only_during_the_catch_up(prestabilise):
+    """With the same state and the same reference values, a catch-up reference makes the MPC
+    move τ_r harder (R on Δτ_r 0.04 against 0.1) until its end, and the same afterwards (both
+    MPC formulations)."""
+    from autopilot.control.params import build_mpc_family
+    from autopilot.vessel import HullParams
+    from sitl.scenarios import input_limits
+
+    cfg = load_config()
+    hull = HullParams.from_config(cfg.vessel)
+    limits = input_limits(cfg)
+    cc = load_controller_config()
+    assert cc.ours.mpc.r_tau_r_catch_up == pytest.approx(0.04)
+    ours = cc.ours.model_copy(update={
+        "mpc": cc.ours.mpc.model_copy(update={"prestabilise": prestabilise})})
+    ref = sinusoid_reference(60.0)
+    t = ref.t_grid_s
+    arrays = dict(zip(_FIELDS, ref.grid_values(), strict=True))
+    marked = Trajectory(t, arrays, "marked", catch_up_end_s=20.0)
+    r10 = ref.sample(10.0)
+    r30 = ref.sample(30.0)
+
+    def first_move(reference, t_s, rp):
+        ctrl = build_mpc_family("mpc", ours, hull, limits)
+        # 0.3 rad off the reference's heading, on its position and speed
+        s = VesselState(t_s=t_s, x_m=rp.x_m, y_m=rp.y_m, psi_rad=rp.psi_rad + 0.3,
+                        u_m_s=rp.u_m_s, v_m_s=0.0, r_rad_s=rp.r_rad_s)
+        out = ctrl.step(t_s, s, reference, None)
+        return out.demand.tau_r_Nm, out.status["catch_up"]
+
+    plain10, flag_p = first_move(ref, 10.0, r10)
+    marked10, flag_m = first_move(marked, 10.0, r10)
+    assert flag_m and not flag_p
+    assert plain10 < 0.0 and marked10 < 0.0  # both turn back towards the reference heading
+    assert abs(marked10) > abs(plain10) + 1.0  # harder with the lighter weight on Δτ_r
+    plain30, _ = first_move(ref, 30.0, r30)
+    marked30, flag30 = first_move(marked, 30.0, r30)
+    assert not flag30 and marked30 == pytest.approx(plain30, abs=1e-9)
+
+
+@pytest.mark.parametrize("seed", [1, 19, 36])
+def test_test3_is_held_from_rest_across_the_current(seed):
+    """Test 3 with current and wind from the paper's X(0): on these seeds the RDO-MPC lost the
+    heading at the end of the acceleration (t ≈ 10 s) with R = 0.1 on Δτ_r during the catch-up,
+    and holds with the catch-up's weight (config/controller.yaml, r_tau_r_catch_up)."""
+    cfg = load_config()
+    cc = load_controller_config()
+    r = run_scenario(cfg, "test3", "rdo-mpc", seed=seed, waves=False)
+    assert r.metrics["governor"]
+    assert not r.metrics["lost_track"]
+    assert r.metrics["max_abs_cross_track_m"] < 5.0
+    assert r.metrics["actuator_violations"] == {"magnitude": 0, "rate": 0}
+    # the same run with the paper's weight during the catch-up departs
+    mpc = cc.ours.mpc.model_copy(update={"r_tau_r_catch_up": None})
+    paper_r = cc.model_copy(update={"ours": cc.ours.model_copy(update={"mpc": mpc})})
+    lost = run_scenario(cfg, "test3", "rdo-mpc", seed=seed, waves=False,
+                        controller_cfg=paper_r)
+    assert lost.metrics["lost_track"]
+
+
+def test_catch_up_weight_config_errors_name_the_key(tmp_path):
+    from pathlib import Path
+
+    from autopilot.control.params import DEFAULT_CONTROLLER_CONFIG
+
+    text = Path(DEFAULT_CONTROLLER_CONFIG).read_text()
+    bad = tmp_path / "c.yaml"
+    bad.write_text(text.replace("r_tau_r_catch_up: 0.04", "r_tau_r_catch_up: -0.04"))
+    with pytest.raises(ConfigError, match="r_tau_r_catch_up"):
+        load_controller_config(bad)
+    bad.write_text(text.replace("    r_tau_r_catch_up: null", "", 1))
+    with pytest.raises(ConfigError, match="r_tau_r_catch_up"):
+        load_controller_config(bad)
+    from autopilot.control.mpc import MpcSettings
+    from autopilot.control.params import mpc_settings
+
+    cc = load_controller_config()
+    good = mpc_settings(cc.ours.mpc)
+    for bad_value in (0.0, -1.0, float("nan")):
+        with pytest.raises(ValueError, match="r_tau_r_catch_up"):
+            MpcSettings(**{**{k: getattr(good, k) for k in good.__slots__},
+                           "r_tau_r_catch_up": bad_value})

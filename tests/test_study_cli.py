@@ -59,9 +59,9 @@ def test_ablation_rows(short_runs, tmp_path):
     assert main(["ablation", "--seeds", "1", "--jobs", "1", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     assert [r["row"] for r in data["rows"]] == list(range(len(data["rows"])))
-    assert data["rows"][0]["change"] == "as printed" and len(data["rows"]) == 8
+    assert data["rows"][0]["change"] == "as printed" and len(data["rows"]) == 9
     assert data["rows"][-1]["change"].endswith("= ours")
-    assert len(data["runs"]) == 8 * len(study_cli.CASES)
+    assert len(data["runs"]) == 9 * len(study_cli.CASES)
 
 
 @pytest.mark.parametrize("argv, phrase", [

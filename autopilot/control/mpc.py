@@ -88,8 +88,18 @@ class MpcSettings:
     # settings above apply) or "daqp" (a dual active-set method for small dense QPs, exact
     # like OSQP + the refinement; the OSQP settings are then unused). Both MPC formulations.
     qp_solver: str = "osqp"
+    # Weight on Δτ_r while the reference is a catch-up (ours: ``Trajectory.catch_up_end_s``,
+    # autopilot/guidance/catch_up.py); None = ``r_diag[1]`` throughout (the paper).
+    r_tau_r_catch_up: float | None = None
 
     def __post_init__(self) -> None:
+        if self.r_tau_r_catch_up is not None and not (
+            math.isfinite(self.r_tau_r_catch_up) and self.r_tau_r_catch_up > 0.0
+        ):
+            raise ValueError(
+                f"r_tau_r_catch_up must be a finite number > 0 or None, "
+                f"got {self.r_tau_r_catch_up!r}"
+            )
         if self.qp_solver not in ("osqp", "daqp"):
             raise ValueError(f"qp_solver must be 'osqp' or 'daqp', got {self.qp_solver!r}")
         if self.horizon_nc < 1 or self.horizon_np < self.horizon_nc:
@@ -469,6 +479,12 @@ class IncrementalMpc:
         self._ny = len(self._out)
         self._qbar = np.tile(np.asarray(qy, dtype=float), npred)  # (ny Np,)
         self._r = np.asarray(settings.r_diag, dtype=float)
+        self._r_catch_up = (
+            self._r if settings.r_tau_r_catch_up is None
+            else np.array([self._r[0], settings.r_tau_r_catch_up])
+        )
+        self._r_base = self._r
+        self._catch_up = False
         self._scale = (
             np.asarray(du_scale, dtype=float) if settings.scale_variables else np.ones(2)
         )
@@ -478,12 +494,10 @@ class IncrementalMpc:
         self._tile = np.tile(np.arange(2), nc)
         self._sfull = self._scale[self._tile]
         self._diag = np.diag_indices(2 * nc)
-        self._r_diag_full = (
-            self._r[self._tile] * self._sfull**2 * np.repeat(self._block_len, 2)
-        )
+        self._set_r(self._r)
         qt = np.zeros((9, 9))
         qt[6:, 6:] = np.diag(settings.q_diag)
-        self._qt, self._rt = qt, np.diag(self._r)
+        self._qt = qt
         self._at = np.zeros((9, 9))
         self._at[6:, 6:] = np.eye(3)
         self._bt = np.zeros((9, 2))
@@ -510,6 +524,20 @@ class IncrementalMpc:
         # P's upper triangle in CSC order (column-major, rows ascending), zeros kept explicit
         cols_, rows_ = np.nonzero(np.tril(np.ones((self._nz, self._nz))))
         self._p_rows_all, self._p_cols_all = rows_, cols_
+
+    def _set_r(self, r: np.ndarray) -> None:
+        """R on ΔU: the per-variable Hessian diagonal and the terminal cost's R."""
+        self._r = r
+        self._r_diag_full = self._r[self._tile] * self._sfull**2 * np.repeat(self._block_len, 2)
+        self._rt = np.diag(self._r)
+
+    def set_catch_up(self, active: bool) -> None:
+        """Use ``settings.r_tau_r_catch_up`` on Δτ_r (``active``) or ``r_diag`` from the next
+        solve on. The terminal cost follows through its Riccati iterations."""
+        active = bool(active)
+        if active != self._catch_up:
+            self._catch_up = active
+            self._set_r(self._r_catch_up if active else self._r_base)
 
     # ------------------------------------------------------------------ model
     def _prediction(

@@ -72,6 +72,11 @@ class PrestabilisedMpc:
             self._block_of_step[s0 : s0 + n] = j
         self._q = np.asarray(settings.q_diag, dtype=float)
         self._r = np.asarray(settings.r_diag, dtype=float)
+        self._r_base = self._r
+        self._r_catch_up = (
+            self._r if settings.r_tau_r_catch_up is None
+            else np.array([self._r[0], settings.r_tau_r_catch_up])
+        )
         self._r_lqr = self._r * settings.prestabiliser_r_factor
         self._p_term: np.ndarray | None = None
         self._prob: osqp.OSQP | object | None = None  # object: _DAQP_SET_UP
@@ -109,6 +114,11 @@ class PrestabilisedMpc:
         self._p_term = p
         pb = p @ bt
         return np.linalg.solve(rt + bt.T @ pb, pb.T @ at), p
+
+    def set_catch_up(self, active: bool) -> None:
+        """R on the moves from ``settings.r_tau_r_catch_up`` (``active``) or ``r_diag``; the
+        pre-stabilising gain K keeps its own R (``prestabiliser_r_factor`` × ``r_diag``)."""
+        self._r = self._r_catch_up if active else self._r_base
 
     def solve(
         self,

@@ -41,6 +41,8 @@ class MpcParams(_S):
     q_u_error: float = Field(ge=0.0, le=1e12, **_F)
     r_tau_u: float = Field(gt=0.0, le=1e9, **_F)
     r_tau_r: float = Field(gt=0.0, le=1e9, **_F)
+    # R on Δτ_r while the reference is a catch-up (autopilot/guidance/catch_up.py); None: r_tau_r
+    r_tau_r_catch_up: float | None = Field(gt=0.0, le=1e9, **_F)
     rho_zeta: float = Field(ge=0.0, le=1e12, **_F)
     scale_variables: bool
     linearize_about: Literal["reference", "state"]
@@ -169,6 +171,7 @@ def mpc_settings(p: MpcParams, rho_zeta: float | None = None) -> MpcSettings:
         refine_active_set=p.active_set_refinement,
         retry_eps=p.osqp_retry_eps,
         qp_solver=p.qp_solver,
+        r_tau_r_catch_up=p.r_tau_r_catch_up,
     )
 
 

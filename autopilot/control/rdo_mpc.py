@@ -271,7 +271,11 @@ class RdoMpcController:
         span = np.maximum(np.abs(u_comp) + np.asarray(self.cs.u_safe), 1e-3)
         bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max, slack_span=span)
 
-        # 4. MPC and the total
+        # 4. MPC and the total; a catch-up reference may carry its own weight on Δτ_r
+        end = reference.catch_up_end_s
+        catching_up = end is not None and t_s < end
+        self._mpc.set_catch_up(catching_up)
+        status["catch_up"] = catching_up
         sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds, current_ned=current)
         u_total = sol.u_mpc + u_comp
         projected = False

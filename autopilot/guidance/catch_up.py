@@ -140,5 +140,7 @@ def catch_up_reference(
     out[6] = av
     out[7] = np.gradient(out[5], t)
     out[:, merged_at:] = d[:, merged_at:]  # exactly the reference from the merge on
+    # the catch-up ends at the merge (at the reference's end if it never merges)
+    end_s = float(t[merged_at]) if merged_at < n else float(t[-1])
     return Trajectory(t, {f: out[k] for k, f in enumerate(_FIELDS)},
-                      f"{reference.name}+catch-up")
+                      f"{reference.name}+catch-up", catch_up_end_s=end_s)
