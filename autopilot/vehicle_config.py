@@ -228,6 +228,11 @@ class SigningConfig(_Section):
     loopback_exempt: bool
     # Honour SETUP_SIGNING. With signing on, it must itself be signed with the current key.
     accept_setup_signing: bool
+    # While signing is off a SETUP_SIGNING is necessarily unsigned: where it may come from.
+    # "loopback": a station on this host only (127.0.0.1/::1); "any": any link (a radio or
+    # network peer could then set a key and lock the owner out); "none": never (keys only by
+    # --signing-key). ArduPilot, with no key set, takes it on any link.
+    unsigned_setup_signing_from: Literal["none", "loopback", "any"]
 
 
 class VehicleConfig(_Section):

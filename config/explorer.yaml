@@ -213,6 +213,11 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
   signing:                 # MAVLink 2 signing policy (docs/mavlink.md)
     loopback_exempt: false # unsigned commands from 127.0.0.1 are refused too (the issue's default)
     accept_setup_signing: true  # SETUP_SIGNING sets the key; once signing is on it must be signed
+    # While signing is off, an (unsigned) SETUP_SIGNING only from a station on this host: over
+    # a radio or the network anyone in range could otherwise set a key and take the vehicle
+    # (ArduPilot, with no key set, takes it on any link; only USB bypasses a key once set).
+    # none | loopback | any.
+    unsigned_setup_signing_from: loopback
 
 # Simulated navigation sensors (sitl/sensors.py, docs/estimation.md). Not in the paper (it
 # feeds the controller the true state); values are those of typical small-craft sensors.

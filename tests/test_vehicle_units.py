@@ -302,6 +302,67 @@ def test_signing_rejections_are_reported_rate_limited(veh):
     assert not veh.armed
 
 
+def _setup_signing(key: bytes):
+    m = _E.setup_signing_encode(1, 1, list(key), 0)
+    m._header.srcSystem, m._header.srcComponent = 255, 190
+    return m
+
+
+@pytest.mark.parametrize("source,loopback,accepted", [
+    ("loopback", True, True), ("loopback", False, False),
+    ("any", False, True), ("none", True, False),
+])
+def test_unsigned_setup_signing_only_from_where_the_config_allows(cfg, tmp_path, source,
+                                                                  loopback, accepted):
+    """With signing off a SETUP_SIGNING is unsigned: by default only a station on this host may
+    set a key; from a remote link (a radio, the network) it is refused with a STATUSTEXT that
+    says why, and no key is set — else anyone in range could lock the owner out."""
+    sig = cfg.vehicle.signing.model_copy(update={"unsigned_setup_signing_from": source})
+    vcfg = cfg.vehicle.model_copy(update={"signing": sig})
+    cfg2 = cfg.model_copy(update={"vehicle": vcfg})
+    holder: list[Vehicle] = []
+    keys: list[bytes] = []
+    proto = make_mission_protocol(tmp_path, cfg2.vehicle)
+    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
+    v = Vehicle(cfg2, mission=glue, on_setup_signing=lambda k, ts: keys.append(k))
+    holder.append(v)
+    v.step(0.0, _state(0.0))
+    out = _texts(v.handle(0.1, _setup_signing(bytes(range(32))), loopback=loopback))
+    if accepted:
+        assert keys == [bytes(range(32))] and v.signing.enabled
+        assert "Signing key set" in out
+    else:
+        assert keys == [] and not v.signing.enabled
+        why = "unsigned not allowed" if source == "none" else "unsigned, remote link"
+        assert out == f"SETUP_SIGNING refused: {why}"  # one STATUSTEXT, ≤ 50 characters
+
+
+def test_setup_signing_is_refused_while_armed(cfg, tmp_path):
+    keys: list[bytes] = []
+    holder: list[Vehicle] = []
+    proto = make_mission_protocol(tmp_path, cfg.vehicle)
+    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
+    v = Vehicle(cfg, mission=glue, on_setup_signing=lambda k, ts: keys.append(k))
+    holder.append(v)
+    v.step(0.0, _state(0.0))
+    v.handle(0.05, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), loopback=True)
+    assert v.armed
+    out = _texts(v.handle(0.1, _setup_signing(bytes(range(32))), loopback=True))
+    assert out == "SETUP_SIGNING refused: armed" and keys == [] and not v.signing.enabled
+
+
+def test_unsigned_setup_signing_source_is_checked_config(tmp_path):
+    from pathlib import Path
+
+    from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
+
+    bad = tmp_path / "e.yaml"
+    bad.write_text(Path(DEFAULT_CONFIG_PATH).read_text().replace(
+        "unsigned_setup_signing_from: loopback", "unsigned_setup_signing_from: anywhere"))
+    with pytest.raises(ConfigError, match="unsigned_setup_signing_from"):
+        load_config(bad)
+
+
 def test_read_only_whitelist():
     assert is_read_only(_cmd(M.MAV_CMD_REQUEST_MESSAGE, 148))
     assert not is_read_only(_cmd(M.MAV_CMD_SET_MESSAGE_INTERVAL, 30, 1000))

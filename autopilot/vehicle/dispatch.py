@@ -93,7 +93,7 @@ def handle_message(
             v.manual = (t_s, clip1(msg.x / 1000.0), clip1(msg.r / 1000.0))
         return []
     if kind == "SETUP_SIGNING":
-        return setup_signing(v, msg) if for_us(v, msg) else []
+        return setup_signing(v, msg, loopback) if for_us(v, msg) else []
     return []
 
 
@@ -122,9 +122,25 @@ def request_data_stream(v: Vehicle, msg: Message) -> None:
             v.streams.set_rate_hz(mid, msg.req_message_rate if msg.start_stop else 0.0)
 
 
-def setup_signing(v: Vehicle, msg: Message) -> list[Message]:
-    if not v.vcfg.signing.accept_setup_signing or v.on_setup_signing is None:
+def setup_signing(v: Vehicle, msg: Message, loopback: bool) -> list[Message]:
+    """Set (or, with an all-zero key, remove) the signing key. With signing on, the policy has
+    already checked the signature; with it off the message is unsigned, and is taken only from
+    where ``vehicle.signing.unsigned_setup_signing_from`` allows."""
+    sc = v.vcfg.signing
+    if not sc.accept_setup_signing or v.on_setup_signing is None:
         return v.text(MAV.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused (disabled)")
+    if v.armed:
+        # as ArduPilot: a new key mid-mission would cut off every station still on the old one
+        return v.text(MAV.MAV_SEVERITY_WARNING, "SETUP_SIGNING refused: armed")
+    if not v.signing.enabled:
+        source = sc.unsigned_setup_signing_from
+        if source == "none" or (source == "loopback" and not loopback):
+            # one STATUSTEXT (≤ 50 characters): why, not how to change it (docs/mavlink.md)
+            return v.text(
+                MAV.MAV_SEVERITY_WARNING,
+                "SETUP_SIGNING refused: unsigned not allowed" if source == "none"
+                else "SETUP_SIGNING refused: unsigned, remote link",
+            )
     key = bytes(msg.secret_key)
     v.on_setup_signing(key, int(msg.initial_timestamp))
     on = key != bytes(32)
