@@ -49,7 +49,7 @@ from autopilot.messages import VesselState, WrenchDemand
 from autopilot.vessel import HullParams
 from autopilot.waypoint_nav import NavKind, NavRequest, NavStatus, WaypointNav
 
-MISSION_CONTROLLERS = ("rdo-mpc", "los-pid")  # the first is the default
+MISSION_CONTROLLERS = ("rdo-mpc", "los-pid")  # the default: vehicle.navigation.controller
 # Surge range the controller box must span (the lockstep scenarios use the same: astern
 # braking to full ahead, docs/allocation.md).
 TAU_U_RANGE_N = (-2000.0, 12000.0)
