@@ -308,6 +308,18 @@ def _setup_signing(key: bytes):
     return m
 
 
+def _signing_vehicle(cfg, tmp_path) -> tuple[Vehicle, list[bytes]]:
+    """A vehicle that records the keys it is given by SETUP_SIGNING, stepped once."""
+    holder: list[Vehicle] = []
+    keys: list[bytes] = []
+    proto = make_mission_protocol(tmp_path, cfg.vehicle)
+    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
+    v = Vehicle(cfg, mission=glue, on_setup_signing=lambda k, ts: keys.append(k))
+    holder.append(v)
+    v.step(0.0, _state(0.0))
+    return v, keys
+
+
 @pytest.mark.parametrize("source,loopback,accepted", [
     ("loopback", True, True), ("loopback", False, False),
     ("any", False, True), ("none", True, False),
@@ -320,13 +332,7 @@ def test_unsigned_setup_signing_only_from_where_the_config_allows(cfg, tmp_path,
     sig = cfg.vehicle.signing.model_copy(update={"unsigned_setup_signing_from": source})
     vcfg = cfg.vehicle.model_copy(update={"signing": sig})
     cfg2 = cfg.model_copy(update={"vehicle": vcfg})
-    holder: list[Vehicle] = []
-    keys: list[bytes] = []
-    proto = make_mission_protocol(tmp_path, cfg2.vehicle)
-    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
-    v = Vehicle(cfg2, mission=glue, on_setup_signing=lambda k, ts: keys.append(k))
-    holder.append(v)
-    v.step(0.0, _state(0.0))
+    v, keys = _signing_vehicle(cfg2, tmp_path)
     out = _texts(v.handle(0.1, _setup_signing(bytes(range(32))), loopback=loopback))
     if accepted:
         assert keys == [bytes(range(32))] and v.signing.enabled
@@ -338,13 +344,7 @@ def test_unsigned_setup_signing_only_from_where_the_config_allows(cfg, tmp_path,
 
 
 def test_setup_signing_is_refused_while_armed(cfg, tmp_path):
-    keys: list[bytes] = []
-    holder: list[Vehicle] = []
-    proto = make_mission_protocol(tmp_path, cfg.vehicle)
-    glue = MissionGlue(proto, GeoOrigin(31.2, 120.2), lambda: holder[0].speed_m_s)
-    v = Vehicle(cfg, mission=glue, on_setup_signing=lambda k, ts: keys.append(k))
-    holder.append(v)
-    v.step(0.0, _state(0.0))
+    v, keys = _signing_vehicle(cfg, tmp_path)
     v.handle(0.05, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), loopback=True)
     assert v.armed
     out = _texts(v.handle(0.1, _setup_signing(bytes(range(32))), loopback=True))
