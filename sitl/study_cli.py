@@ -93,7 +93,7 @@ OBSERVER_STEP = ("observer: normalised inputs, gains, 5 s low-pass", None)
 COMPOSITE_STEP = ("composite: shifted bounds, rate-aware, compensation limits, projection",
                   None)
 GOVERNOR_STEP = ("feasible catch-up (reference governor)", None)
-CATCH_UP_R_STEP = ("R on Δτ_r 0.04 during the catch-up = ours", None)
+CATCH_UP_R_STEP = ("R on Δτ_r {r} during the catch-up = ours", None)  # {r}: ours' value
 CASES = [
     ("test1", dict()),
     ("test1", dict(waves=False)),
@@ -122,7 +122,9 @@ def configurations(cc: ControllerConfig) -> list[tuple[str, ControllerConfig]]:
     cur = cur.model_copy(update=dict(governor=ours.governor))
     rows.append((GOVERNOR_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
     cur = cur.model_copy(update=dict(mpc=ours.mpc))
-    rows.append((CATCH_UP_R_STEP[0], cc.model_copy(update=dict(as_printed=cur))))
+    label = CATCH_UP_R_STEP[0].format(r=f"{ours.mpc.r_tau_r_catch_up:g}"
+                                      if ours.mpc.r_tau_r_catch_up is not None else "unchanged")
+    rows.append((label, cc.model_copy(update=dict(as_printed=cur))))
     return rows
 
 
