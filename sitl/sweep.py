@@ -20,6 +20,7 @@ import csv
 import hashlib
 import itertools
 import json
+import logging
 import math
 import os
 import subprocess
@@ -312,6 +313,10 @@ def _make_client(scheduler: str | None, n_workers: int):
 
     dd = require("dask.distributed", "sweeps on Dask", extra="study")
     Client, LocalCluster = dd.Client, dd.LocalCluster
+    # distributed installs its own INFO handler on import: every worker start and stop, and at
+    # shutdown a logged CommClosedError traceback, would be printed with the results. Follow
+    # the command's own level instead (usv-sim: warning, -v for info).
+    logging.getLogger("distributed").setLevel(logging.getLogger().getEffectiveLevel())
 
     if scheduler:
         return Client(scheduler, timeout="30s"), None

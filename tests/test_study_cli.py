@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import json
+import logging
 
 import pytest
 
@@ -96,9 +97,14 @@ def test_parallel_jobs_run_on_dask_in_order(monkeypatch):
 
     def spy(scheduler, n):
         made.append(n)
-        return real(scheduler, n)
+        out = real(scheduler, n)
+        # distributed's own INFO handler follows the command's level (no worker chatter)
+        levels.append(logging.getLogger("distributed").getEffectiveLevel())
+        return out
 
+    levels: list[int] = []
     monkeypatch.setattr(sweep, "make_client", spy)
     jobs = [-3, 1, -2, 5, -8]
     assert control_cli._run_jobs(jobs, 2, "test", fn=abs) == [3, 1, 2, 5, 8]
     assert made == [2]
+    assert levels == [logging.getLogger().getEffectiveLevel()] and levels[0] > logging.INFO
