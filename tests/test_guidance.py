@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -766,3 +767,26 @@ def test_station_reference_integral_shifts_the_heading():
     _x, _y, d1 = station_reference(0.0, 0.0, 0.0, 0.0, 2.0, 10.0, math.radians(30), 3.0)
     assert d0 == pytest.approx(-math.atan(0.2))
     assert d1 == pytest.approx(-math.atan(0.5))
+
+
+@pytest.mark.parametrize("old,new,key", [
+    ("    heading_gain_per_s: 0.5\n", "    heading_gain_per_s: 0.0\n",
+     "station_keeping.pendulum.heading_gain_per_s"),
+    ("    max_turn_rate_rad_s: 0.15\n", "    max_turn_rate_rad_s: 2.0\n",
+     "station_keeping.pendulum.max_turn_rate_rad_s"),
+    ("    lateral_rate_time_s: 10.0", "    lateral_rate_time_s: -1.0",
+     "station_keeping.pendulum.lateral_rate_time_s"),
+    ("    lateral_rate_time_s: 10.0", "    lateral_rate_time_s: 10.0\n    lateral_rate: 1.0",
+     "station_keeping.pendulum.lateral_rate"),
+    ("direct_join_heading_deg: 20.0", "direct_join_heading_deg: 120.0",
+     "rejoin.direct_join_heading_deg"),
+])
+def test_pendulum_and_direct_join_config_errors_name_the_key(tmp_path, old, new, key):
+    """Each key of the pendulum law and of the direct join: a value out of range (or an unknown
+    key in the block) is an error naming the key."""
+    text = load_guidance_config.__globals__["DEFAULT_GUIDANCE_CONFIG"].read_text()
+    assert text.count(old) == 1
+    bad = tmp_path / "g.yaml"
+    bad.write_text(text.replace(old, new))
+    with pytest.raises(ConfigError, match=re.escape(key)):
+        load_guidance_config(bad)
