@@ -92,6 +92,13 @@ class MpcSettings:
     # autopilot/guidance/catch_up.py); None = ``r_diag[1]`` throughout (the paper).
     r_tau_r_catch_up: float | None = None
 
+    @property
+    def r_diag_catch_up(self) -> tuple[float, float]:
+        """R on (Δτ_u, Δτ_r) while the reference is a catch-up."""
+        if self.r_tau_r_catch_up is None:
+            return self.r_diag
+        return (self.r_diag[0], self.r_tau_r_catch_up)
+
     def __post_init__(self) -> None:
         if self.r_tau_r_catch_up is not None and not (
             math.isfinite(self.r_tau_r_catch_up) and self.r_tau_r_catch_up > 0.0
@@ -478,12 +485,9 @@ class IncrementalMpc:
             qy.append(settings.q_u_error)
         self._ny = len(self._out)
         self._qbar = np.tile(np.asarray(qy, dtype=float), npred)  # (ny Np,)
-        self._r = np.asarray(settings.r_diag, dtype=float)
-        self._r_catch_up = (
-            self._r if settings.r_tau_r_catch_up is None
-            else np.array([self._r[0], settings.r_tau_r_catch_up])
-        )
-        self._r_base = self._r
+        self._r_base = np.asarray(settings.r_diag, dtype=float)
+        self._r_catch_up = np.asarray(settings.r_diag_catch_up, dtype=float)
+        self._r = self._r_base
         self._catch_up = False
         self._scale = (
             np.asarray(du_scale, dtype=float) if settings.scale_variables else np.ones(2)

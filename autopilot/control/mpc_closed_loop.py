@@ -71,12 +71,9 @@ class PrestabilisedMpc:
         for j, (s0, n) in enumerate(zip(starts, blocks, strict=True)):
             self._block_of_step[s0 : s0 + n] = j
         self._q = np.asarray(settings.q_diag, dtype=float)
-        self._r = np.asarray(settings.r_diag, dtype=float)
-        self._r_base = self._r
-        self._r_catch_up = (
-            self._r if settings.r_tau_r_catch_up is None
-            else np.array([self._r[0], settings.r_tau_r_catch_up])
-        )
+        self._r_base = np.asarray(settings.r_diag, dtype=float)
+        self._r_catch_up = np.asarray(settings.r_diag_catch_up, dtype=float)
+        self._r = self._r_base
         self._r_lqr = self._r * settings.prestabiliser_r_factor
         self._p_term: np.ndarray | None = None
         self._prob: osqp.OSQP | object | None = None  # object: _DAQP_SET_UP
