@@ -208,6 +208,12 @@ def kinetic_energy_J(p: HullParams, nu: np.ndarray) -> float:
     return 0.5 * float(nu @ mass_matrix(p) @ nu)
 
 
+def steady_surge_thrust_N(p: HullParams, u_m_s: float) -> float:
+    """Total thrust that holds surge speed ``u_m_s`` through the water on a straight line
+    (v = r = 0): X_u u + X_|u|u |u| u, the inverse of :func:`steady_surge_speed_m_s`."""
+    return p.x_u_kg_s * u_m_s + p.x_uu_kg_m * abs(u_m_s) * u_m_s
+
+
 def steady_surge_speed_m_s(p: HullParams, thrust_N: float) -> float:
     """Root of X_u u + X_|u|u |u| u = T (straight line, v = r = 0)."""
     a, b = p.x_uu_kg_m, p.x_u_kg_s

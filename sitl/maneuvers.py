@@ -37,7 +37,12 @@ from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.gnc import sat
 from autopilot.messages import ActuatorCommand
-from autopilot.vessel import HullParams, steady_surge_speed_m_s, sway_yaw_growth_rate_s
+from autopilot.vessel import (
+    HullParams,
+    steady_surge_speed_m_s,
+    steady_surge_thrust_N,
+    sway_yaw_growth_rate_s,
+)
 from sitl.extras import pyplot
 from sitl.plant import Plant, PlantSample
 
@@ -184,7 +189,7 @@ def approach_thrust_each_N(cfg: ExplorerConfig, *, thrust_fraction: float = 1.0,
         return thrust_fraction * f
     hull = HullParams.from_config(cfg.vessel)
     u = approach_speed_m_s
-    t = 0.5 * (hull.x_u_kg_s * u + hull.x_uu_kg_m * u * u)
+    t = 0.5 * steady_surge_thrust_N(hull, u)
     u_max = steady_surge_speed_m_s(hull, 2.0 * f)
     if not 0.0 < u <= u_max:
         raise ValueError(f"approach speed must be in (0, {u_max:.3f}] m/s (full thrust), got {u}")

@@ -53,7 +53,7 @@ from autopilot.trajectory import (
     sinusoid_reference,
 )
 from autopilot.vehicle.geo import GeoOrigin
-from autopilot.vessel import HullParams
+from autopilot.vessel import HullParams, steady_surge_thrust_N
 from drivers.measurements import GnssFix
 from sitl.environment import EnvironmentToggles
 from sitl.plant import Plant
@@ -242,8 +242,10 @@ def run_scenario(
 
     ``start``: "paper" = X(0) of Section 4 (at rest, 5 m ahead of and 2 m beside the reference);
     "on-reference" = on the reference's pose, moving with the water at the reference's speed
-    through it (u_d forward, no sideslip through the water, r_d; the drives start at zero thrust)
-    — a diagnostic that separates the catch-up from the tracking (docs/controller.md).
+    through it (u_d forward, no sideslip through the water, r_d), the drives at the straight-line
+    thrust for u_d through the water (:func:`autopilot.vessel.steady_surge_thrust_N`, rudders
+    amidships) and the controller told that this was applied over the last period — a
+    diagnostic that separates the catch-up from the tracking (docs/controller.md).
 
     ``governor``: give the controller the feasible catch-up onto the reference
     (autopilot/guidance/catch_up.py) instead of the reference itself; None = as the controller
@@ -296,13 +298,18 @@ def run_scenario(
         eta0 = (r0.x_m, r0.y_m, r0.psi_rad)
     plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, nu0=(0.0, 0.0, 0.0), toggles=toggles,
                   load_body_N=load_body_N)
+    applied: WrenchDemand | None = None  # what the drives delivered last period
     if start == "on-reference":
-        # the water's velocity at the start, in body axes, plus the reference's through it
+        # the water's velocity at the start, in body axes, plus the reference's through it;
+        # the drives already at the thrust that holds u_d through the water (rudders amidships)
+        # and the controller told so, as on a boat that has been sailing the reference
         cn, ce = plant.environment.current_velocity_ned_m_s
         c, sn = math.cos(r0.psi_rad), math.sin(r0.psi_rad)
+        trim_N = steady_surge_thrust_N(plant.hull, r0.u_m_s)
         plant = Plant(cfg, seed=seed, hull=plant_hull, eta0=eta0, toggles=toggles,
-                      load_body_N=load_body_N,
+                      load_body_N=load_body_N, thrust0_N=(0.5 * trim_N, 0.5 * trim_N),
                       nu0=(r0.u_m_s + c * cn + sn * ce, r0.v_m_s - sn * cn + c * ce, r0.r_rad_s))
+        applied = WrenchDemand(t_s=-ctrl.period_s, tau_u_N=trim_N, tau_r_Nm=0.0)
     s0_m, u0_m_s = along_track_start(ref, plant.state)
     if governor is None:
         governor = (gov_params.enabled and controller in gov_params.applies_to
@@ -324,7 +331,6 @@ def run_scenario(
     nav = (_NavLoop(cfg, seed, plant, ts, only=DIAGNOSTIC_GROUPS.get(estimator))
            if estimator != "truth" else None)
     prev_cmd = None
-    applied: WrenchDemand | None = None
     t0 = time.perf_counter()
     diverged = False
     for k in range(n):

@@ -194,6 +194,30 @@ def test_on_reference_start_moves_with_the_water_and_holds_test2():
         run_scenario(cfg, "test2", "rdo-mpc", duration_s=1.0, start="moving")
 
 
+@pytest.mark.parametrize("controller", ["rdo-mpc", "los-pid"])
+def test_on_reference_start_is_trimmed(controller, monkeypatch):
+    """On the reference means sailing it: the drives start at the straight-line thrust for u_d
+    (X_u u + X_|u|u u² = 3375 N at 5 m/s) and the controller is told that thrust was applied,
+    so in calm water the boat neither slows nor waits for its thrust. Before, the drives started
+    at zero and the controllers from a zero previous input: u fell to 4.72 m/s within 2 s."""
+    import sitl.scenarios as scen
+
+    samples = []
+    plant_step = scen.Plant.step
+
+    def step(self, cmd, dt_s):
+        samples.append(plant_step(self, cmd, dt_s))
+        return samples[-1]
+
+    monkeypatch.setattr(scen.Plant, "step", step)
+    r = run_scenario(load_config(), "test2", controller, seed=1, environment=False,
+                     start="on-reference", duration_s=5.0)
+    trim_N = 200.0 * 5.0 + 95.0 * 25.0  # Table 1's X_u, X_|u|u at u_d = 5 m/s
+    assert samples[0].tau_actuator_N[0] == pytest.approx(trim_N, rel=0.01)
+    assert max(abs(s.state.u_m_s - 5.0) for s in samples) < 0.01
+    assert r.metrics["max_abs_cross_track_m"] < 0.1
+
+
 def test_run_cli_start_and_governor_options(capsys):
     """`usv-sim run --start` takes only the named starts (the error lists them); `--no-governor`
     reaches the run (its summary line says governor off)."""
