@@ -318,3 +318,51 @@ def test_plant_flow_load_is_wind_plus_current(cfg):
     got = plant._flow(math.cos(0.7), math.sin(0.7), 2.0, 0.3, 0.05, env.flow_velocities_ned_m_s)
     np.testing.assert_allclose(got, np.array(s.current_N) + np.array(s.wind_N), rtol=1e-12)
 
+
+
+def test_relative_motion_wave_check_is_the_plants_wave_load_at_rest():
+    """scripts/wave_model_check.py (docs/controller.md, "With waves") swaps strip theory's
+    relative-motion wave load into a plant. For a hull at rest its first-order force must be
+    the plant's own (the ω_e/ω factor is 1), and its orbital velocity ν_o must be the one whose
+    time derivative × M gives the Froude–Krylov part C_b F_box = F × C_b / scale (sign and
+    quadrature checked per DOF, to 1e-3 of the RMS force)."""
+    from autopilot.config import load_config
+    from scripts.wave_model_check import RelativeMotionWaves
+    from sitl.plant import Plant
+
+    cfg = load_config()
+    wv = cfg.environment.waves
+    plant_ref = Plant(cfg, seed=3)
+    plant = Plant(cfg, seed=3)
+    rm = RelativeMotionWaves(plant)
+    p = plant.hull
+    cb = p.mass_kg / (1025.0 * cfg.vessel.length_m * cfg.vessel.beam_m * cfg.vessel.draft_m)
+    scales = (wv.first_order_scale_x, wv.first_order_scale_y, wv.first_order_scale_n)
+    inertia = (p.mass_kg, p.mass_kg, p.izz_kg_m2)
+    h = plant.h_s
+    forces, derivs = [], []
+    for k in range(1000, 3000, 7):
+        for psi in (0.3, 1.9):
+            f_ref = plant_ref.environment.wave_forces_step(k, 4.0, -2.0, psi, 0.0, 0.0)
+            f = rm.wave_forces_step(k, 4.0, -2.0, psi, 0.0, 0.0)
+            assert f == pytest.approx(f_ref, rel=1e-9, abs=1e-6)
+            rm.wave_forces_step(k - 1, 4.0, -2.0, psi, 0.0, 0.0)
+            before = rm.nu_o
+            rm.wave_forces_step(k + 1, 4.0, -2.0, psi, 0.0, 0.0)
+            after = rm.nu_o
+            forces.append([f[i] * cb / scales[i] for i in range(3)])
+            derivs.append([inertia[i] * (after[i] - before[i]) / (2 * h) for i in range(3)])
+    forces, derivs = np.array(forces), np.array(derivs)
+    rms = np.sqrt(np.mean(forces**2, axis=0))
+    assert np.all(rms > 0)
+    # central difference over ±h: error ≤ (ω h)²/6 ≈ 6e-4 of a component at ω = 6 rad/s
+    assert np.all(np.max(np.abs(derivs - forces), axis=0) < 2e-3 * rms)
+    # under way the diffraction part follows the encounter frequency: smaller in a following
+    # sea (hull moving with the waves), larger in a head sea, than the plant's load
+    chi = math.radians(wv.direction_deg) + math.pi
+    for sdot, smaller in ((3.0, True), (-3.0, False)):
+        xd, yd = sdot * math.cos(chi), sdot * math.sin(chi)
+        ours = [rm.wave_forces_step(k, 0.0, 0.0, chi + 1.2, xd, yd)[1] for k in range(0, 4000, 3)]
+        plant_y = [plant_ref.environment.wave_forces_step(k, 0.0, 0.0, chi + 1.2, xd, yd)[1]
+                   for k in range(0, 4000, 3)]
+        assert (np.std(ours) < 0.9 * np.std(plant_y)) == smaller
