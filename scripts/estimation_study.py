@@ -3,18 +3,21 @@
 
     .venv/bin/python scripts/estimation_study.py [--seeds N] [--scenarios test1,test2]
         [--jobs J] [--json FILE] [--process-model kinetic|kinematic] [--estimate-current on|off]
+
+--jobs J > 1 runs on a Dask LocalCluster of J workers on 127.0.0.1 (the `study` extra), as
+`usv-sim study` does; --jobs 1 in this process.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
 from autopilot.config import load_config
 from autopilot.vessel import HullParams
+from sitl.control_cli import _run_jobs
 from sitl.scenarios import observer_scores, run_scenario
 
 
@@ -49,8 +52,8 @@ def main() -> int:
                                     else args.estimate_current == "on")) if v is not None}
     jobs = [(sc, s, e, override) for sc in args.scenarios.split(",")
             for s in range(1, args.seeds + 1) for e in ("truth", "ekf")]
-    with ProcessPoolExecutor(max_workers=args.jobs) as ex:
-        runs = list(ex.map(_one, jobs))
+    # in this process for --jobs 1, else on a Dask LocalCluster on 127.0.0.1 (as usv-sim study)
+    runs = _run_jobs(jobs, args.jobs, "estimation study", fn=_one)
     rows = []
     for sc in args.scenarios.split(","):
         for s in range(1, args.seeds + 1):
