@@ -408,7 +408,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--calm", action="store_true", help="no environment at all")
     p.add_argument("--start", choices=STARTS, default="paper",
                    help="paper: X(0) of Section 4, at rest (default); on-reference: on the "
-                        "reference, moving with the water at its speed (a diagnostic)")
+                        "reference, moving with the water at its speed, the drives at the "
+                        "thrust for it (a diagnostic)")
     p.add_argument("--no-governor", action="store_true",
                    help="give the controller the paper's reference as it stands, without the "
                         "feasible catch-up of config/controller.yaml `governor` "
