@@ -263,3 +263,32 @@ def test_filter_bench_replays_the_recorded_stream(cfg):
         else:
             last = nf.estimate(x)
     assert last.kinetic and last.state.t_s == pytest.approx(2.9)
+
+
+def test_gnss_bias_bound_is_a_consistent_kalman_filter():
+    """scripts/gnss_bias_bound.py (docs/estimation.md: the navigation filter's position error
+    against the best any filter can do with this receiver). Its Monte Carlo must agree with its
+    own covariance (it knows the receiver's model exactly): the spread of the final errors over
+    4000 runs equals √P within 5 % (the standard error of a sample σ is 1.1 %). Over a long run
+    it settles at the steady state of the Riccati equation, and over Test 1's 200 s it lies
+    between that and the receiver's own error."""
+    import math
+
+    import scipy.linalg as sl
+
+    from scripts.gnss_bias_bound import rms_position_error_m
+
+    kw = dict(sigma_w_m=1.0, sigma_b_m=1.5, tau_b_s=120.0, sigma_v_m_s=0.05, period_s=0.2)
+    _, p_end, err_end = rms_position_error_m(duration_s=1000.0, runs=4000, **kw)
+    assert np.std(err_end) == pytest.approx(math.sqrt(p_end), rel=0.05)
+    phi = math.exp(-0.2 / 120.0)
+    f = np.array([[1.0, 0.0], [0.0, phi]])
+    q = np.diag([(0.05 * 0.2) ** 2, 1.5**2 * (1 - phi**2)])
+    h = np.array([[1.0, 1.0]])
+    prior = sl.solve_discrete_are(f.T, h.T, q, np.array([[1.0]]))
+    post = prior - prior @ h.T @ h @ prior / (h @ prior @ h.T + 1.0)
+    _, p_long, _ = rms_position_error_m(duration_s=10000.0, runs=10, **kw)
+    assert math.sqrt(p_long) == pytest.approx(math.sqrt(post[0, 0]), rel=0.02)
+    rms200, _, _ = rms_position_error_m(duration_s=200.0, runs=2000, **kw)
+    per_axis = math.sqrt(np.mean(rms200**2))
+    assert math.sqrt(post[0, 0]) < per_axis < math.hypot(1.0, 1.5)
