@@ -292,3 +292,26 @@ def test_gnss_bias_bound_is_a_consistent_kalman_filter():
     rms200, _, _ = rms_position_error_m(duration_s=200.0, runs=2000, **kw)
     per_axis = math.sqrt(np.mean(rms200**2))
     assert math.sqrt(post[0, 0]) < per_axis < math.hypot(1.0, 1.5)
+
+
+def test_gnss_bias_bound_for_a_perfect_hold():
+    """The station-keeping bound of scripts/gnss_bias_bound.py (docs/guidance.md, LOITER): a
+    perfect hold of the estimate moves, in truth, by e(t) − e(t₀). Over a hold of a few fixes
+    that is the velocity integration alone (centimetres). With no wander and a perfect velocity
+    the filter averages the white noise, so a hold begun at the first fix carries that fix's
+    error e₀ ~ N(0, σ_w²) per axis and ends near e = 0: each run's p95 is ≈ |e₀|, whose median
+    over runs is the Rayleigh median σ_w √(2 ln 2) = 1.177 σ_w. A hold begun at the first fixes
+    moves further than one begun with the filter settled."""
+    import math
+
+    from scripts.gnss_bias_bound import hold_p95_m
+
+    kw = dict(sigma_w_m=1.0, sigma_b_m=1.5, tau_b_s=120.0, sigma_v_m_s=0.05, period_s=0.2)
+    short = hold_p95_m(filter_age_s=600.0, hold_s=1.0, runs=200, **kw)
+    assert np.median(short) < 0.1
+    white = hold_p95_m(sigma_w_m=2.0, sigma_b_m=0.0, tau_b_s=120.0, sigma_v_m_s=0.0,
+                       period_s=0.2, filter_age_s=0.2, hold_s=600.0, runs=4000)
+    assert np.median(white) == pytest.approx(2.0 * math.sqrt(2.0 * math.log(2.0)), rel=0.05)
+    early = hold_p95_m(filter_age_s=0.4, hold_s=300.0, runs=1000, **kw)
+    settled = hold_p95_m(filter_age_s=300.0, hold_s=300.0, runs=1000, **kw)
+    assert np.median(early) > 1.1 * np.median(settled)
