@@ -86,6 +86,14 @@ station_keeping:
   #     the integral estimate below learns) with the gains below; the earlier law, kept as an
   #     option (p95 13–19 m on seeds 1–5: its current estimate overshoots to 1.3 m/s).
   heading_law: pendulum
+  # LOITER entered at or below this ground speed within 2 m of its point (as "LOITER where the
+  # boat is" always is) holds the point at once: the station keeper brakes the drift. Faster,
+  # guidance first plans to the point. It was 0.3 m/s: a boat drifting in the default current
+  # (0.4–0.5 m/s) got a plan from its pose back to the point it was on, went round a Dubins
+  # loop and kept circling about 20 m off (usv-demo --inprocess --loiter-s 300
+  # --loiter-after-s 10, seeds 1–5: p95 19.6–22.5 m on four, 2.8 m on the one slower than
+  # 0.3 m/s; with 1.0: 2.8–4.0 m). The station keeper brakes 1 m/s within about a metre.
+  direct_entry_speed_m_s: 1.0
   pendulum:
     # ψ̇_h = sat(k · c, ±r_max), c = −atan((e + T_e ė) / lookahead_m) clipped to
     # ±max_correction_deg, e the offset from the axis through P along ψ_h (starboard +), ė its

@@ -236,12 +236,14 @@ def _gcs_message(msg, src=(255, 190)):
 def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   cruise_m_s: float | None = None, seed: int = 1, calm: bool = False,
                   sim_limit_s: float = 1500.0, mission_ne_m=None, loiter_s: float | None = None,
-                  log=print) -> tuple[dict, bool]:
+                  loiter_after_s: float = 0.0, log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
     With ``loiter_s`` there is no mission: the station arms and switches to LOITER where the
     boat is, and the summary gives the true distance from that point over ``loiter_s`` of
-    simulated time (p95, max, and p95 after the first 60 s).
+    simulated time (p95, max, and p95 after the first 60 s). With ``loiter_after_s`` the boat
+    first drifts that long, disarmed, in the environment (so LOITER begins with the filter
+    settled and the boat moving with the water, as when an operator switches to it later).
 
     Returns (summary, completed). The mission is ``mission_ne_m`` (default the demonstration's)
     metres north/east of home; the report (``path.png``, ``arrivals.csv``, ``summary.json``,
@@ -312,8 +314,14 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         while io.now() is None:  # the plant's first System Time
             step()
         if loiter_s is not None:
+            if not (math.isfinite(loiter_after_s) and loiter_after_s >= 0.0):
+                raise ValueError("loiter_after_s must be a finite number of seconds >= 0, "
+                                 f"got {loiter_after_s!r}")
+            t_drift = io.node.t_s + loiter_after_s
+            while io.node.t_s < t_drift - 1e-9:
+                step()
             return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log,
-                           nav_filter), True
+                           nav_filter, loiter_after_s), True
         # upload: MISSION_COUNT → MISSION_REQUEST_INT … → MISSION_ACK
         n = len(pts) + 1
         replies = say(mav2.MAVLink_mission_count_message(1, 1, n, 0))
@@ -405,7 +413,8 @@ class _LastEstimate:
         return getattr(self.inner, name)
 
 
-def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_filter) -> dict:
+def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_filter,
+            drift_before_s: float = 0.0) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
 
     _arm(io, say, step)
@@ -433,6 +442,7 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
         return round(v[min(len(v) - 1, round(0.95 * (len(v) - 1)))], 3) if v else None
 
     summary = {"mode": "LOITER", "controller": name, "duration_s": loiter_s,
+               "drift_before_s": drift_before_s,
                "p95_distance_m": p95(dist), "max_distance_m": round(dist[-1], 3),
                "p95_distance_after_60s_m": p95(late),
                "p95_estimate_distance_m": p95(sorted(d_est)), "sim_time_s": io.node.t_s,
@@ -591,6 +601,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loiter-s", type=float, default=None, metavar="S",
                    help="--inprocess: no mission; LOITER where the boat is for S simulated "
                         "seconds and report the distance from the point (p95, max)")
+    p.add_argument("--loiter-after-s", type=float, default=0.0, metavar="S",
+                   help="--loiter-s: let the boat drift S simulated seconds, disarmed, before "
+                        "it arms and LOITERs (default 0: at once)")
     return p
 
 
@@ -619,6 +632,10 @@ def _check(a: argparse.Namespace) -> str | None:
     if a.loiter_s is not None and not (a.inprocess and math.isfinite(a.loiter_s)
                                        and a.loiter_s > 0):
         return f"--loiter-s needs --inprocess and a positive number of seconds, got {a.loiter_s}"
+    if a.loiter_after_s != 0.0 and a.loiter_s is None:
+        return "--loiter-after-s needs --loiter-s"
+    if not (math.isfinite(a.loiter_after_s) and 0.0 <= a.loiter_after_s <= 3600.0):
+        return f"--loiter-after-s must be in [0, 3600] s, got {a.loiter_after_s}"
     if not (math.isfinite(a.sim_limit_s) and a.sim_limit_s > 0):
         return f"--sim-limit-s must be a positive number of seconds, got {a.sim_limit_s}"
     if a.report is not None and a.report.exists() and any(a.report.iterdir()):
@@ -636,7 +653,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.inprocess:
         summary, completed = run_inprocess(run_dir, controller=a.controller, cruise_m_s=a.cruise,
                                            seed=a.seed, calm=a.calm, sim_limit_s=a.sim_limit_s,
-                                           loiter_s=a.loiter_s)
+                                           loiter_s=a.loiter_s, loiter_after_s=a.loiter_after_s)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)

@@ -571,6 +571,29 @@ def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
     return np.array(out)
 
 
+@pytest.mark.parametrize("speed_m_s, holds_at_once", [(0.0, True), (0.5, True), (1.0, True),
+                                                      (1.5, False)])
+def test_loiter_entered_while_drifting_holds_its_point_at_once(setup, speed_m_s,
+                                                               holds_at_once):
+    """LOITER where the boat is, the boat drifting (station_keeping.direct_entry_speed_m_s,
+    1 m/s): up to that ground speed station keeping starts at once on the point, with no plan;
+    faster, guidance plans to the point first. With the old 0.3 m/s a boat drifting at 0.5 m/s
+    in the default current got a plan back onto the point it was on, and circled ~20 m off."""
+    g = _guidance(setup)
+    assert g.cfg.station_keeping.direct_entry_speed_m_s == 1.0
+    nav = VesselState(0.0, 0.5, 0.3, 0.4, speed_m_s * math.cos(0.3), speed_m_s * math.sin(0.3),
+                      0.0)
+    o = g.update(0.0, nav, GuidanceRequest(0.0, GuidanceMode.LOITER, 2.0,
+                                           target_ned_m=(0.0, 0.0)))
+    started = [e for e in o.events if isinstance(e, StationKeepingStarted)]
+    planned = [e for e in o.events if isinstance(e, Replanned)]
+    if holds_at_once:
+        assert len(started) == 1 and not planned
+        assert (started[0].x_m, started[0].y_m) == (0.0, 0.0)
+    else:
+        assert not started and planned and planned[0].reason == "loiter point"
+
+
 def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup):
     """The default law (station_keeping.heading_law: pendulum) finds the weathervane heading
     from the boat's own drift: a 0.5 m/s current flowing towards the north-east, never told to
@@ -639,6 +662,11 @@ def test_bad_requests_and_config(setup, tmp_path):
     bad.write_text(text.replace("direct_join_distance_m: 3.0", "direct_join_distance_m: -1.0"))
     with pytest.raises(ConfigError, match=r"key 'rejoin.direct_join_distance_m'"):
         load_guidance_config(bad)
+    # the direct-entry speed of LOITER: a ground speed in [0, 3] m/s
+    for v in ("-0.1", "3.5", ".nan"):
+        bad.write_text(text.replace("direct_entry_speed_m_s: 1.0", f"direct_entry_speed_m_s: {v}"))
+        with pytest.raises(ConfigError, match=r"key 'station_keeping.direct_entry_speed_m_s'"):
+            load_guidance_config(bad)
 
 
 def test_station_reference_closes_the_lateral_loop_by_heading():

@@ -209,8 +209,9 @@ def test_loiter_on_the_product_path_holds_its_point_in_the_default_sea(tmp_path)
     wind 8 m/s, waves H_s 0.5 m; the boat at rest heading north, the disturbance from ≈ −150°):
     the pendulum hold heading swings the bow round and holds the point. Measured on seeds 1–10:
     true p95 2.9–5.1 m, 1.9–4.5 m after the first minute, the estimate's p95 2.8–4.4 m; the force
-    law it replaced: 13–19 m (seeds 1–5). The bounds leave room for the receiver's wandering
-    error (2-D p95 ≈ 3.7 m by itself) and fail for the force law."""
+    law it replaced: 13–19 m (seeds 1–5). The bounds leave room for what the receiver lets move
+    even under a perfect hold of the estimate (p95 1.2–3.1 m on 80 % of runs,
+    scripts/gnss_bias_bound.py) and fail for the force law."""
     from sitl.usv_demo import run_inprocess
 
     summary, completed = run_inprocess(tmp_path / "run", controller="rdo-mpc", seed=1,
@@ -219,6 +220,22 @@ def test_loiter_on_the_product_path_holds_its_point_in_the_default_sea(tmp_path)
     assert summary["p95_distance_m"] <= 8.0, summary
     assert summary["p95_distance_after_60s_m"] <= 5.0, summary
     assert summary["p95_estimate_distance_m"] <= 6.0, summary
+
+
+@pytest.mark.slow
+def test_loiter_entered_while_the_boat_drifts_holds_its_point(tmp_path):
+    """usv-demo --inprocess --loiter-s 300 --loiter-after-s 10: the boat drifts 10 s, disarmed,
+    in the default sea (0.4–0.5 m/s with the current) before LOITER. It must hold the point it
+    was at as well as from rest. Before station_keeping.direct_entry_speed_m_s the drifting
+    boat got a plan back onto its own point and circled ≈ 20 m off (seeds 1–5: p95
+    19.6–22.5 m, but for seed 4, slower than 0.3 m/s at the switch); now 2.8–4.0 m."""
+    from sitl.usv_demo import run_inprocess
+
+    summary, completed = run_inprocess(tmp_path / "run", controller="rdo-mpc", seed=1,
+                                       loiter_s=300.0, loiter_after_s=10.0, log=lambda s: None)
+    assert completed and summary["drift_before_s"] == 10.0
+    assert summary["p95_distance_m"] <= 8.0, summary
+    assert summary["p95_distance_after_60s_m"] <= 5.0, summary
 
 
 @pytest.mark.slow

@@ -641,7 +641,8 @@ class Guidance:
                 return
             self._new_plan(t_s, nav, self._stop_point(nav), None, "hold: stop ahead", events)
             return
-        if math.hypot(point[0] - start.x_m, point[1] - start.y_m) < 2.0 and start.speed_m_s < 0.3:
+        if (math.hypot(point[0] - start.x_m, point[1] - start.y_m) < 2.0
+                and start.speed_m_s <= self.cfg.station_keeping.direct_entry_speed_m_s):
             self._plan = None
             self._start_station(t_s, point[0], point[1], start.psi_rad, events)
             return
