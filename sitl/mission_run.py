@@ -42,7 +42,7 @@ from autopilot.guidance.config import GuidanceConfig
 from autopilot.messages import VesselState, WrenchDemand
 from autopilot.mission_mpc import mission_controller_set
 from autopilot.vehicle.geo import GeoOrigin
-from autopilot.vessel import HullParams
+from autopilot.vessel import HullParams, steady_surge_thrust_N
 from mission.items import NAV_COMMANDS, MissionItem, position_deg
 from mission.plan_files import load_plan_file
 from mission.sequencer import ItemReached, MissionFinished, MissionSequencer
@@ -273,8 +273,12 @@ def run_loiter(
     start_heading_rad: float = 0.0,
     disturbance: str = "truth",
     guidance_cfg: GuidanceConfig | None = None,
+    start_speed_m_s: float = 0.0,
 ) -> tuple[dict, MissionLog]:
     """LOITER at the start point in the configured sea for ``duration_s``; distance statistics.
+
+    ``start_speed_m_s``: the boat switches to LOITER under way at that surge speed (drives at
+    its straight-line thrust), as from AUTO; 0 = at rest.
 
     ``disturbance``: "truth" gives guidance the plant's slowly varying environmental load (the
     resultant a perfect observer would estimate), "current" the true current through the hull
@@ -284,18 +288,23 @@ def run_loiter(
         raise ValueError(f"disturbance must be 'truth', 'current' or 'none', got {disturbance!r}")
     if not (math.isfinite(duration_s) and duration_s > 0):
         raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
+    if not (math.isfinite(start_speed_m_s) and 0.0 <= start_speed_m_s <= 6.0):
+        raise ValueError(f"start_speed_m_s must be in [0, 6] m/s, got {start_speed_m_s!r}")
     nominal = HullParams.from_config(cfg.vessel)
     alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
     limits = input_limits(cfg, alloc)
     origin = GeoOrigin(cfg.vehicle.home.latitude_deg, cfg.vehicle.home.longitude_deg)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
     ctrl = _controller(controller, nominal, limits, guid)
-    plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad), nu0=(0.0, 0.0, 0.0))
+    trim_N = steady_surge_thrust_N(nominal, start_speed_m_s)
+    plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad),
+                  nu0=(start_speed_m_s, 0.0, 0.0), thrust0_N=(0.5 * trim_N, 0.5 * trim_N))
     ts = ctrl.period_s
     n = round(duration_s / ts)
     log = MissionLog()
     state = plant.state
-    applied = None
+    applied = (WrenchDemand(t_s=-ctrl.period_s, tau_u_N=trim_N, tau_r_Nm=0.0)
+               if start_speed_m_s > 0.0 else None)
     prev_cmd = None
     force: tuple[float, float] | None = None
     t0 = time.perf_counter()
@@ -335,6 +344,7 @@ def run_loiter(
         "controller": controller,
         "duration_s": duration_s,
         "disturbance": disturbance,
+        "start_speed_m_s": start_speed_m_s,
         "p95_distance_m": float(np.percentile(dist, 95)),
         "max_distance_m": float(np.max(dist)),
         "p95_distance_after_60s_m": float(np.percentile(dist[settle:], 95)),
@@ -397,6 +407,16 @@ def _plots(log: MissionLog, items: tuple[MissionItem, ...] | None, directory: st
     return [str(f1), str(f2)]
 
 
+def _start_speed(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (math.isfinite(v) and 0.0 <= v <= 6.0):
+        raise argparse.ArgumentTypeError(f"{text!r}: must be a speed in [0, 6] m/s")
+    return v
+
+
 def _positive(text: str) -> float:
     try:
         v = float(text)
@@ -445,7 +465,7 @@ def _cmd_mission(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
 def _cmd_loiter(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     metrics, log = run_loiter(cfg, args.controller, duration_s=args.duration_s, seed=args.seed,
                               start_heading_rad=math.radians(args.start_heading_deg),
-                              disturbance=args.disturbance)
+                              disturbance=args.disturbance, start_speed_m_s=args.start_speed)
     if args.plots:
         metrics["plots"] = _plots(log, None, args.plots, f"LOITER, {args.controller}")
     _write(args.json, metrics)
@@ -470,6 +490,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--controller", default="rdo-mpc", choices=MISSION_CONTROLLERS)
     p.add_argument("--duration-s", type=_positive, default=300.0)
     p.add_argument("--start-heading-deg", type=float, default=0.0)
+    p.add_argument("--start-speed", type=_start_speed, default=0.0, metavar="U",
+                   help="switch to LOITER under way at U m/s (default 0: at rest)")
     p.add_argument("--disturbance", choices=("truth", "current", "none"), default="truth",
                    help="what guidance weathervanes on (default: the plant's slow load)")
     p.add_argument("--seed", type=int, default=1)

@@ -60,3 +60,29 @@ def test_cli_writes_json(tmp_path):
     for key in ("rms_cross_track_m", "max_cross_track_m", "worst_turn_overshoot_m",
                 "arrival_times_s", "sim_time_s", "controller"):
         assert key in data
+
+
+def test_loiter_can_start_under_way():
+    """usv-sim loiter --start-speed U (docs/guidance.md: LOITER entered under way): the boat
+    switches to LOITER at U m/s with its drives at the straight-line thrust for U and the
+    controller told so; the first samples show it still at U. Out-of-range speeds are refused,
+    naming the argument."""
+    import math
+
+    import numpy as np
+
+    from autopilot.config import load_config
+    from sitl.mission_run import run_loiter
+
+    cfg = load_config()
+    metrics, log = run_loiter(cfg, "rdo-mpc", duration_s=2.0, start_speed_m_s=3.0,
+                              disturbance="none")
+    assert metrics["start_speed_m_s"] == 3.0
+    x, y, _psi = log.pose[5]  # 0.5 s: about 1.5 m on along the start heading (north)
+    assert x == pytest.approx(1.5, abs=0.2) and abs(y) < 0.3
+    assert np.hypot(*np.asarray(log.pose)[-1, :2]) > 5.0  # still going: ≥ 2.5 m/s over 2 s
+    for bad in (-0.1, 6.5, math.nan):
+        with pytest.raises(ValueError, match="start_speed_m_s must be in"):
+            run_loiter(cfg, "rdo-mpc", duration_s=1.0, start_speed_m_s=bad)
+    with pytest.raises(SystemExit):
+        usv_sim(["loiter", "--start-speed", "-1"])
