@@ -80,8 +80,8 @@ station_keeping:
   #     swings into whatever pushes it, like a pendulum hanging in the disturbance (Fossen and
   #     Strand's weather-optimal positioning: a hull that cannot push sideways is at rest only
   #     bow-on to the resultant force, and needs no estimate of that force). Measured in the
-  #     default sea, LOITER 300 s (usv-demo --inprocess --loiter-s 300): p95 2.9–5.1 m, seeds
-  #     1–10.
+  #     default sea, LOITER 300 s (usv-demo --inprocess --loiter-s 300): p95 2.1–5.5 m, median
+  #     2.85 m, seeds 1–10 (2.9–5.1 m with the earlier turn rate 0.15 rad/s).
   #   force: turn towards the direction of an estimated force (the caller's, or the current
   #     the integral estimate below learns) with the gains below; the earlier law, kept as an
   #     option (p95 13–19 m on seeds 1–5: its current estimate overshoots to 1.3 m/s).
@@ -103,8 +103,12 @@ station_keeping:
     # s² + (a/L)(1 + k T_e) s + k a/L = 0, ω = √(k a/L) ≈ 0.12 rad/s (a ≈ 60 s period, the
     # limit cycle measured with T_e = 0) and ζ = (a/L)(1 + k T_e)/(2ω) ≈ 0.7 at T_e = 10 s.
     heading_gain_per_s: 0.5
-    # rad/s; a turn on the spot the thrusters give at rest (0.15 rad/s: 150° in ≈ 20 s)
-    max_turn_rate_rad_s: 0.15
+    # rad/s; a turn on the spot that differential thrust alone sustains: N_r r + N_|r|r r²
+    # = 5.9 kN·m at 0.35 rad/s, against (6500 + 5000) N × 0.85 m = 9.8 kN·m at rest (Table 1,
+    # config/explorer.yaml). It was 0.15 (150° in ≈ 20 s, the boat drifting meanwhile). Chosen
+    # among 0.15 / 0.2 / 0.25 / 0.35 / 0.5 on seeds 1–5 (LOITER 300 s from rest and after 10 s
+    # adrift), checked on seeds 6–10 and after 60 s adrift: docs/guidance.md, "LOITER".
+    max_turn_rate_rad_s: 0.35
     rate_slew_time_s: 1.0      # s; 10 s (the force law's) put a lag in the loop: 5–6.5 m p95
     lateral_rate_time_s: 10.0  # s; T_e above (0: a lightly damped loop, ζ ≈ 0.12)
   # The force law's gains (heading_law: force):

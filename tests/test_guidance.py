@@ -800,7 +800,7 @@ def test_station_reference_integral_shifts_the_heading():
 @pytest.mark.parametrize("old,new,key", [
     ("    heading_gain_per_s: 0.5\n", "    heading_gain_per_s: 0.0\n",
      "station_keeping.pendulum.heading_gain_per_s"),
-    ("    max_turn_rate_rad_s: 0.15\n", "    max_turn_rate_rad_s: 2.0\n",
+    ("    max_turn_rate_rad_s: 0.35\n", "    max_turn_rate_rad_s: 2.0\n",
      "station_keeping.pendulum.max_turn_rate_rad_s"),
     ("    lateral_rate_time_s: 10.0", "    lateral_rate_time_s: -1.0",
      "station_keeping.pendulum.lateral_rate_time_s"),

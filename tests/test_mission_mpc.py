@@ -207,18 +207,20 @@ def test_the_mpc_runs_on_its_own_period_when_the_tick_is_faster(cfg):
 def test_loiter_on_the_product_path_holds_its_point_in_the_default_sea(tmp_path):
     """usv-demo --inprocess --loiter-s 300 (navigation filter, virtual CAN bus, current 0.5 m/s,
     wind 8 m/s, waves H_s 0.5 m; the boat at rest heading north, the disturbance from ≈ −150°):
-    the pendulum hold heading swings the bow round and holds the point. Measured on seeds 1–10:
-    true p95 2.9–5.1 m, 1.9–4.5 m after the first minute, the estimate's p95 2.8–4.4 m; the force
-    law it replaced: 13–19 m (seeds 1–5). The bounds leave room for what the receiver lets move
-    even under a perfect hold of the estimate (p95 1.2–3.1 m on 80 % of runs,
-    scripts/gnss_bias_bound.py) and fail for the force law."""
+    the pendulum hold heading swings the bow round and holds the point. Measured on seeds 1–10
+    with the hold heading turning at up to 0.35 rad/s: true p95 2.1–5.5 m (median 2.85 m),
+    1.5–4.9 m after the first minute, the estimate's p95 1.6–3.7 m; at 0.15 rad/s 2.9–5.1 m
+    (seed 1: 3.80 / 3.09 m, which these bounds refuse); the force law: 13–19 m (seeds 1–5).
+    Seed 1 measures 2.12 / 1.88 m; the 3 m bound is the issue's target, and what the receiver
+    lets move under a perfect hold of the estimate is 1.2–3.1 m on 80 % of runs
+    (scripts/gnss_bias_bound.py)."""
     from sitl.usv_demo import run_inprocess
 
     summary, completed = run_inprocess(tmp_path / "run", controller="rdo-mpc", seed=1,
                                        loiter_s=300.0, log=lambda s: None)
     assert completed and summary["mode"] == "LOITER"
-    assert summary["p95_distance_m"] <= 8.0, summary
-    assert summary["p95_distance_after_60s_m"] <= 5.0, summary
+    assert summary["p95_distance_m"] <= 3.0, summary
+    assert summary["p95_distance_after_60s_m"] <= 2.5, summary
     assert summary["p95_estimate_distance_m"] <= 6.0, summary
 
 
