@@ -257,6 +257,10 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     from sitl.inprocess import InProcessCanPlant
     from sitl.plant_process import TruthCsv
 
+    if not (isinstance(loiter_after_s, float | int) and math.isfinite(loiter_after_s)
+            and loiter_after_s >= 0.0):
+        raise ValueError("loiter_after_s must be a finite number of seconds >= 0, "
+                         f"got {loiter_after_s!r}")
     pts = tuple(mission_ne_m) if mission_ne_m is not None else MISSION_NE_M
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -314,9 +318,6 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         while io.now() is None:  # the plant's first System Time
             step()
         if loiter_s is not None:
-            if not (math.isfinite(loiter_after_s) and loiter_after_s >= 0.0):
-                raise ValueError("loiter_after_s must be a finite number of seconds >= 0, "
-                                 f"got {loiter_after_s!r}")
             t_drift = io.node.t_s + loiter_after_s
             while io.node.t_s < t_drift - 1e-9:
                 step()

@@ -68,3 +68,14 @@ def test_usv_demo_refuses_a_report_folder_that_is_not_empty(tmp_path, capsys):
     (tmp_path / "old.txt").write_text("x")
     assert demo_main(["--report", str(tmp_path)]) == 2
     assert "not empty" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("bad", [-1.0, float("nan"), float("inf"), "10"])
+def test_run_inprocess_refuses_a_bad_drift_time_before_it_starts(tmp_path, bad):
+    """run_inprocess(loiter_after_s=...) names the argument and what it allows, and refuses
+    before it creates the report folder, the bus or any file."""
+    from sitl.usv_demo import run_inprocess
+
+    with pytest.raises(ValueError, match="loiter_after_s must be a finite number of seconds >= 0"):
+        run_inprocess(tmp_path / "run", loiter_s=60.0, loiter_after_s=bad, log=lambda s: None)
+    assert not (tmp_path / "run").exists()
