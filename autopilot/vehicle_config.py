@@ -60,6 +60,11 @@ class NavigationConfig(_Section):
     # Speed demand scales down when |heading error| exceeds this, so the boat turns on the spot
     # rather than drawing a wide arc at full speed.
     turn_slowdown_deg: float = Field(gt=0.0, le=180.0, allow_inf_nan=False)
+    # LOITER / GUIDED entered by a mode change hold the point where the boat stops braking at
+    # this deceleration (ArduPilot Rover's stopping point; its ATC_DECEL_MAX) down to
+    # stop_min_speed_m_s, which the station keeper takes off on the spot
+    stop_decel_m_s2: float = Field(ge=0.05, le=2.0, allow_inf_nan=False)
+    stop_min_speed_m_s: float = Field(ge=0.0, le=3.0, allow_inf_nan=False)
 
     @model_validator(mode="after")
     def _speeds(self) -> NavigationConfig:

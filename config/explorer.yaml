@@ -173,6 +173,19 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     heading_kd_Nm_s_rad: 60000.0   # N·m per rad/s
     heading_ki_Nm_rad_s: 100.0     # N·m per rad·s; trims the steady yaw moment of the wind
     turn_slowdown_deg: 45.0    # deg; speed demand falls as cos(error) beyond this heading error
+    # LOITER (and GUIDED) entered by a mode change hold the boat's stopping point,
+    # (|V|² − v₀²)/(2a) ahead along its course over ground, as ArduPilot Rover's Loiter does
+    # (ATC_DECEL_MAX; ArduPilot has v₀ = 0). Before, they held the point where the mode changed,
+    # and a boat under way turned back to it (held 48–78 m from it, docs/guidance.md, "LOITER
+    # entered under way"). a: the controller box's 2 kN of reverse thrust plus the drag
+    # decelerate the hull by 0.19 m/s² at rest and 0.34 m/s² at 3 m/s; 0.15 leaves the feedback
+    # a margin at every speed (27 m at 3 m/s).
+    stop_decel_m_s2: 0.15      # m/s²
+    # m/s; v₀, guidance's station_keeping.direct_entry_speed_m_s: slower than that the station
+    # keeper holds where the boat is and brakes the drift itself. Measured (LOITER after 10 s
+    # adrift at 0.4–0.5 m/s, seeds 1–10): with v₀ = 0 the point 0.5–0.8 m downstream raised the
+    # median p95 from 2.80 to 3.15 m (a point as far upstream: 2.51 m).
+    stop_min_speed_m_s: 1.0
   failsafe:                # docs/mavlink.md "Failsafes"; actions: 0 report only, 1 RTL (HOLD if
                            # it cannot), 2 HOLD, 5 HOLD + disarm, 6 LOITER (HOLD if it cannot),
                            # numbered as ArduPilot Rover's FENCE_ACTION / FS_ACTION

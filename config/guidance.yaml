@@ -94,6 +94,14 @@ station_keeping:
   # --loiter-after-s 10, seeds 1–5: p95 19.6–22.5 m on four, 2.8 m on the one slower than
   # 0.3 m/s; with 1.0: 2.8–4.0 m). The station keeper brakes 1 m/s within about a metre.
   direct_entry_speed_m_s: 1.0
+  # Faster than that, with the point ahead (the vehicle's stopping point: LOITER/GUIDED entered
+  # by a mode change, |V|²/(2 × ATC_DECEL_MAX) along the course over ground), the reference
+  # brakes straight along its course to abeam of the point, and station keeping takes the
+  # rest: the point may lie up to this share of its distance along the course off it (at
+  # least 2 m; 0.3 ≈ 17°, the reference's course and the boat's differ by the sideslip in a
+  # turn). Further off (a LOITER item's location, a GUIDED target) guidance plans to the point.
+  # docs/guidance.md, "LOITER entered under way".
+  brake_lateral_share: 0.3
   pendulum:
     # ψ̇_h = sat(k · c, ±r_max), c = −atan((e + T_e ė) / lookahead_m) clipped to
     # ±max_correction_deg, e the offset from the axis through P along ψ_h (starboard +), ė its

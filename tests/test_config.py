@@ -56,6 +56,21 @@ def test_config_is_immutable(cfg):
             "environment.current.speed_m_s",
             "finite number",
         ),
+        (
+            lambda d: d["vehicle"]["navigation"].__setitem__("stop_decel_m_s2", 0.0),
+            "vehicle.navigation.stop_decel_m_s2",
+            "greater than or equal to 0.05",
+        ),
+        (
+            lambda d: d["vehicle"]["navigation"].__setitem__("stop_decel_m_s2", float("inf")),
+            "vehicle.navigation.stop_decel_m_s2",
+            "finite number",
+        ),
+        (
+            lambda d: d["vehicle"]["navigation"].__setitem__("stop_min_speed_m_s", -1.0),
+            "vehicle.navigation.stop_min_speed_m_s",
+            "greater than or equal to 0",
+        ),
         (lambda d: d.__setitem__("extra_section", {}), "extra_section", "unknown key"),
         (lambda d: d.pop("limits"), "limits", "missing required key"),
         (

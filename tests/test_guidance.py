@@ -11,7 +11,7 @@ from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ConfigError
-from autopilot.gnc import wrap_pi
+from autopilot.gnc import stopping_point_ned_m, wrap_pi
 from autopilot.guidance import (
     Guidance,
     GuidanceMode,
@@ -594,6 +594,65 @@ def test_loiter_entered_while_drifting_holds_its_point_at_once(setup, speed_m_s,
         assert not started and planned and planned[0].reason == "loiter point"
 
 
+def test_a_stop_closer_than_the_planned_deceleration_brakes_uniformly(setup):
+    """A boat at 1.5 m/s with its stop 7.5 m ahead (a LOITER stopping point at 0.15 m/s²)
+    brakes uniformly at the 0.15 m/s² the stop needs. Before, the profile braked at the
+    emergency deceleration (0.6 m/s²) until it met the planned one: the reference stopped
+    within 2 m while the boat, whose reverse thrust in the controller's box gives 0.19–0.24
+    m/s² at these speeds, ran 25 m past it."""
+    hull, _alloc, limits, gcfg = setup
+    g = _guidance(setup)
+    plan = build_plan(StartState(0.0, 0.0, 0.0, 0.0, 1.5), None,
+                      [PlanWaypoint(-1, 7.5, 0.0, 1.5, True)], g.table, hull, limits, gcfg)
+    v, s = plan.speed_m_s, plan.s_m
+    assert s[-1] == pytest.approx(7.5, abs=0.05) and v[0] == pytest.approx(1.5)
+    assert v[-1] == pytest.approx(0.0, abs=1e-6)
+    decel = -np.diff(v ** 2) / (2.0 * np.diff(s))
+    assert np.all(np.abs(decel - 0.15) < 0.005), decel
+    # a stop the planned deceleration manages is unchanged: it does not brake harder
+    far = build_plan(StartState(0.0, 0.0, 0.0, 0.0, 1.5), None,
+                     [PlanWaypoint(-1, 200.0, 0.0, 1.5, True)], g.table, hull, limits, gcfg)
+    _a, d = accel_limits(hull, limits, gcfg, far.speed_m_s[1:])
+    assert np.all(-np.diff(far.speed_m_s ** 2) / (2.0 * np.diff(far.s_m)) <= d + 1e-6)
+
+
+@pytest.mark.parametrize("beta_deg", [0.0, 25.0])
+def test_loiter_entered_under_way_brakes_straight_to_its_stopping_point(setup, beta_deg):
+    """LOITER at the vehicle's stopping point (|V|²/(2 a) ahead along the course over ground)
+    from a boat at 2.5 m/s, also sliding 25° off its heading as in a turn: the reference brakes
+    straight along the course, never turning back (before: a plan *to* the point from the
+    reference's pose, a Dubins loop of R_min that took the boat 50–70 m away), its heading
+    starting at the boat's own, and station keeping then holds the requested point itself."""
+    g = _guidance(setup)
+    b = math.radians(beta_deg)
+    psi, speed = 0.3, 2.5
+    nav0 = VesselState(0.0, 10.0, -5.0, psi, speed * math.cos(b), speed * math.sin(b), 0.0)
+    point = stopping_point_ned_m(nav0.x_m, nav0.y_m, psi, nav0.u_m_s, nav0.v_m_s, 0.15)
+    chi = psi + b
+    assert math.hypot(point[0] - 10.0, point[1] + 5.0) == pytest.approx(speed ** 2 / 0.3)
+
+    def req(t):
+        return GuidanceRequest(t, GuidanceMode.LOITER, 2.0, target_ned_m=point)
+
+    refs, events, _s = _follow(g, None, req, 60.0, nav0=nav0)
+    planned = [e for _t, e in events if isinstance(e, Replanned)]
+    assert [e.reason for e in planned] == ["loiter: brake to the stopping point"]
+    assert abs(float(wrap_pi(refs[0, 3] - psi))) < 0.02  # no heading step at the switch
+    # along the course, never past the point, never back
+    along = (refs[:, 1] - 10.0) * math.cos(chi) + (refs[:, 2] + 5.0) * math.sin(chi)
+    across = -(refs[:, 1] - 10.0) * math.sin(chi) + (refs[:, 2] + 5.0) * math.cos(chi)
+    assert np.all(np.diff(along) >= -1e-6) and along.max() <= speed ** 2 / 0.3 + 0.05
+    assert np.abs(across).max() < 0.05
+    started = [e for _t, e in events if isinstance(e, StationKeepingStarted)]
+    assert len(started) == 1
+    assert (started[0].x_m, started[0].y_m) == pytest.approx(point, abs=1e-9)
+    # a point behind the boat (a LOITER where it was) is still planned to
+    g2 = _guidance(setup)
+    o = g2.update(0.0, nav0, GuidanceRequest(0.0, GuidanceMode.LOITER, 2.0,
+                                             target_ned_m=(10.0, -5.0)))
+    assert [e.reason for e in o.events if isinstance(e, Replanned)] == ["loiter point"]
+
+
 def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup):
     """The default law (station_keeping.heading_law: pendulum) finds the weathervane heading
     from the boat's own drift: a 0.5 m/s current flowing towards the north-east, never told to
@@ -666,6 +725,11 @@ def test_bad_requests_and_config(setup, tmp_path):
     for v in ("-0.1", "3.5", ".nan"):
         bad.write_text(text.replace("direct_entry_speed_m_s: 1.0", f"direct_entry_speed_m_s: {v}"))
         with pytest.raises(ConfigError, match=r"key 'station_keeping.direct_entry_speed_m_s'"):
+            load_guidance_config(bad)
+    # the share of the distance the stopping point may lie off the course: [0, 1]
+    for v in ("-0.1", "1.5", ".inf"):
+        bad.write_text(text.replace("brake_lateral_share: 0.3", f"brake_lateral_share: {v}"))
+        with pytest.raises(ConfigError, match=r"key 'station_keeping.brake_lateral_share'"):
             load_guidance_config(bad)
 
 

@@ -510,3 +510,55 @@ def test_vehicle_refuses_an_interval_over_the_budget_and_says_why(veh):
     rds = _from_gcs(_E.request_data_stream_encode(1, 1, M.MAV_DATA_STREAM_ALL, 50, 1))
     veh.handle(0.2, rds)
     assert veh.streams.load_bytes_s() <= veh.vcfg.telemetry.link_budget_bytes_s
+
+
+@pytest.mark.parametrize("mode", ["LOITER", "GUIDED"])
+def test_loiter_and_guided_entered_under_way_hold_the_stopping_point(cfg, tmp_path, mode):
+    """LOITER (and GUIDED before a target) entered by a mode change hold where the boat stops
+    braking at navigation.stop_decel_m_s2 (ATC_DECEL_MAX) down to stop_min_speed_m_s,
+    (|V|² − v₀²)/(2 a) ahead along its course over ground, as ArduPilot Rover's Loiter does;
+    slower than v₀ (a drift), where it is. Before, they held where the mode changed, and a boat
+    under way turned round and came back (held 48–78 m from it)."""
+    veh = _vehicle_with_failsafe_action(cfg, tmp_path, 2)
+    a, v0 = cfg.vehicle.navigation.stop_decel_m_s2, cfg.vehicle.navigation.stop_min_speed_m_s
+    assert (a, v0) == (0.15, 1.0)
+    psi, u, v = math.radians(60.0), 3.0, -0.5  # sliding to port, as in a turn
+    moving = VesselState(0.0, 40.0, -30.0, psi, u, v, 0.0)
+    veh.step(0.0, moving)
+    veh.handle(0.0, _gcs_hb())
+    assert veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))[0].result == 0
+    assert veh.set_mode(getattr(type(veh.mode), mode)) is None
+    req = veh.nav_request(0.1)
+    assert req.kind is NavKind.LOITER
+    chi = psi + math.atan2(v, u)
+    d = (u * u + v * v - v0 * v0) / (2.0 * a)
+    assert req.x_m == pytest.approx(40.0 + d * math.cos(chi), abs=1e-9)
+    assert req.y_m == pytest.approx(-30.0 + d * math.sin(chi), abs=1e-9)
+    # drifting at 0.9 m/s: where it is
+    veh2 = _vehicle_with_failsafe_action(cfg, tmp_path / "b", 2)
+    veh2.step(0.0, VesselState(0.0, 40.0, -30.0, psi, 0.0, 0.9, 0.0))
+    veh2.handle(0.0, _gcs_hb())
+    assert veh2.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))[0].result == 0
+    assert veh2.set_mode(getattr(type(veh2.mode), mode)) is None
+    r2 = veh2.nav_request(0.1)
+    assert (r2.x_m, r2.y_m) == (40.0, -30.0)
+
+
+def test_stopping_point_geometry_and_bad_deceleration():
+    from autopilot.gnc import stopping_point_ned_m
+
+    assert stopping_point_ned_m(1.0, 2.0, 0.7, 0.0, 0.0, 0.15) == (1.0, 2.0)
+    x, y = stopping_point_ned_m(0.0, 0.0, math.pi / 2, 3.0, 0.0, 0.15)  # east at 3 m/s
+    assert (x, y) == pytest.approx((0.0, 30.0), abs=1e-9)
+    x, y = stopping_point_ned_m(0.0, 0.0, 0.0, 0.0, -2.0, 0.5)  # sliding to port
+    assert (x, y) == pytest.approx((0.0, -4.0), abs=1e-9)
+    # v₀ = 1 m/s taken off on the spot: 3 m/s → (9 − 1)/(2 · 0.15) m; at or below v₀, here
+    x, y = stopping_point_ned_m(0.0, 0.0, math.pi / 2, 3.0, 0.0, 0.15, 1.0)
+    assert (x, y) == pytest.approx((0.0, 8.0 / 0.3), abs=1e-9)
+    assert stopping_point_ned_m(5.0, 6.0, 0.0, 1.0, 0.0, 0.15, 1.0) == (5.0, 6.0)
+    for bad in (0.0, -0.1, math.nan, math.inf):
+        with pytest.raises(ValueError, match="decel_m_s2 must be a finite number > 0"):
+            stopping_point_ned_m(0.0, 0.0, 0.0, 1.0, 0.0, bad)
+    for bad in (-0.1, math.nan, math.inf):
+        with pytest.raises(ValueError, match="min_speed_m_s must be a finite number >= 0"):
+            stopping_point_ned_m(0.0, 0.0, 0.0, 1.0, 0.0, 0.15, bad)

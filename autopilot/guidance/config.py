@@ -109,6 +109,9 @@ class StationKeepingParams(_S):
     pendulum: PendulumParams
     # LOITER entered this slowly (ground speed, m/s) near its point holds it at once
     direct_entry_speed_m_s: float = _f(0.0, 3.0)
+    # Under way, a LOITER point ahead within this share of its distance along the course
+    # (at least 2 m) off the course: brake straight, keep station at the point
+    brake_lateral_share: float = _f(0.0, 1.0)
     heading_gain_per_s: float = _f(0.0, 10.0, open_lo=True)
     max_turn_rate_rad_s: float = _f(0.0, 1.0, open_lo=True)
     force_filter_time_s: float = _f(0.0, 600.0)

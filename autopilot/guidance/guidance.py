@@ -299,6 +299,8 @@ class Guidance:
         self._mode: GuidanceMode | None = None
         self._sk: PendulumHeading | Weathervane | None = None
         self._sk_point: tuple[float, float] | None = None
+        # where station keeping holds once the current plan ends (None: the plan's end)
+        self._station_at: tuple[float, float] | None = None
         self._plan_count = 0
         self._last_ref: tuple[float, float, float, float, float] | None = None
         self._last_window: Trajectory | None = None
@@ -335,6 +337,10 @@ class Guidance:
             dpsi = abs(float(wrap_pi(nav.psi_rad - psi)))
             if d <= rj.replan_distance_m and dpsi <= rj.replan_heading_rad:
                 return StartState(x, y, psi, beta, speed), "reference"
+        return self._boat_start(nav)
+
+    @staticmethod
+    def _boat_start(nav: VesselState) -> tuple[StartState, str]:
         u, v = nav.u_m_s, nav.v_m_s
         ground = math.hypot(u, v)
         if u <= 0.0 or ground < 0.3:
@@ -344,8 +350,9 @@ class Guidance:
     def _new_plan(
         self, t_s: float, nav: VesselState, wps: list[PlanWaypoint],
         origin: tuple[float, float] | None, reason: str, events: list[GuidanceEvent],
+        start: tuple[StartState, str] | None = None,
     ) -> None:
-        start, kind = self._start_state(nav)
+        start, kind = self._start_state(nav) if start is None else start
         pv = self.cfg.pivot
         if pv.enabled and wps and start.speed_m_s <= pv.max_speed_m_s:
             w = wps[0]
@@ -414,6 +421,7 @@ class Guidance:
         self._wp_index = 0
         self._sk = None
         self._sk_point = None
+        self._station_at = None
         self._plan_count += 1
         self._fresh = True  # the plan starts at this tick's reference: do not advance it now
 
@@ -641,11 +649,33 @@ class Guidance:
                 return
             self._new_plan(t_s, nav, self._stop_point(nav), None, "hold: stop ahead", events)
             return
+        sk = self.cfg.station_keeping
         if (math.hypot(point[0] - start.x_m, point[1] - start.y_m) < 2.0
-                and start.speed_m_s <= self.cfg.station_keeping.direct_entry_speed_m_s):
+                and start.speed_m_s <= sk.direct_entry_speed_m_s):
             self._plan = None
             self._start_station(t_s, point[0], point[1], start.psi_rad, events)
             return
+        if start.speed_m_s > sk.direct_entry_speed_m_s:
+            # Under way with the point ahead on the course (the vehicle's stopping point, a
+            # LOITER entered by a mode change): brake straight along the course to abeam of
+            # it and keep station there — a plan *to* the point from a pose a few degrees off
+            # its bearing is a Dubins loop of R_min (measured: LOITER entered at 1.9 m/s in a
+            # turn, a 50–70 m excursion for three minutes). From the reference if the point
+            # is ahead of it, else from the boat, whose course it was projected along (the
+            # plan's heading starts at the boat's own: its sideslip is blended in).
+            for st, kind in ((start, _k), self._boat_start(nav)):
+                chi = st.psi_rad + st.beta_rad
+                dx, dy = point[0] - st.x_m, point[1] - st.y_m
+                along = dx * math.cos(chi) + dy * math.sin(chi)
+                across = -dx * math.sin(chi) + dy * math.cos(chi)
+                if st.speed_m_s > sk.direct_entry_speed_m_s and along > 0.0 \
+                        and abs(across) <= max(sk.brake_lateral_share * along, 2.0):
+                    self._new_plan(t_s, nav, [PlanWaypoint(
+                        -1, st.x_m + along * math.cos(chi), st.y_m + along * math.sin(chi),
+                        max(st.speed_m_s, self.cfg.speed.min_speed_m_s), True)], None,
+                        "loiter: brake to the stopping point", events, start=(st, kind))
+                    self._station_at = point
+                    return
         speed = sat(2.0, self.cfg.speed.min_speed_m_s, self.cfg.speed.max_speed_m_s)
         self._new_plan(t_s, nav, [PlanWaypoint(-1, point[0], point[1], speed, True)], None,
                        "loiter point", events)
@@ -737,7 +767,8 @@ class Guidance:
             self._s = float(self._at_time(np.array([tau]))[0][0])
             if self._s >= plan.length_m - 1e-6:
                 self._s = plan.length_m
-                xe, ye = float(plan.x_m[-1]), float(plan.y_m[-1])
+                xe, ye = ((float(plan.x_m[-1]), float(plan.y_m[-1]))
+                          if self._station_at is None else self._station_at)
                 self._start_station(t_s, xe, ye, float(plan.psi_rad[-1]), events)
         if self._sk is not None:
             sk = self.cfg.station_keeping

@@ -419,13 +419,26 @@ def _speed_profile(
     umax, umin = limits.tau_u_max_N, abs(min(limits.tau_u_min_N, 0.0))
     fa, fd = sp.accel_force_fraction, sp.decel_force_fraction
     b = cap.tolist()
+    d_comf = 1e-3
     for i in range(n - 2, -1, -1):
         u = b[i + 1]
         d = max(fd * (umin + xu * u + xuu * u * u) / m11, 1e-3)
+        d_comf = max(d_comf, d)
         b[i] = min(b[i], math.sqrt(u * u + 2.0 * d * ds[i]))
     f = [0.0] * n
     f[0] = u0
-    de = sp.emergency_decel_m_s2
+    # A start faster than the planned profile allows (a stop closer than the planned
+    # deceleration needs, a boat thrown off at speed) brakes uniformly at the least deceleration
+    # that meets every cap, at most the emergency one — not at the emergency deceleration first
+    # and the planned one after: the boat cannot follow a reference that brakes harder than its
+    # reverse thrust allows (measured: LOITER entered at 1.5 m/s, the boat 25 m past a
+    # reference that stopped 4 m ahead at 0.6 m/s²).
+    s_rel = np.asarray(s[1:]) - float(s[0])
+    hard = np.asarray(cap[1:], dtype=float)  # the caps themselves (stops, arcs), not b
+    short = (hard < u0) & (s_rel > 1e-9)
+    d_req = (float(np.max((u0 * u0 - hard[short] ** 2) / (2.0 * s_rel[short])))
+             if short.any() else 0.0)
+    de = min(sp.emergency_decel_m_s2, max(d_req, d_comf))
     for i in range(1, n):
         u = f[i - 1]
         a = max(fa * max(umax - xu * u - xuu * u * u, 0.0) / m11, 1e-3)

@@ -84,6 +84,10 @@ NAVIGATION_BINDINGS: tuple[ParamBinding, ...] = (
     ParamBinding("HDG_KD", (*_NAV, "heading_kd_Nm_s_rad"), "N·m·s/rad", "heading loop D gain"),
     ParamBinding("HDG_KI", (*_NAV, "heading_ki_Nm_rad_s"), "N·m/(rad·s)", "heading loop I gain"),
     ParamBinding("NAV_TURN_SLOW", (*_NAV, "turn_slowdown_deg"), "deg", "slow down beyond this"),
+    ParamBinding("ATC_DECEL_MAX", (*_NAV, "stop_decel_m_s2"), "m/s²",
+                 "LOITER/GUIDED entry: hold where braking at this stops"),
+    ParamBinding("NAV_STOP_MIN_SPD", (*_NAV, "stop_min_speed_m_s"), "m/s",
+                 "LOITER/GUIDED entry: slower than this, hold here"),
 )
 
 _FS = ("vehicle", "failsafe")

@@ -25,6 +25,7 @@ from collections.abc import Callable
 from pymavlink.dialects.v20 import all as mavlink2
 
 from autopilot.config import ExplorerConfig
+from autopilot.gnc import stopping_point_ned_m
 from autopilot.messages import ActuatorCommand, VesselState
 from autopilot.vehicle import dispatch, navigation, reports
 from autopilot.vehicle import telemetry as tm
@@ -266,7 +267,11 @@ class Vehicle:
         prev = self.mode
         self.mode = mode
         if mode in (Mode.LOITER, Mode.GUIDED) and self.nav is not None:
-            self.hold_point = (self.nav.x_m, self.nav.y_m)
+            # hold where the boat stops, not where it was when the mode changed: a boat under
+            # way would otherwise turn round and come back (ArduPilot Rover's stopping point)
+            n, nc = self.nav, self.vcfg.navigation
+            self.hold_point = stopping_point_ned_m(n.x_m, n.y_m, n.psi_rad, n.u_m_s, n.v_m_s,
+                                                   nc.stop_decel_m_s2, nc.stop_min_speed_m_s)
             self.guided_from = None
         if mode is Mode.RTL:
             self.rtl_point = self.rtl_destination()
