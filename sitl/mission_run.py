@@ -37,6 +37,7 @@ from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import TrackingController
 from autopilot.control.params import build_mpc_family, load_controller_config
+from autopilot.gnc import stopping_point_ned_m
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest
 from autopilot.guidance.config import GuidanceConfig
 from autopilot.messages import VesselState, WrenchDemand
@@ -297,6 +298,10 @@ def run_loiter(
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
     ctrl = _controller(controller, nominal, limits, guid)
     trim_N = steady_surge_thrust_N(nominal, start_speed_m_s)
+    # the vehicle's LOITER point on a mode change: where the boat stops (at rest: where it is)
+    nc = cfg.vehicle.navigation
+    hold_ned_m = stopping_point_ned_m(0.0, 0.0, start_heading_rad, start_speed_m_s, 0.0,
+                                      nc.stop_decel_m_s2, nc.stop_min_speed_m_s)
     plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad),
                   nu0=(start_speed_m_s, 0.0, 0.0), thrust0_N=(0.5 * trim_N, 0.5 * trim_N))
     ts = ctrl.period_s
@@ -318,7 +323,7 @@ def run_loiter(
             state = VesselState(state.t_s, state.x_m, state.y_m, state.psi_rad, state.u_m_s,
                                 state.v_m_s, state.r_rad_s, cn, ce)
         req = GuidanceRequest(t, GuidanceMode.LOITER, cfg.vehicle.navigation.cruise_speed_m_s,
-                              target_ned_m=(0.0, 0.0), disturbance_ned_N=force)
+                              target_ned_m=hold_ned_m, disturbance_ned_N=force)
         out = guid.update(t, state, req, None)
         assert out.reference is not None
         d = ctrl.step(t, state, out.reference, applied).demand
@@ -338,13 +343,14 @@ def run_loiter(
             force = (c * fx - s * fy, s * fx + c * fy)
     wall = time.perf_counter() - t0
     pose = np.asarray(log.pose)
-    dist = np.hypot(pose[:, 0], pose[:, 1])
+    dist = np.hypot(pose[:, 0] - hold_ned_m[0], pose[:, 1] - hold_ned_m[1])
     settle = min(len(dist) - 1, round(60.0 / ts))
     metrics = {
         "controller": controller,
         "duration_s": duration_s,
         "disturbance": disturbance,
         "start_speed_m_s": start_speed_m_s,
+        "hold_point_ahead_m": float(math.hypot(*hold_ned_m)),
         "p95_distance_m": float(np.percentile(dist, 95)),
         "max_distance_m": float(np.max(dist)),
         "p95_distance_after_60s_m": float(np.percentile(dist[settle:], 95)),

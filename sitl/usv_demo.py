@@ -236,7 +236,8 @@ def _gcs_message(msg, src=(255, 190)):
 def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   cruise_m_s: float | None = None, seed: int = 1, calm: bool = False,
                   sim_limit_s: float = 1500.0, mission_ne_m=None, loiter_s: float | None = None,
-                  loiter_after_s: float = 0.0, log=print) -> tuple[dict, bool]:
+                  loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
+                  log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
     With ``loiter_s`` there is no mission: the station arms and switches to LOITER where the
@@ -244,6 +245,10 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     simulated time (p95, max, and p95 after the first 60 s). With ``loiter_after_s`` the boat
     first drifts that long, disarmed, in the environment (so LOITER begins with the filter
     settled and the boat moving with the water, as when an operator switches to it later).
+    With ``loiter_from_auto_s`` the boat first flies the mission in AUTO that long (at
+    ``cruise_m_s``) and LOITER begins under way: the vehicle holds its stopping point, and the
+    distances are from where the boat, braking, was meant to stop (the true position at the
+    switch plus the hold point's offset from the estimate there).
 
     Returns (summary, completed). The mission is ``mission_ne_m`` (default the demonstration's)
     metres north/east of home; the report (``path.png``, ``arrivals.csv``, ``summary.json``,
@@ -261,6 +266,12 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
             and loiter_after_s >= 0.0):
         raise ValueError("loiter_after_s must be a finite number of seconds >= 0, "
                          f"got {loiter_after_s!r}")
+    if not (isinstance(loiter_from_auto_s, float | int) and math.isfinite(loiter_from_auto_s)
+            and loiter_from_auto_s >= 0.0):
+        raise ValueError("loiter_from_auto_s must be a finite number of seconds >= 0, "
+                         f"got {loiter_from_auto_s!r}")
+    if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
+        raise ValueError("loiter_from_auto_s needs loiter_s and excludes loiter_after_s")
     pts = tuple(mission_ne_m) if mission_ne_m is not None else MISSION_NE_M
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -317,7 +328,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     try:
         while io.now() is None:  # the plant's first System Time
             step()
-        if loiter_s is not None:
+        if loiter_s is not None and loiter_from_auto_s == 0.0:
             t_drift = io.node.t_s + loiter_after_s
             while io.node.t_s < t_drift - 1e-9:
                 step()
@@ -358,6 +369,11 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
             raise RuntimeError("AUTO refused")
         t_auto = io.node.t_s
         log(f"usv-demo: AUTO at sim t = {t_auto:.1f} s ({name}) — flying the mission")
+        if loiter_s is not None:
+            while io.node.t_s < t_auto + loiter_from_auto_s - 1e-9:
+                step()
+            return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log,
+                           nav_filter, vehicle=ap.vehicle, from_auto_s=loiter_from_auto_s), True
         while io.node.t_s < t_auto + sim_limit_s:
             step()
             if len(pts) in reached:
@@ -415,26 +431,37 @@ class _LastEstimate:
 
 
 def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_filter,
-            drift_before_s: float = 0.0) -> dict:
+            drift_before_s: float = 0.0, vehicle=None, from_auto_s: float = 0.0) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
 
-    _arm(io, say, step)
+    if from_auto_s == 0.0:
+        _arm(io, say, step)
     r = say(mav2.MAVLink_command_long_message(1, 1, 176, 0, 1, 5, 0, 0, 0, 0, 0))  # LOITER
     if not any(m.get_type() == "COMMAND_ACK" and m.result == 0 for m in r):
         raise RuntimeError("LOITER refused")
     p0 = io.node.plant.state
     t0 = io.node.t_s
     e0 = nav_filter.last.state if nav_filter.last is not None else None
+    # the point the vehicle holds, in truth: under way its stopping point ahead of the estimate
+    ahead = (0.0, 0.0)
+    if vehicle is not None and vehicle.hold_point is not None and e0 is not None:
+        ahead = (vehicle.hold_point[0] - e0.x_m, vehicle.hold_point[1] - e0.y_m)
+    px, py = p0.x_m + ahead[0], p0.y_m + ahead[1]
+    speed0 = math.hypot(p0.u_m_s, p0.v_m_s)
+    c0, s0 = math.cos(p0.psi_rad), math.sin(p0.psi_rad)
+    chi = math.atan2(s0 * p0.u_m_s + c0 * p0.v_m_s, c0 * p0.u_m_s - s0 * p0.v_m_s)
+    past = 0.0  # how far the boat ran past the point along its course at the switch
     log(f"usv-demo: LOITER at sim t = {t0:.1f} s ({name}), holding for {loiter_s:g} s")
     d: list[tuple[float, float]] = []
     d_est: list[float] = []  # the estimate's distance from the point it was at (what control sees)
     while io.node.t_s < t0 + loiter_s:
         step()
         s_ = io.node.plant.state
-        d.append((s_.t_s - t0, math.hypot(s_.x_m - p0.x_m, s_.y_m - p0.y_m)))
+        d.append((s_.t_s - t0, math.hypot(s_.x_m - px, s_.y_m - py)))
+        past = max(past, (s_.x_m - px) * math.cos(chi) + (s_.y_m - py) * math.sin(chi))
         e_ = nav_filter.last.state if nav_filter.last is not None else None
         if e0 is not None and e_ is not None:
-            d_est.append(math.hypot(e_.x_m - e0.x_m, e_.y_m - e0.y_m))
+            d_est.append(math.hypot(e_.x_m - e0.x_m - ahead[0], e_.y_m - e0.y_m - ahead[1]))
     truth.close()
     dist = sorted(x for _, x in d)
     late = sorted(x for t, x in d if t >= 60.0)
@@ -443,7 +470,10 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
         return round(v[min(len(v) - 1, round(0.95 * (len(v) - 1)))], 3) if v else None
 
     summary = {"mode": "LOITER", "controller": name, "duration_s": loiter_s,
-               "drift_before_s": drift_before_s,
+               "drift_before_s": drift_before_s, "auto_before_s": from_auto_s,
+               "speed_at_switch_m_s": round(speed0, 3),
+               "hold_point_ahead_m": round(math.hypot(*ahead), 3),
+               "max_past_point_m": round(past, 3),
                "p95_distance_m": p95(dist), "max_distance_m": round(dist[-1], 3),
                "p95_distance_after_60s_m": p95(late),
                "p95_estimate_distance_m": p95(sorted(d_est)), "sim_time_s": io.node.t_s,
@@ -605,6 +635,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loiter-after-s", type=float, default=0.0, metavar="S",
                    help="--loiter-s: let the boat drift S simulated seconds, disarmed, before "
                         "it arms and LOITERs (default 0: at once)")
+    p.add_argument("--loiter-from-auto-s", type=float, default=0.0, metavar="S",
+                   help="--loiter-s: fly the demonstration mission in AUTO for S simulated "
+                        "seconds (at --cruise), then switch to LOITER under way")
     return p
 
 
@@ -637,6 +670,10 @@ def _check(a: argparse.Namespace) -> str | None:
         return "--loiter-after-s needs --loiter-s"
     if not (math.isfinite(a.loiter_after_s) and 0.0 <= a.loiter_after_s <= 3600.0):
         return f"--loiter-after-s must be in [0, 3600] s, got {a.loiter_after_s}"
+    if not (math.isfinite(a.loiter_from_auto_s) and 0.0 <= a.loiter_from_auto_s <= 3600.0):
+        return f"--loiter-from-auto-s must be in [0, 3600] s, got {a.loiter_from_auto_s}"
+    if a.loiter_from_auto_s != 0.0 and (a.loiter_s is None or a.loiter_after_s != 0.0):
+        return "--loiter-from-auto-s needs --loiter-s and excludes --loiter-after-s"
     if not (math.isfinite(a.sim_limit_s) and a.sim_limit_s > 0):
         return f"--sim-limit-s must be a positive number of seconds, got {a.sim_limit_s}"
     if a.report is not None and a.report.exists() and any(a.report.iterdir()):
@@ -654,7 +691,8 @@ def main(argv: list[str] | None = None) -> int:
     if a.inprocess:
         summary, completed = run_inprocess(run_dir, controller=a.controller, cruise_m_s=a.cruise,
                                            seed=a.seed, calm=a.calm, sim_limit_s=a.sim_limit_s,
-                                           loiter_s=a.loiter_s, loiter_after_s=a.loiter_after_s)
+                                           loiter_s=a.loiter_s, loiter_after_s=a.loiter_after_s,
+                                           loiter_from_auto_s=a.loiter_from_auto_s)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)

@@ -48,6 +48,13 @@ def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
       "--loiter-after-s must be in [0, 3600]"),
      (["--inprocess", "--loiter-s", "60", "--loiter-after-s", "nan"],
       "--loiter-after-s must be in [0, 3600]"),
+     (["--inprocess", "--loiter-s", "60", "--loiter-from-auto-s", "-5"],
+      "--loiter-from-auto-s must be in [0, 3600]"),
+     (["--inprocess", "--loiter-s", "60", "--loiter-from-auto-s", "inf"],
+      "--loiter-from-auto-s must be in [0, 3600]"),
+     (["--inprocess", "--loiter-from-auto-s", "30"], "--loiter-from-auto-s needs --loiter-s"),
+     (["--inprocess", "--loiter-s", "60", "--loiter-after-s", "5", "--loiter-from-auto-s",
+       "30"], "excludes --loiter-after-s"),
      (["--serve", "--serve-port", "80"], "--serve-port must be a UDP port in 1024"),
      (["--serve-port", "14551"], "--serve-port needs --serve"),
      (["--bus", "vcan0"], "expected INTERFACE:ARGUMENTS"),
@@ -78,4 +85,21 @@ def test_run_inprocess_refuses_a_bad_drift_time_before_it_starts(tmp_path, bad):
 
     with pytest.raises(ValueError, match="loiter_after_s must be a finite number of seconds >= 0"):
         run_inprocess(tmp_path / "run", loiter_s=60.0, loiter_after_s=bad, log=lambda s: None)
+    assert not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(("kw", "phrase"), [
+    ({"loiter_s": 60.0, "loiter_from_auto_s": -1.0}, "loiter_from_auto_s must be a finite"),
+    ({"loiter_s": 60.0, "loiter_from_auto_s": float("nan")}, "loiter_from_auto_s must be a"),
+    ({"loiter_s": 60.0, "loiter_from_auto_s": "30"}, "loiter_from_auto_s must be a finite"),
+    ({"loiter_from_auto_s": 30.0}, "loiter_from_auto_s needs loiter_s"),
+    ({"loiter_s": 60.0, "loiter_after_s": 5.0, "loiter_from_auto_s": 30.0},
+     "excludes loiter_after_s")])
+def test_run_inprocess_refuses_a_bad_time_in_auto_before_it_starts(tmp_path, kw, phrase):
+    """run_inprocess(loiter_from_auto_s=...) says what was wrong and what is allowed, before
+    it creates the report folder, the bus or any file."""
+    from sitl.usv_demo import run_inprocess
+
+    with pytest.raises(ValueError, match=phrase):
+        run_inprocess(tmp_path / "run", log=lambda s: None, **kw)
     assert not (tmp_path / "run").exists()

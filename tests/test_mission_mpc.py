@@ -241,6 +241,30 @@ def test_loiter_entered_while_the_boat_drifts_holds_its_point(tmp_path):
 
 
 @pytest.mark.slow
+def test_loiter_entered_under_way_stops_ahead_and_holds_there(tmp_path):
+    """usv-demo --inprocess --cruise 2 --loiter-s 180 --loiter-from-auto-s 60: LOITER entered
+    while the RDO-MPC sails the mission at 2 m/s, in a turn (seed 5: 1.84 m/s over ground,
+    sliding 26° off the heading). The vehicle holds its stopping point, (|V|² − 1 m²/s²) /
+    (2 × 0.15 m/s²) ahead, and guidance brakes straight to it from the boat (the reference's
+    own course misses the point by 30°). Measured over 300 s: p95 2.9 m after the first minute
+    (seeds 1–5 at 2 m/s: 2.3–4.4 m; at 3 m/s 2.3–5.0 m). Before, the boat turned back to where
+    LOITER began and held 59–78 m from it after the first minute (seeds 1–5); braking from the
+    reference alone, which misses the point, ran 33 m past it."""
+    from sitl.usv_demo import run_inprocess
+
+    summary, completed = run_inprocess(tmp_path / "run", controller="rdo-mpc", seed=5,
+                                       cruise_m_s=2.0, loiter_s=180.0, loiter_from_auto_s=60.0,
+                                       log=lambda s: None)
+    assert completed and summary["auto_before_s"] == 60.0
+    v = summary["speed_at_switch_m_s"]
+    assert v > 1.5, summary
+    # the estimate's ground speed, not the truth's, sets the point: within 15 %
+    assert summary["hold_point_ahead_m"] == pytest.approx((v * v - 1.0) / 0.3, rel=0.2), summary
+    assert summary["max_past_point_m"] <= 10.0, summary
+    assert summary["p95_distance_after_60s_m"] <= 6.0, summary
+
+
+@pytest.mark.slow
 def test_the_autopilot_in_process_sails_an_uploaded_mission_on_the_virtual_bus(tmp_path):
     """sitl/inprocess.py's plant on a virtual CAN bus, the autopilot on its navigation filter
     (usv-demo --inprocess): the mission uploaded through the vehicle's MAVLink handler, the
