@@ -646,6 +646,22 @@ def test_loiter_entered_under_way_brakes_straight_to_its_stopping_point(setup, b
     started = [e for _t, e in events if isinstance(e, StationKeepingStarted)]
     assert len(started) == 1
     assert (started[0].x_m, started[0].y_m) == pytest.approx(point, abs=1e-9)
+    # a point 10° off the course (the brake ends 3.6 m abeam of it), the boat pushed 30 m off
+    # during the brake: the rejoin replans to the same stop, and station keeping still holds
+    # the requested point, not the rejoin plan's end
+    d = speed ** 2 / 0.3
+    p10 = (10.0 + d * math.cos(chi + 0.175), -5.0 + d * math.sin(chi + 0.175))
+    g3 = _guidance(setup)
+    off = VesselState(2.0, 10.0 + 30.0 * math.sin(chi), -5.0 - 30.0 * math.cos(chi), psi,
+                      speed, 0.0, 0.0)
+    _r, ev3, _s3 = _follow(
+        g3, None, lambda t: GuidanceRequest(t, GuidanceMode.LOITER, 2.0, target_ned_m=p10),
+        200.0, nav0=nav0, jump_at=(2.0, off))
+    reasons = [e.reason for _t, e in ev3 if isinstance(e, Replanned)]
+    assert reasons[0] == "loiter: brake to the stopping point" and any(
+        r.startswith("rejoin") for r in reasons), reasons
+    st3 = [e for _t, e in ev3 if isinstance(e, StationKeepingStarted)]
+    assert st3 and (st3[0].x_m, st3[0].y_m) == pytest.approx(p10, abs=1e-9)
     # a point behind the boat (a LOITER where it was) is still planned to
     g2 = _guidance(setup)
     o = g2.update(0.0, nav0, GuidanceRequest(0.0, GuidanceMode.LOITER, 2.0,

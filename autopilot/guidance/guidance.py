@@ -299,8 +299,10 @@ class Guidance:
         self._mode: GuidanceMode | None = None
         self._sk: PendulumHeading | Weathervane | None = None
         self._sk_point: tuple[float, float] | None = None
-        # where station keeping holds once the current plan ends (None: the plan's end)
+        # where station keeping holds once a plan ending at ``_station_wp`` ends (None: the
+        # plan's end); kept across a rejoin that replans to the same waypoint
         self._station_at: tuple[float, float] | None = None
+        self._station_wp: tuple[float, float] | None = None
         self._plan_count = 0
         self._last_ref: tuple[float, float, float, float, float] | None = None
         self._last_window: Trajectory | None = None
@@ -421,7 +423,9 @@ class Guidance:
         self._wp_index = 0
         self._sk = None
         self._sk_point = None
-        self._station_at = None
+        last = plan.waypoints[-1] if plan.waypoints else None
+        if last is None or self._station_wp != (last.x_m, last.y_m):
+            self._station_at = self._station_wp = None
         self._plan_count += 1
         self._fresh = True  # the plan starts at this tick's reference: do not advance it now
 
@@ -670,11 +674,12 @@ class Guidance:
                 across = -dx * math.sin(chi) + dy * math.cos(chi)
                 if st.speed_m_s > sk.direct_entry_speed_m_s and along > 0.0 \
                         and abs(across) <= max(sk.brake_lateral_share * along, 2.0):
-                    self._new_plan(t_s, nav, [PlanWaypoint(
-                        -1, st.x_m + along * math.cos(chi), st.y_m + along * math.sin(chi),
-                        max(st.speed_m_s, self.cfg.speed.min_speed_m_s), True)], None,
-                        "loiter: brake to the stopping point", events, start=(st, kind))
-                    self._station_at = point
+                    wp = PlanWaypoint(-1, st.x_m + along * math.cos(chi),
+                                      st.y_m + along * math.sin(chi),
+                                      max(st.speed_m_s, self.cfg.speed.min_speed_m_s), True)
+                    self._station_wp, self._station_at = (wp.x_m, wp.y_m), point
+                    self._new_plan(t_s, nav, [wp], None, "loiter: brake to the stopping point",
+                                   events, start=(st, kind))
                     return
         speed = sat(2.0, self.cfg.speed.min_speed_m_s, self.cfg.speed.max_speed_m_s)
         self._new_plan(t_s, nav, [PlanWaypoint(-1, point[0], point[1], speed, True)], None,
