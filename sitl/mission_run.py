@@ -40,7 +40,7 @@ from autopilot.control.params import build_mpc_family, load_controller_config
 from autopilot.gnc import stopping_point_ned_m
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest
 from autopilot.guidance.config import GuidanceConfig
-from autopilot.messages import VesselState, WrenchDemand
+from autopilot.messages import AppliedWrench, VesselState, WrenchDemand
 from autopilot.mission_mpc import mission_controller_set
 from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vessel import HullParams, steady_surge_thrust_N
@@ -49,7 +49,7 @@ from mission.plan_files import load_plan_file
 from mission.sequencer import ItemReached, MissionFinished, MissionSequencer
 from sitl.environment import EnvironmentToggles
 from sitl.plant import Plant
-from sitl.scenarios import CONTROLLERS, input_limits, make_controller
+from sitl.scenarios import CONTROLLERS, RunLog, _NavLoop, input_limits, make_controller
 
 MISSION_CONTROLLERS = CONTROLLERS
 
@@ -72,6 +72,7 @@ class MissionLog:
     replans: list[dict] = field(default_factory=list)
     plans: list[np.ndarray] = field(default_factory=list)  # (n, 2) planned paths
     step_ms: list[float] = field(default_factory=list)
+    hold_ned_m: tuple[float, float] = (0.0, 0.0)  # LOITER: the held point in truth
 
 
 def _leg_distance(x: float, y: float, a: tuple[float, float], b: tuple[float, float]) -> float:
@@ -275,11 +276,17 @@ def run_loiter(
     disturbance: str = "truth",
     guidance_cfg: GuidanceConfig | None = None,
     start_speed_m_s: float = 0.0,
+    estimator: str = "truth",
 ) -> tuple[dict, MissionLog]:
     """LOITER at the start point in the configured sea for ``duration_s``; distance statistics.
 
     ``start_speed_m_s``: the boat switches to LOITER under way at that surge speed (drives at
     its straight-line thrust), as from AUTO; 0 = at rest.
+
+    ``estimator``: "truth" feeds guidance and the controller the plant's true state; "ekf" the
+    navigation filter's estimate from the simulated sensors (as the boat; from rest only, the
+    filter warming up on a boat at rest). Distances are always true: from where the boat really
+    was at the switch, plus the hold point's offset from the estimate there.
 
     ``disturbance``: "truth" gives guidance the plant's slowly varying environmental load (the
     resultant a perfect observer would estimate), "current" the true current through the hull
@@ -291,6 +298,11 @@ def run_loiter(
         raise ValueError(f"duration_s must be a finite number > 0, got {duration_s!r}")
     if not (math.isfinite(start_speed_m_s) and 0.0 <= start_speed_m_s <= 6.0):
         raise ValueError(f"start_speed_m_s must be in [0, 6] m/s, got {start_speed_m_s!r}")
+    if estimator not in ("truth", "ekf"):
+        raise ValueError(f"estimator must be 'truth' or 'ekf', got {estimator!r}")
+    if estimator == "ekf" and start_speed_m_s > 0.0:
+        raise ValueError("estimator 'ekf' warms the filter up on a boat at rest: "
+                         f"start_speed_m_s must be 0 with it, got {start_speed_m_s!r}")
     nominal = HullParams.from_config(cfg.vessel)
     alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
     limits = input_limits(cfg, alloc)
@@ -299,15 +311,22 @@ def run_loiter(
     ctrl = _controller(controller, nominal, limits, guid)
     trim_N = steady_surge_thrust_N(nominal, start_speed_m_s)
     # the vehicle's LOITER point on a mode change: where the boat stops (at rest: where it is)
-    nc = cfg.vehicle.navigation
-    hold_ned_m = stopping_point_ned_m(0.0, 0.0, start_heading_rad, start_speed_m_s, 0.0,
-                                      nc.stop_decel_m_s2, nc.stop_min_speed_m_s)
     plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad),
                   nu0=(start_speed_m_s, 0.0, 0.0), thrust0_N=(0.5 * trim_N, 0.5 * trim_N))
     ts = ctrl.period_s
     n = round(duration_s / ts)
     log = MissionLog()
-    state = plant.state
+    nav = _NavLoop(cfg, seed, plant, ts) if estimator == "ekf" else None
+    nav_log = RunLog()
+    state = nav.estimate(0.0, plant.state, nav_log) if nav is not None else plant.state
+    truth0 = plant.state
+    nc = cfg.vehicle.navigation
+    hold_ned_m = stopping_point_ned_m(state.x_m, state.y_m, state.psi_rad, state.u_m_s,
+                                      state.v_m_s, nc.stop_decel_m_s2, nc.stop_min_speed_m_s)
+    # the held point in truth: the true start plus its offset from the estimate there
+    px_m = truth0.x_m + hold_ned_m[0] - state.x_m
+    py_m = truth0.y_m + hold_ned_m[1] - state.y_m
+    log.hold_ned_m = (px_m, py_m)
     applied = (WrenchDemand(t_s=-ctrl.period_s, tau_u_N=trim_N, tau_r_Nm=0.0)
                if start_speed_m_s > 0.0 else None)
     prev_cmd = None
@@ -315,6 +334,9 @@ def run_loiter(
     t0 = time.perf_counter()
     for k in range(n):
         t = k * ts
+        truth = plant.state
+        if nav is not None and k > 0:
+            state = nav.estimate(t, truth, nav_log)
         if disturbance == "none":
             force = (0.0, 0.0)
         elif disturbance == "current":
@@ -330,27 +352,32 @@ def run_loiter(
         res = alloc.allocate(t, d.tau_u_N, d.tau_r_Nm, prev_cmd, ts if prev_cmd else None)
         r0 = out.reference.sample(t)
         log.t_s.append(t)
-        log.pose.append((state.x_m, state.y_m, state.psi_rad))
+        log.pose.append((truth.x_m, truth.y_m, truth.psi_rad))
         log.ref.append((r0.x_m, r0.y_m, r0.psi_rad, r0.u_m_s, r0.r_rad_s))
         log.demand.append((d.tau_u_N, d.tau_r_Nm))
-        sample = plant.step(res.command, ts)
+        if nav is not None:  # the filter's model input: what was commanded
+            nav.filter.push_wrench(AppliedWrench(t, res.tau_u_N, res.tau_v_N, res.tau_r_Nm))
+            sample = nav.step_plant(res.command)
+        else:
+            sample = plant.step(res.command, ts)
         prev_cmd = res.command
         applied = WrenchDemand(t_s=t, tau_u_N=res.tau_u_N, tau_r_Nm=res.tau_r_Nm)
-        state = sample.state
+        state = sample.state if nav is None else state
         if disturbance == "truth":
             fx, fy, _fn = (float(v) for v in sample.tau_env_slow_N)
-            c, s = math.cos(state.psi_rad), math.sin(state.psi_rad)
+            c, s = math.cos(sample.state.psi_rad), math.sin(sample.state.psi_rad)
             force = (c * fx - s * fy, s * fx + c * fy)
     wall = time.perf_counter() - t0
     pose = np.asarray(log.pose)
-    dist = np.hypot(pose[:, 0] - hold_ned_m[0], pose[:, 1] - hold_ned_m[1])
+    dist = np.hypot(pose[:, 0] - px_m, pose[:, 1] - py_m)
     settle = min(len(dist) - 1, round(60.0 / ts))
     metrics = {
         "controller": controller,
         "duration_s": duration_s,
         "disturbance": disturbance,
         "start_speed_m_s": start_speed_m_s,
-        "hold_point_ahead_m": float(math.hypot(*hold_ned_m)),
+        "estimator": estimator,
+        "hold_point_ahead_m": float(math.hypot(px_m - truth0.x_m, py_m - truth0.y_m)),
         "p95_distance_m": float(np.percentile(dist, 95)),
         "max_distance_m": float(np.max(dist)),
         "p95_distance_after_60s_m": float(np.percentile(dist[settle:], 95)),
@@ -403,7 +430,8 @@ def _plots(log: MissionLog, items: tuple[MissionItem, ...] | None, directory: st
             ax.text(ta, ax.get_ylim()[1] * 0.9, str(s), fontsize=7)
         ax.set_ylabel("m")
     else:
-        ax.plot(t, np.hypot(pose[:, 0], pose[:, 1]), lw=0.8, label="distance from hold point")
+        ax.plot(t, np.hypot(pose[:, 0] - log.hold_ned_m[0], pose[:, 1] - log.hold_ned_m[1]),
+                lw=0.8, label="distance from hold point")
         ax.set_ylabel("m")
     ax.set_xlabel("t (s)")
     ax.legend(loc="best")
@@ -471,7 +499,8 @@ def _cmd_mission(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
 def _cmd_loiter(args: argparse.Namespace, cfg: ExplorerConfig) -> int:
     metrics, log = run_loiter(cfg, args.controller, duration_s=args.duration_s, seed=args.seed,
                               start_heading_rad=math.radians(args.start_heading_deg),
-                              disturbance=args.disturbance, start_speed_m_s=args.start_speed)
+                              disturbance=args.disturbance, start_speed_m_s=args.start_speed,
+                              estimator=args.estimator)
     if args.plots:
         metrics["plots"] = _plots(log, None, args.plots, f"LOITER, {args.controller}")
     _write(args.json, metrics)
@@ -500,6 +529,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="switch to LOITER under way at U m/s (default 0: at rest)")
     p.add_argument("--disturbance", choices=("truth", "current", "none"), default="truth",
                    help="what guidance weathervanes on (default: the plant's slow load)")
+    p.add_argument("--estimator", choices=("truth", "ekf"), default="truth",
+                   help="guidance and controller on the true state (default) or on the "
+                        "navigation filter's estimate from the simulated sensors (from rest)")
     p.add_argument("--seed", type=int, default=1)
     p.add_argument("--json", metavar="FILE")
     p.add_argument("--plots", metavar="DIR")

@@ -86,3 +86,29 @@ def test_loiter_can_start_under_way():
             run_loiter(cfg, "rdo-mpc", duration_s=1.0, start_speed_m_s=bad)
     with pytest.raises(SystemExit):
         usv_sim(["loiter", "--start-speed", "-1"])
+    # the hold point is the stopping point: (U² − v₀²)/(2a) ahead along the start heading
+    assert metrics["hold_point_ahead_m"] == pytest.approx((9.0 - 1.0) / 0.3)
+
+
+@pytest.mark.slow
+def test_loiter_on_the_navigation_filter_matches_the_product_path():
+    """usv-sim loiter --estimator ekf: guidance and the RDO-MPC on the navigation filter's
+    estimate, as the boat (and usv-demo --inprocess) run. Seeds 1–10: p95 2.3–3.7 m, median
+    2.7 m (the product path: 2.1–5.5 m, median 2.85 m). On the true state the same loop
+    wanders 23 m on seed 1: the truth's wave-frequency motion reaches the pendulum hold
+    heading's rate term, which the filter smooths (docs/guidance.md, "LOITER entered under
+    way"). Distances are true in both."""
+    from autopilot.config import load_config
+    from sitl.mission_run import run_loiter
+
+    cfg = load_config()
+    metrics, _log = run_loiter(cfg, "rdo-mpc", seed=1, estimator="ekf")
+    assert metrics["estimator"] == "ekf"
+    assert metrics["p95_distance_m"] <= 3.0, metrics
+    assert metrics["p95_distance_after_60s_m"] <= 2.5, metrics
+    with pytest.raises(ValueError, match="estimator must be 'truth' or 'ekf'"):
+        run_loiter(cfg, "rdo-mpc", duration_s=1.0, estimator="kalman")
+    with pytest.raises(ValueError, match="start_speed_m_s must be 0 with it"):
+        run_loiter(cfg, "rdo-mpc", duration_s=1.0, estimator="ekf", start_speed_m_s=2.0)
+    with pytest.raises(SystemExit):
+        usv_sim(["loiter", "--estimator", "kalman"])
