@@ -636,7 +636,7 @@ def test_loiter_entered_under_way_brakes_straight_to_its_stopping_point(setup, b
 
     refs, events, _s = _follow(g, None, req, 60.0, nav0=nav0)
     planned = [e for _t, e in events if isinstance(e, Replanned)]
-    assert [e.reason for e in planned] == ["loiter: brake to the stopping point"]
+    assert [e.reason for e in planned] == ["brake to the stopping point"]
     assert abs(float(wrap_pi(refs[0, 3] - psi))) < 0.02  # no heading step at the switch
     # along the course, never past the point, never back
     along = (refs[:, 1] - 10.0) * math.cos(chi) + (refs[:, 2] + 5.0) * math.sin(chi)
@@ -658,7 +658,7 @@ def test_loiter_entered_under_way_brakes_straight_to_its_stopping_point(setup, b
         g3, None, lambda t: GuidanceRequest(t, GuidanceMode.LOITER, 2.0, target_ned_m=p10),
         200.0, nav0=nav0, jump_at=(2.0, off))
     reasons = [e.reason for _t, e in ev3 if isinstance(e, Replanned)]
-    assert reasons[0] == "loiter: brake to the stopping point" and any(
+    assert reasons[0] == "brake to the stopping point" and any(
         r.startswith("rejoin") for r in reasons), reasons
     st3 = [e for _t, e in ev3 if isinstance(e, StationKeepingStarted)]
     assert st3 and (st3[0].x_m, st3[0].y_m) == pytest.approx(p10, abs=1e-9)
@@ -667,6 +667,26 @@ def test_loiter_entered_under_way_brakes_straight_to_its_stopping_point(setup, b
     o = g2.update(0.0, nav0, GuidanceRequest(0.0, GuidanceMode.LOITER, 2.0,
                                              target_ned_m=(10.0, -5.0)))
     assert [e.reason for e in o.events if isinstance(e, Replanned)] == ["loiter point"]
+
+
+def test_guided_entered_under_way_brakes_to_its_stopping_point_and_flies_to_a_target(setup):
+    """GUIDED entered by a mode change holds the vehicle's stopping point the way LOITER does
+    (measured on the product path, 2 m/s, seeds 3 and 5, the switch in a turn: 65 and 115 m
+    off after the first minute with a plan to the point, 5.1 and 2.5 m braking to it). A
+    target set while in GUIDED, or one beyond the planned stopping distance, is flown to."""
+    g = _guidance(setup)
+    nav0 = VesselState(0.0, 0.0, 0.0, 0.0, 2.5, 0.0, 0.0)
+    point = stopping_point_ned_m(0.0, 0.0, 0.0, 2.5, 0.0, 0.15, 1.0)
+    o = g.update(0.0, nav0, GuidanceRequest(0.0, GuidanceMode.GUIDED, 2.0, target_ned_m=point))
+    assert [e.reason for e in o.events if isinstance(e, Replanned)] == [
+        "brake to the stopping point"]
+    o = g.update(0.1, nav0, GuidanceRequest(0.1, GuidanceMode.GUIDED, 2.0,
+                                            target_ned_m=(point[0] + 5.0, 0.0)))
+    assert [e.reason for e in o.events if isinstance(e, Replanned)] == ["guided target"]
+    g2 = _guidance(setup)  # entered with a target 300 m ahead: a plan at the GUIDED speed
+    o = g2.update(0.0, nav0, GuidanceRequest(0.0, GuidanceMode.GUIDED, 2.0,
+                                             target_ned_m=(300.0, 0.0)))
+    assert [e.reason for e in o.events if isinstance(e, Replanned)] == ["guided target"]
 
 
 def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup):

@@ -537,8 +537,10 @@ class Guidance:
             if key != self._key:
                 self._key = key
                 tx, ty = request.target_ned_m
-                self._new_plan(t_s, nav, [PlanWaypoint(-1, tx, ty, self._speed_for(request),
-                                                       True)], None, "guided target", events)
+                # GUIDED just entered under way holds the stopping point, as LOITER does
+                if not (mode_changed and self._brake_to(t_s, nav, (tx, ty), events)):
+                    self._new_plan(t_s, nav, [PlanWaypoint(-1, tx, ty, self._speed_for(request),
+                                                           True)], None, "guided target", events)
         elif mode is GuidanceMode.RTL:
             if mode_changed or self._key is None or self._key[0] != "rtl":
                 pts = ([request.home_ned_m] if request.home_ned_m is not None else []) + list(
@@ -644,6 +646,37 @@ class Guidance:
         if wps:
             self._new_plan(t_s, nav, wps, origin, reason, events)
 
+    def _brake_to(self, t_s: float, nav: VesselState, point: tuple[float, float],
+                  events: list[GuidanceEvent]) -> bool:
+        """Under way with ``point`` ahead on the course (the vehicle's stopping point: LOITER
+        or GUIDED entered by a mode change): brake straight along the course to abeam of it and
+        keep station at the point; ``False`` (nothing done) if the boat is not under way or the
+        point is not ahead within the planned stopping distance (a GUIDED target further on
+        is flown to at the requested speed). A plan *to* the point from a pose a few degrees off its bearing is
+        a Dubins loop of R_min (measured: LOITER entered at 1.9 m/s in a turn, a 50–70 m
+        excursion for three minutes). From the reference if the point is ahead of it, else from
+        the boat, whose course it was projected along (the plan's heading starts at the boat's
+        own: its sideslip is blended in)."""
+        sk = self.cfg.station_keeping
+        for st, kind in (self._start_state(nav), self._boat_start(nav)):
+            chi = st.psi_rad + st.beta_rad
+            dx, dy = point[0] - st.x_m, point[1] - st.y_m
+            along = dx * math.cos(chi) + dy * math.sin(chi)
+            across = -dx * math.sin(chi) + dy * math.cos(chi)
+            if st.speed_m_s <= sk.direct_entry_speed_m_s:
+                continue
+            _a, d = accel_limits(self.hull, self.limits, self.cfg, np.array([st.speed_m_s]))
+            reach = st.speed_m_s ** 2 / (2.0 * float(d[0]))  # at the planned deceleration
+            if 0.0 < along <= reach and abs(across) <= max(sk.brake_lateral_share * along, 2.0):
+                wp = PlanWaypoint(-1, st.x_m + along * math.cos(chi),
+                                  st.y_m + along * math.sin(chi),
+                                  max(st.speed_m_s, self.cfg.speed.min_speed_m_s), True)
+                self._station_wp, self._station_at = (wp.x_m, wp.y_m), point
+                self._new_plan(t_s, nav, [wp], None, "brake to the stopping point", events,
+                               start=(st, kind))
+                return True
+        return False
+
     def _hold(self, t_s: float, nav: VesselState, point: tuple[float, float] | None,
               events: list[GuidanceEvent]) -> None:
         start, _k = self._start_state(nav)
@@ -659,28 +692,8 @@ class Guidance:
             self._plan = None
             self._start_station(t_s, point[0], point[1], start.psi_rad, events)
             return
-        if start.speed_m_s > sk.direct_entry_speed_m_s:
-            # Under way with the point ahead on the course (the vehicle's stopping point, a
-            # LOITER entered by a mode change): brake straight along the course to abeam of
-            # it and keep station there — a plan *to* the point from a pose a few degrees off
-            # its bearing is a Dubins loop of R_min (measured: LOITER entered at 1.9 m/s in a
-            # turn, a 50–70 m excursion for three minutes). From the reference if the point
-            # is ahead of it, else from the boat, whose course it was projected along (the
-            # plan's heading starts at the boat's own: its sideslip is blended in).
-            for st, kind in ((start, _k), self._boat_start(nav)):
-                chi = st.psi_rad + st.beta_rad
-                dx, dy = point[0] - st.x_m, point[1] - st.y_m
-                along = dx * math.cos(chi) + dy * math.sin(chi)
-                across = -dx * math.sin(chi) + dy * math.cos(chi)
-                if st.speed_m_s > sk.direct_entry_speed_m_s and along > 0.0 \
-                        and abs(across) <= max(sk.brake_lateral_share * along, 2.0):
-                    wp = PlanWaypoint(-1, st.x_m + along * math.cos(chi),
-                                      st.y_m + along * math.sin(chi),
-                                      max(st.speed_m_s, self.cfg.speed.min_speed_m_s), True)
-                    self._station_wp, self._station_at = (wp.x_m, wp.y_m), point
-                    self._new_plan(t_s, nav, [wp], None, "loiter: brake to the stopping point",
-                                   events, start=(st, kind))
-                    return
+        if self._brake_to(t_s, nav, point, events):
+            return
         speed = sat(2.0, self.cfg.speed.min_speed_m_s, self.cfg.speed.max_speed_m_s)
         self._new_plan(t_s, nav, [PlanWaypoint(-1, point[0], point[1], speed, True)], None,
                        "loiter point", events)
