@@ -652,11 +652,11 @@ class Guidance:
         or GUIDED entered by a mode change): brake straight along the course to abeam of it and
         keep station at the point; ``False`` (nothing done) if the boat is not under way or the
         point is not ahead within the planned stopping distance (a GUIDED target further on
-        is flown to at the requested speed). A plan *to* the point from a pose a few degrees off its bearing is
-        a Dubins loop of R_min (measured: LOITER entered at 1.9 m/s in a turn, a 50–70 m
-        excursion for three minutes). From the reference if the point is ahead of it, else from
-        the boat, whose course it was projected along (the plan's heading starts at the boat's
-        own: its sideslip is blended in)."""
+        is flown to at the requested speed). A plan *to* the point from a pose a few degrees
+        off its bearing is a Dubins loop of R_min (measured: LOITER entered at 1.9 m/s in a
+        turn, a 50–70 m excursion for three minutes). From the reference if the point is
+        ahead of it, else from the boat, whose course it was projected along (the plan's
+        heading starts at the boat's own: its sideslip is blended in)."""
         sk = self.cfg.station_keeping
         for st, kind in (self._start_state(nav), self._boat_start(nav)):
             chi = st.psi_rad + st.beta_rad
