@@ -1,0 +1,152 @@
+"""LOITER on the product path over seeds: from rest, after drifting, and entered under way from
+AUTO (docs/guidance.md, "LOITER" and "LOITER entered under way").
+
+    .venv/bin/python scripts/loiter_study.py [--seeds 1-10] [--entries rest,adrift10,auto2]
+        [--loiter-s 300] [--jobs J] [--json FILE]
+
+Each run is `usv-demo --inprocess --controller rdo-mpc --seed S --loiter-s 300` with, per entry,
+``rest`` (nothing else), ``adriftT`` (``--loiter-after-s T``: T s adrift, disarmed, first) or
+``autoU`` (``--cruise U --loiter-from-auto-s 60``: 60 s of the mission in AUTO at U m/s, then
+LOITER under way, held at the stopping point). It prints, per entry, the true p95 distance from
+the held point over the whole hold and after its first minute, per seed, with the median and
+how many seeds are within the issue's 3 m. The runs are deterministic (lockstep on the plant's
+clock); --jobs J > 1 runs them on a Dask LocalCluster of J workers on 127.0.0.1 (the `study`
+extra), as `usv-sim study` does; --jobs 1 in this process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import re
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from sitl.control_cli import _run_jobs
+
+TARGET_M = 3.0  # issue 10: p95 within 3 m
+_ENTRY = re.compile(r"^(rest|adrift(\d+(?:\.\d+)?)|auto(\d+(?:\.\d+)?))$")
+AUTO_BEFORE_S = 60.0
+
+
+def parse_entry(text: str) -> tuple[str, float]:
+    """"rest" → ("rest", 0); "adrift10" → ("adrift", 10 s); "auto3" → ("auto", 3 m/s)."""
+    m = _ENTRY.match(text.strip())
+    if m is None:
+        raise ValueError(f"entry {text!r}: expected rest, adriftT (T s adrift, e.g. adrift10) "
+                         "or autoU (under way from AUTO at U m/s, e.g. auto3)")
+    if m.group(2) is not None:
+        return "adrift", float(m.group(2))
+    if m.group(3) is not None:
+        u = float(m.group(3))
+        if not 0.0 < u <= 6.0:
+            raise ValueError(f"entry {text!r}: the cruise speed must be in (0, 6] m/s")
+        return "auto", u
+    return "rest", 0.0
+
+
+def parse_seeds(text: str) -> list[int]:
+    """"1-10" or "1,3,5" (seeds ≥ 0)."""
+    try:
+        if "-" in text:
+            lo, hi = (int(x) for x in text.split("-", 1))
+            seeds = list(range(lo, hi + 1))
+        else:
+            seeds = [int(x) for x in text.split(",")]
+    except ValueError:
+        raise ValueError(
+            f"seeds {text!r}: expected a range like 1-10 or a list like 1,3,5") from None
+    if not seeds or min(seeds) < 0:
+        raise ValueError(f"seeds {text!r}: need at least one seed, all >= 0")
+    return seeds
+
+
+def one_run(job: tuple[str, int, float]) -> dict:
+    """One LOITER run on the product path; the summary of `usv-demo --inprocess --loiter-s`."""
+    from sitl.usv_demo import run_inprocess
+
+    entry, seed, loiter_s = job
+    kind, value = parse_entry(entry)
+    kw: dict = {"loiter_s": loiter_s}
+    if kind == "adrift":
+        kw["loiter_after_s"] = value
+    elif kind == "auto":
+        kw.update(cruise_m_s=value, loiter_from_auto_s=AUTO_BEFORE_S)
+    with tempfile.TemporaryDirectory(prefix="loiter-study-") as d:
+        summary, _ok = run_inprocess(Path(d) / "run", controller="rdo-mpc", seed=seed,
+                                     log=lambda _m: None, **kw)
+    return {"entry": entry, "seed": seed, **{k: summary.get(k) for k in (
+        "p95_distance_m", "p95_distance_after_60s_m", "max_distance_m", "speed_at_switch_m_s",
+        "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m")}}
+
+
+def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
+    """Per entry: the seeds' p95 (whole hold, after the first minute), medians, within 3 m."""
+    out = []
+    for e in entries:
+        rows = [r for r in runs if r["entry"] == e]
+        whole = [r["p95_distance_m"] for r in rows]
+        late = [r["p95_distance_after_60s_m"] for r in rows
+                if r["p95_distance_after_60s_m"] is not None]
+        out.append({
+            "entry": e, "seeds": [r["seed"] for r in rows], "p95_m": whole,
+            "median_p95_m": statistics.median(whole) if whole else None,
+            "within_target": sum(v <= TARGET_M for v in whole),
+            "p95_after_60s_m": late,
+            "median_p95_after_60s_m": statistics.median(late) if late else None,
+            "within_target_after_60s": sum(v <= TARGET_M for v in late),
+        })
+    return out
+
+
+def _fmt(v: float | None) -> str:
+    return "—" if v is None else f"{v:.2f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="1-10", help="a range like 1-10 or a list like 1,3,5")
+    ap.add_argument("--entries", default="rest,adrift10,adrift60,auto2,auto3",
+                    help="comma-separated: rest, adriftT, autoU (default: all five)")
+    ap.add_argument("--loiter-s", type=float, default=300.0, help="hold time (default 300 s)")
+    ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
+    ap.add_argument("--json", default=None, help="write the runs and the summary here")
+    a = ap.parse_args(argv)
+    try:
+        seeds = parse_seeds(a.seeds)
+        entries = [e.strip() for e in a.entries.split(",") if e.strip()]
+        if not entries:
+            raise ValueError("--entries: give at least one of rest, adriftT, autoU")
+        for e in entries:
+            parse_entry(e)
+        if not (a.loiter_s > 0.0 and a.loiter_s == a.loiter_s and a.loiter_s != float("inf")):
+            raise ValueError(f"--loiter-s must be a positive number of seconds, got {a.loiter_s}")
+        if a.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
+    except ValueError as exc:
+        print(f"loiter_study: {exc}", file=sys.stderr)
+        return 2
+    jobs = [(e, s, a.loiter_s) for e in entries for s in seeds]
+    runs = _run_jobs(jobs, a.jobs, "LOITER study", fn=one_run)
+    table = summarise(runs, entries)
+    for row in table:
+        fmt = " ".join(f"{v:.2f}" for v in row["p95_m"])
+        late = " ".join(f"{v:.2f}" for v in row["p95_after_60s_m"])
+        print(f"{row['entry']:>9}: p95 {fmt} | median {row['median_p95_m']:.2f} m, "
+              f"<= {TARGET_M:g} m on {row['within_target']}/{len(row['p95_m'])}; "
+              f"after 60 s {late} | median {_fmt(row['median_p95_after_60s_m'])} m, "
+              f"<= {TARGET_M:g} m on {row['within_target_after_60s']}/"
+              f"{len(row['p95_after_60s_m'])}")
+    if a.json:
+        p = Path(a.json)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(p.suffix + ".tmp")
+        tmp.write_text(json.dumps({"runs": runs, "summary": table}, indent=2) + "\n")
+        tmp.replace(p)  # never a half-written file
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

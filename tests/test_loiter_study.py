@@ -1,0 +1,74 @@
+"""scripts/loiter_study.py: the LOITER figures of docs/guidance.md over seeds, by one command."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from scripts.loiter_study import main, parse_entry, parse_seeds, summarise
+
+
+def test_entries_and_seeds_parse_and_bad_ones_say_what_is_allowed():
+    assert parse_entry("rest") == ("rest", 0.0)
+    assert parse_entry("adrift10") == ("adrift", 10.0)
+    assert parse_entry("auto2.5") == ("auto", 2.5)
+    assert parse_seeds("1-3") == [1, 2, 3] and parse_seeds("4,2") == [4, 2]
+    for bad in ("drift10", "auto", "auto9", "rest1"):
+        with pytest.raises(ValueError, match=r"entry|cruise speed"):
+            parse_entry(bad)
+    for bad in ("a-b", "", "-1,2"):
+        with pytest.raises(ValueError, match="seeds"):
+            parse_seeds(bad)
+
+
+@pytest.mark.parametrize(("argv", "phrase"), [
+    (["--entries", "calm"], "expected rest, adriftT"),
+    (["--seeds", "x"], "expected a range like 1-10"),
+    (["--loiter-s", "0"], "--loiter-s must be a positive"),
+    (["--loiter-s", "nan"], "--loiter-s must be a positive"),
+    (["--jobs", "0"], "--jobs must be >= 1")])
+def test_bad_arguments_exit_2_with_the_reason(argv, phrase, capsys):
+    assert main(argv) == 2
+    assert phrase in capsys.readouterr().err
+
+
+def test_summary_medians_and_the_3_m_count():
+    runs = [{"entry": "rest", "seed": s, "p95_distance_m": v, "p95_distance_after_60s_m": w}
+            for s, v, w in ((1, 2.0, 1.0), (2, 4.0, 3.5), (3, 3.0, 2.0))]
+    (row,) = summarise(runs, ["rest"])
+    assert row["median_p95_m"] == 3.0 and row["within_target"] == 2
+    assert row["median_p95_after_60s_m"] == 2.0 and row["within_target_after_60s"] == 2
+
+
+def test_a_short_study_gives_what_usv_demo_gives(tmp_path):
+    """One seed, 20 s from rest, in this process: the same p95 as run_inprocess itself (the
+    runs are deterministic), written to the JSON file."""
+    from sitl.usv_demo import run_inprocess
+
+    out = tmp_path / "study.json"
+    assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "20", "--jobs", "1",
+                 "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    (run,) = data["runs"]
+    direct, _ok = run_inprocess(tmp_path / "direct", controller="rdo-mpc", seed=1,
+                                loiter_s=20.0, log=lambda _m: None)
+    assert run["p95_distance_m"] == direct["p95_distance_m"]
+    assert data["summary"][0]["median_p95_after_60s_m"] is None  # nothing after 60 s
+
+
+def test_an_under_way_entry_flies_the_mission_first():
+    """autoU: 60 s of the mission in AUTO at U m/s, then LOITER under way at the stopping point
+    (seed 1 at 2 m/s: 1.85 m/s at the switch, the point 7.1 m ahead)."""
+    from scripts.loiter_study import one_run
+
+    r = one_run(("auto2", 1, 10.0))
+    assert r["entry"] == "auto2" and r["seed"] == 1
+    assert r["speed_at_switch_m_s"] > 1.5 and r["hold_point_ahead_m"] > 3.0, r
+
+
+def test_the_printed_table_counts_seeds(tmp_path, capsys):
+    """The printed line gives "on K/N" with N the number of seeds, for both columns."""
+    assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "70", "--jobs", "1"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.count("/1") == 2, line
