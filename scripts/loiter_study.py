@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import re
 import statistics
 import sys
@@ -121,7 +122,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError("--entries: give at least one of rest, adriftT, autoU")
         for e in entries:
             parse_entry(e)
-        if not (a.loiter_s > 0.0 and a.loiter_s == a.loiter_s and a.loiter_s != float("inf")):
+        if not (math.isfinite(a.loiter_s) and a.loiter_s > 0.0):
             raise ValueError(f"--loiter-s must be a positive number of seconds, got {a.loiter_s}")
         if a.jobs < 1:
             raise ValueError(f"--jobs must be >= 1, got {a.jobs}")

@@ -310,7 +310,6 @@ def run_loiter(
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
     ctrl = _controller(controller, nominal, limits, guid)
     trim_N = steady_surge_thrust_N(nominal, start_speed_m_s)
-    # the vehicle's LOITER point on a mode change: where the boat stops (at rest: where it is)
     plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad),
                   nu0=(start_speed_m_s, 0.0, 0.0), thrust0_N=(0.5 * trim_N, 0.5 * trim_N))
     ts = ctrl.period_s
@@ -321,6 +320,7 @@ def run_loiter(
     state = nav.estimate(0.0, plant.state, nav_log) if nav is not None else plant.state
     truth0 = plant.state
     nc = cfg.vehicle.navigation
+    # the vehicle's LOITER point on a mode change: where the boat stops (slow: where it is)
     hold_ned_m = stopping_point_ned_m(state.x_m, state.y_m, state.psi_rad, state.u_m_s,
                                       state.v_m_s, nc.stop_decel_m_s2, nc.stop_min_speed_m_s)
     # the held point in truth: the true start plus its offset from the estimate there

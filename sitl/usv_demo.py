@@ -333,7 +333,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
             while io.node.t_s < t_drift - 1e-9:
                 step()
             return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log,
-                           nav_filter, loiter_after_s), True
+                           nav_filter, loiter_after_s, vehicle=ap.vehicle), True
         # upload: MISSION_COUNT → MISSION_REQUEST_INT … → MISSION_ACK
         n = len(pts) + 1
         replies = say(mav2.MAVLink_mission_count_message(1, 1, n, 0))

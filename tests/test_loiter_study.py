@@ -27,6 +27,7 @@ def test_entries_and_seeds_parse_and_bad_ones_say_what_is_allowed():
     (["--seeds", "x"], "expected a range like 1-10"),
     (["--loiter-s", "0"], "--loiter-s must be a positive"),
     (["--loiter-s", "nan"], "--loiter-s must be a positive"),
+    (["--loiter-s", "inf"], "--loiter-s must be a positive"),
     (["--jobs", "0"], "--jobs must be >= 1")])
 def test_bad_arguments_exit_2_with_the_reason(argv, phrase, capsys):
     assert main(argv) == 2
