@@ -45,6 +45,15 @@ path:
   # (the rest is left to the tracking error), at the speed that radius allows.
   corner_acceptance_share: 0.6
   passed_rule_max_turn_deg: 75.0
+  # m, or null: no limit. The largest distance a corner's fillet may pass inside the legs,
+  # R (1 - cos(turn/2)) for a fillet of radius R (ArduPilot Rover's old WP_OVERSHOOT played this
+  # part); a smaller radius and the slower corner speed it needs, or a stop where even the
+  # smallest radius cuts more. For narrow waters: the planned path then stays within this of
+  # the lines the operator drew (the boat's own tracking error comes on top). Off by default:
+  # measured on usv-demo's mission (60-degree corners, default sea, seeds 1-10, rdo-mpc) it
+  # made the tracking no better - 3 m/s: median RMS cross-track 7.39 m with 3 m, 6.52 m with
+  # 4 m, against 6.12 m without; 2 m/s: 3.61 / 3.39 against 3.58 m (docs/guidance.md).
+  max_corner_offset_m: null
 
 reference:
   window_s: 8.0             # s; how far ahead each reference window reaches (MPC horizon ≤ 6 s)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 import re
 
@@ -253,6 +254,65 @@ def test_speed_profile_limits(setup):
     assert np.max(short.speed_m_s) > np.max(short.speed_m_s[curved2]) + 0.1  # faster between
     # and ends slowly: the last 10 m below 1.2 m/s
     assert np.all(v[s > s[-1] - 10.0] < 1.2)
+
+
+def _with_corner_offset(setup, offset_m):
+    hull, alloc, limits, gcfg = setup
+    path = gcfg.path.model_copy(update={"max_corner_offset_m": offset_m})
+    return hull, alloc, limits, gcfg.model_copy(update={"path": path})
+
+
+def _legs_distance(plan, points):
+    """Each plan sample's distance from the nearest mission leg (the polyline from the start)."""
+    pts = np.array([(0.0, 0.0), *points])
+    p = np.c_[plan.x_m, plan.y_m]
+    out = np.full(len(p), np.inf)
+    for a, b in itertools.pairwise(pts):
+        ab = b - a
+        t = np.clip((p - a) @ ab / (ab @ ab), 0.0, 1.0)
+        out = np.minimum(out, np.hypot(*(p - a - t[:, None] * ab).T))
+    return out
+
+
+# the usv-demo mission's shape: 100 m legs, 60° turns alternating port and starboard
+_H60 = 50.0 * math.sqrt(3.0)
+ZIGZAG60 = [(100.0, 0.0), (150.0, _H60), (250.0, _H60), (300.0, 2 * _H60), (400.0, 2 * _H60)]
+
+
+@pytest.mark.parametrize("offset_m", [3.0, 5.0])
+def test_corner_offset_limit_keeps_the_plan_within_it_of_the_legs(setup, offset_m):
+    """60° corners at 3 m/s: R_min(3 m/s) = 43.5 m passes R (1 − cos 30°) = 5.8 m inside the
+    legs. With path.max_corner_offset_m = c the plan passes at most c from them (and c itself:
+    no tighter than it must be), and each corner is flown at the fastest speed its smaller
+    radius allows, faster again between the corners."""
+    free, g = _plan(_with_corner_offset(setup, None), ZIGZAG60, 3.0)
+    r_free = g.table.min_radius_m(3.0)
+    assert free.corner_radii_m == pytest.approx([r_free] * 4)
+    # the distance from the legs has a kink at the arc's midpoint (slope sin 30° either side)
+    # and the plan is sampled every 0.25 m: the largest sample is within 0.07 m of the peak
+    assert np.max(_legs_distance(free, ZIGZAG60)) == pytest.approx(
+        r_free * (1.0 - math.cos(math.radians(30.0))), abs=0.07)
+    plan, g = _plan(_with_corner_offset(setup, offset_m), ZIGZAG60, 3.0)
+    assert plan.waypoints[-1].seq == 5 and not plan.truncated  # no corner became a stop
+    r = offset_m / (1.0 - math.cos(math.radians(30.0)))
+    assert plan.corner_radii_m == pytest.approx([r] * 4, rel=1e-9)
+    d = _legs_distance(plan, ZIGZAG60)
+    assert np.max(d) <= offset_m + 1e-3 and np.max(d) >= offset_m - 0.07
+    curved = np.abs(plan.kappa_per_m) > 1e-9
+    u_corner = g.table.max_speed_for_radius_m_s(r)
+    assert u_corner < 3.0 - 0.3
+    assert np.max(plan.speed_m_s[curved]) <= u_corner + 1e-6
+    assert np.max(plan.speed_m_s[~curved]) > u_corner + 0.3
+
+
+def test_a_corner_offset_below_the_smallest_radius_makes_the_corner_a_stop(setup):
+    """c = 1 m needs R = 7.5 m on a 60° corner, below the 10 m floor: the plan stops at the
+    first waypoint (a pivot turn there) instead of cutting the corner wider than asked."""
+    plan, g = _plan(_with_corner_offset(setup, 1.0), ZIGZAG60, 3.0)
+    assert 1.0 / (1.0 - math.cos(math.radians(30.0))) < float(g.table.min_radius_table_m[0])
+    assert plan.waypoints[-1].seq == 1 and plan.waypoints[-1].stop and plan.truncated
+    assert plan.speed_m_s[-1] == 0.0
+    assert np.max(_legs_distance(plan, ZIGZAG60)) < 1e-6
 
 
 def test_sharp_turn_becomes_a_stop(setup):
@@ -908,6 +968,13 @@ def test_station_reference_integral_shifts_the_heading():
      "station_keeping.pendulum.lateral_rate"),
     ("direct_join_heading_deg: 20.0", "direct_join_heading_deg: 120.0",
      "rejoin.direct_join_heading_deg"),
+    ("  max_corner_offset_m: null\n", "  max_corner_offset_m: 0.0\n",
+     "path.max_corner_offset_m"),
+    ("  max_corner_offset_m: null\n", "  max_corner_offset_m: -2.0\n",
+     "path.max_corner_offset_m"),
+    ("  max_corner_offset_m: null\n", "  max_corner_offset_m: three\n",
+     "path.max_corner_offset_m"),
+    ("  max_corner_offset_m: null\n", "", "path.max_corner_offset_m"),
 ])
 def test_pendulum_and_direct_join_config_errors_name_the_key(tmp_path, old, new, key):
     """Each key of the pendulum law and of the direct join: a value out of range (or an unknown

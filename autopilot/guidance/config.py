@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import math
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
@@ -60,6 +60,8 @@ class PathParams(_S):
     max_lookahead_items: int = Field(ge=2, le=1000)
     corner_acceptance_share: float = _f(0.05, 1.0)
     passed_rule_max_turn_deg: float = _f(0.0, 90.0)
+    # None: no limit; else the largest distance a corner's fillet may pass from the legs
+    max_corner_offset_m: Annotated[float, _f(0.0, 1000.0, open_lo=True)] | None
 
 
 class ReferenceParams(_S):

@@ -147,6 +147,7 @@ def plan_corners(
     acceptance: list[tuple[float, bool]] | None = None,
     acceptance_share: float = 0.6,
     passed_rule_max_turn_rad: float = math.radians(80.0),
+    max_offset_m: float | None = None,
 ) -> tuple[list[float], list[float], int | None]:
     """Fillet radius and speed per interior vertex, and the first vertex that must be a stop.
 
@@ -163,6 +164,11 @@ def plan_corners(
         passable, or a turn sharper than ``passed_rule_max_turn_rad``, where the next leg runs
         along that line) gets a fillet that passes it within ``acceptance_share`` of the
         radius: R ≤ share · a / (sec(Δχ/2) − 1) — so the sequencer sees every waypoint reached.
+    max_offset_m : the largest distance the fillet may pass from the legs (the path's cut of
+        the corner), ``None``: no limit. A fillet of radius R tangent to both legs of a turn
+        Δχ is furthest from them at its midpoint, R (1 − cos(Δχ/2)) — so R ≤ c / (1 −
+        cos(Δχ/2)), and the corner speed drops to what that radius allows; a corner that needs
+        less than the smallest radius becomes a stop.
 
     Returns
     -------
@@ -202,6 +208,8 @@ def plan_corners(
             acc, passable = acceptance[i - 1]
             if math.isfinite(acc) and not (passable and abs(turn) <= passed_rule_max_turn_rad):
                 r = min(r, acceptance_share * acc / (1.0 / math.cos(0.5 * abs(turn)) - 1.0))
+        if max_offset_m is not None:
+            r = min(r, max_offset_m / (1.0 - math.cos(0.5 * abs(turn))))
         if r < floor - 1e-9:
             return radii, cspeeds, i
         radii.append(r)
@@ -272,7 +280,7 @@ def build_plan(
     acc = [(w.acceptance_radius_m, w.passable) for w in wps[:-1]]
     radii, cspeeds, stop_at = plan_corners(
         pts, speeds, table, pivot_turn_rad, reach, acc, cfg.path.corner_acceptance_share,
-        math.radians(cfg.path.passed_rule_max_turn_deg))
+        math.radians(cfg.path.passed_rule_max_turn_deg), cfg.path.max_corner_offset_m)
     if stop_at is not None:
         truncated = True
         pts = pts[: stop_at + 1]
