@@ -3,7 +3,7 @@
 ::
 
     usv-demo [--controller {rdo-mpc,los-pid}] [--cruise U] [--speedup K] [--report DIR]
-             [--json FILE] [--seed N] [--calm] [--timeout-s S] [--inprocess]
+             [--json FILE] [--seed N] [--calm] [--timeout-s S] [--inprocess [--nav truth]]
     usv-demo --serve [--serve-port PORT] [--controller ...] [--speedup K] [--seed N] [--calm]
     usv-demo --bus socketcan:vcan0 [...]     # on SocketCAN instead of a local gateway
 
@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import itertools
 import json
 import math
@@ -77,6 +78,7 @@ MISSION_NE_M = ((100.0, 0.0), (150.0, 86.6), (250.0, 86.6), (300.0, 0.0), (400.0
                 (450.0, 86.6))
 ACCEPT_RADIUS_M = 8.0  # param2 of each item
 CONTROLLERS = ("rdo-mpc", "los-pid")
+NAV_SOURCES = ("filter", "truth")  # --nav: what the controller navigates on (--inprocess)
 
 
 # =============================================================================== ground station
@@ -237,7 +239,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   cruise_m_s: float | None = None, seed: int = 1, calm: bool = False,
                   sim_limit_s: float = 1500.0, mission_ne_m=None, loiter_s: float | None = None,
                   loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
-                  log=print) -> tuple[dict, bool]:
+                  nav: str = "filter", log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
     With ``loiter_s`` there is no mission: the station arms and switches to LOITER where the
@@ -249,6 +251,11 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     ``cruise_m_s``) and LOITER begins under way: the vehicle holds its stopping point, and the
     distances are from where the boat, braking, was meant to stop (the true position at the
     switch plus the hold point's offset from the estimate there).
+
+    ``nav="truth"`` (a diagnostic, not the product): the navigation filter runs as always, but
+    once its position is valid the controller is given the plant's true pose and velocity
+    instead of the estimate — the same system with perfect navigation, to tell what the
+    estimate costs.
 
     Returns (summary, completed). The mission is ``mission_ne_m`` (default the demonstration's)
     metres north/east of home; the report (``path.png``, ``arrivals.csv``, ``summary.json``,
@@ -270,6 +277,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
             and loiter_from_auto_s >= 0.0):
         raise ValueError("loiter_from_auto_s must be a finite number of seconds >= 0, "
                          f"got {loiter_from_auto_s!r}")
+    if nav not in NAV_SOURCES:
+        raise ValueError(f"nav must be one of {NAV_SOURCES}, got {nav!r}")
     if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
         raise ValueError("loiter_from_auto_s needs loiter_s and excludes loiter_after_s")
     pts = tuple(mission_ne_m) if mission_ne_m is not None else MISSION_NE_M
@@ -289,7 +298,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     assert isinstance(wall, _WallOfSteps)
     wall.step_s = io.node.step_s
     lines: list[str] = []
-    nav_filter = _LastEstimate(NavigationFilter(cfg, origin))
+    nav_filter = _LastEstimate(NavigationFilter(cfg, origin),
+                               truth=(lambda: io.node.plant.state) if nav == "truth" else None)
     runner = VehicleRunner(args, io=io, log=lines.append, estimator=nav_filter)
     truth = TruthCsv(run_dir / "truth.csv", origin)
     ap = runner.autopilot
@@ -391,6 +401,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     summary["harness"] = "inprocess-lockstep"
     summary["seed"] = seed
     summary["calm"] = calm
+    summary["nav"] = nav
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (run_dir / "autopilot-stderr.log").write_text("\n".join(lines) + "\n")
     return summary, completed
@@ -413,18 +424,29 @@ def _arm(io, say, step, limit_s: float = 120.0) -> None:
 
 
 class _LastEstimate:
-    """The navigation filter, keeping the estimate it last gave the tick (for the report)."""
+    """The navigation filter, keeping the estimate it last gave the tick (for the report).
 
-    def __init__(self, inner) -> None:
+    With ``truth`` (a callable giving the plant's true :class:`VesselState`), a valid estimate's
+    pose and velocity are replaced by the truth (``--nav truth``); validity, variances and the
+    current estimate stay the filter's."""
+
+    def __init__(self, inner, truth=None) -> None:
         self.inner = inner
+        self.truth = truth
         self.last = None
 
     def push(self, m) -> None:
         self.inner.push(m)
 
     def estimate(self, t_s: float):
-        self.last = self.inner.estimate(t_s)
-        return self.last
+        e = self.inner.estimate(t_s)
+        if self.truth is not None and e.xy_valid:
+            s = self.truth()
+            e = dataclasses.replace(e, state=dataclasses.replace(
+                e.state, x_m=s.x_m, y_m=s.y_m, psi_rad=s.psi_rad, u_m_s=s.u_m_s,
+                v_m_s=s.v_m_s, r_rad_s=s.r_rad_s))
+        self.last = e
+        return e
 
     def __getattr__(self, name):
         return getattr(self.inner, name)
@@ -638,6 +660,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loiter-from-auto-s", type=float, default=0.0, metavar="S",
                    help="--loiter-s: fly the demonstration mission in AUTO for S simulated "
                         "seconds (at --cruise), then switch to LOITER under way")
+    p.add_argument("--nav", choices=NAV_SOURCES, default="filter",
+                   help="--inprocess: what the controller navigates on: the navigation "
+                        "filter's estimate (default, the product) or, as a diagnostic, the "
+                        "plant's true state")
     return p
 
 
@@ -674,6 +700,8 @@ def _check(a: argparse.Namespace) -> str | None:
         return f"--loiter-from-auto-s must be in [0, 3600] s, got {a.loiter_from_auto_s}"
     if a.loiter_from_auto_s != 0.0 and (a.loiter_s is None or a.loiter_after_s != 0.0):
         return "--loiter-from-auto-s needs --loiter-s and excludes --loiter-after-s"
+    if a.nav != "filter" and not a.inprocess:
+        return "--nav truth needs --inprocess (the processes navigate on the filter only)"
     if not (math.isfinite(a.sim_limit_s) and a.sim_limit_s > 0):
         return f"--sim-limit-s must be a positive number of seconds, got {a.sim_limit_s}"
     if a.report is not None and a.report.exists() and any(a.report.iterdir()):
@@ -692,7 +720,7 @@ def main(argv: list[str] | None = None) -> int:
         summary, completed = run_inprocess(run_dir, controller=a.controller, cruise_m_s=a.cruise,
                                            seed=a.seed, calm=a.calm, sim_limit_s=a.sim_limit_s,
                                            loiter_s=a.loiter_s, loiter_after_s=a.loiter_after_s,
-                                           loiter_from_auto_s=a.loiter_from_auto_s)
+                                           loiter_from_auto_s=a.loiter_from_auto_s, nav=a.nav)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)

@@ -8,6 +8,8 @@ import math
 
 import pytest
 
+from autopilot.vehicle.geo import GeoOrigin
+
 
 # ------------------------------------------------------------------------------ usv-demo
 def test_usv_demo_cross_track_is_signed_per_active_leg():
@@ -60,7 +62,8 @@ def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
      (["--bus", "vcan0"], "expected INTERFACE:ARGUMENTS"),
      (["--bus", "udp_multicast:x"], "unknown interface 'udp_multicast'"),
      (["--bus", "socketcan:vcan0", "--inprocess"], "--bus and --inprocess exclude"),
-     (["--seed", "-2"], "--seed must be >= 0")],
+     (["--seed", "-2"], "--seed must be >= 0"),
+     (["--nav", "truth"], "--nav truth needs --inprocess")],
 )
 def test_usv_demo_bad_arguments_exit_2(args, phrase, capsys):
     from sitl.usv_demo import main as demo_main
@@ -94,7 +97,8 @@ def test_run_inprocess_refuses_a_bad_drift_time_before_it_starts(tmp_path, bad):
     ({"loiter_s": 60.0, "loiter_from_auto_s": "30"}, "loiter_from_auto_s must be a finite"),
     ({"loiter_from_auto_s": 30.0}, "loiter_from_auto_s needs loiter_s"),
     ({"loiter_s": 60.0, "loiter_after_s": 5.0, "loiter_from_auto_s": 30.0},
-     "excludes loiter_after_s")])
+     "excludes loiter_after_s"),
+    ({"nav": "gps"}, r"nav must be one of \('filter', 'truth'\), got 'gps'")])
 def test_run_inprocess_refuses_a_bad_time_in_auto_before_it_starts(tmp_path, kw, phrase):
     """run_inprocess(loiter_from_auto_s=...) says what was wrong and what is allowed, before
     it creates the report folder, the bus or any file."""
@@ -103,3 +107,35 @@ def test_run_inprocess_refuses_a_bad_time_in_auto_before_it_starts(tmp_path, kw,
     with pytest.raises(ValueError, match=phrase):
         run_inprocess(tmp_path / "run", log=lambda s: None, **kw)
     assert not (tmp_path / "run").exists()
+
+
+class _FixedFilter:
+    def __init__(self, est) -> None:
+        self.est = est
+
+    def estimate(self, t_s):
+        return self.est
+
+
+def test_nav_truth_gives_the_controller_the_true_state_once_the_filter_is_valid(cfg):
+    """``--nav truth``: a valid estimate's pose and velocity become the plant's truth, its
+    validity, variances and current estimate stay the filter's; an invalid one is passed on
+    as it is (the vehicle must still see an unusable estimate as unusable)."""
+    import dataclasses
+
+    from autopilot.estimation import NavigationFilter
+    from autopilot.messages import VesselState
+    from sitl.usv_demo import _LastEstimate
+
+    est0 = NavigationFilter(cfg, GeoOrigin(31.2, 120.2)).estimate(0.0)
+    assert not est0.xy_valid
+    truth = VesselState(5.0, 10.0, -20.0, 0.5, 2.9, 0.3, -0.05)
+    valid = dataclasses.replace(est0, xy_valid=True, eph_m=1.5, state=dataclasses.replace(
+        est0.state, current_n_m_s=0.2, current_e_m_s=-0.1))
+    got = _LastEstimate(_FixedFilter(valid), truth=lambda: truth).estimate(5.0)
+    s = got.state
+    assert (s.x_m, s.y_m, s.psi_rad, s.u_m_s, s.v_m_s, s.r_rad_s) == (10.0, -20.0, 0.5, 2.9,
+                                                                      0.3, -0.05)
+    assert (s.current_n_m_s, s.current_e_m_s, got.eph_m, got.xy_valid) == (0.2, -0.1, 1.5, True)
+    assert _LastEstimate(_FixedFilter(est0), truth=lambda: truth).estimate(5.0) is est0
+    assert _LastEstimate(_FixedFilter(valid)).estimate(5.0) is valid  # the product: untouched
