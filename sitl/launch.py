@@ -90,6 +90,8 @@ class SitlSystem:
         The plant's seed (None: the config's).
     calm
         Calm water.
+    no_waves
+        Current and wind only (the plant's ``--no-waves``).
     rate_hz
         The autopilot's control tick rate.
     candump
@@ -113,6 +115,7 @@ class SitlSystem:
         speedup: float = 1.0,
         seed: int | None = None,
         calm: bool = False,
+        no_waves: bool = False,
         rate_hz: float | None = None,
         candump: bool = True,
         truth_csv: bool = True,
@@ -126,6 +129,7 @@ class SitlSystem:
         self.speedup = speedup
         self.seed = seed
         self.calm = calm
+        self.no_waves = no_waves
         self.rate_hz = rate_hz
         self.candump = candump
         self.truth_csv = truth_csv
@@ -145,6 +149,23 @@ class SitlSystem:
             return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=f, env=_env(),
                                     cwd=ROOT)
 
+    def sitl_command(self, bus_args: list[str]) -> list[str]:
+        """The plant process's command line (``usv-sitl run`` on ``bus_args``)."""
+        d = self.run_dir
+        sitl = [sys.executable, "-m", "sitl.sitl_cli", "run", *bus_args,
+                "--speedup", f"{self.speedup:g}"]
+        if self.seed is not None:
+            sitl += ["--seed", str(self.seed)]
+        if self.calm:
+            sitl.append("--calm")
+        if self.no_waves:
+            sitl.append("--no-waves")
+        if self.candump:
+            sitl += ["--candump", str(d / "sitl.log")]
+        if self.truth_csv:
+            sitl += ["--truth-csv", str(d / "truth.csv")]
+        return sitl
+
     def start(self) -> SitlSystem:
         """Start all three; returns when the autopilot's MAVLink port is known."""
         try:
@@ -154,16 +175,7 @@ class SitlSystem:
                 bus_args = ["--gateway-port", str(self.gateway.port)]
             else:
                 bus_args = ["--bus", str(self.bus)]
-            sitl = [sys.executable, "-m", "sitl.sitl_cli", "run", *bus_args,
-                    "--speedup", f"{self.speedup:g}"]
-            if self.seed is not None:
-                sitl += ["--seed", str(self.seed)]
-            if self.calm:
-                sitl.append("--calm")
-            if self.candump:
-                sitl += ["--candump", str(d / "sitl.log")]
-            if self.truth_csv:
-                sitl += ["--truth-csv", str(d / "truth.csv")]
+            sitl = self.sitl_command(bus_args)
             self.sitl = self._spawn(sitl, self.sitl_log)
             wait_for_line(self.sitl, self.sitl_log, SITL_READY, self.start_timeout_s)
             ap = [sys.executable, "-m", "autopilot.main", "--can", str(CAN_SITL_CONFIG),

@@ -3,7 +3,8 @@
 ::
 
     usv-sitl run [--config FILE] [--can-config FILE] [--bus SPEC] [--gateway-port N] [--speedup K]
-                 [--seed N] [--calm] [--candump FILE] [--truth-csv FILE] [--duration-s S]
+                 [--seed N] [--calm | --no-waves] [--candump FILE] [--truth-csv FILE]
+                 [--duration-s S]
 
 Every step (``--step-s``, default 0.05 s of simulation time):
 
@@ -51,7 +52,7 @@ from drivers.measurements import GnssFix, HeadingMeasurement, Measurement, YawRa
 from drivers.nav_can import SID_MODULO, NavAddresses, NavCanEncoder
 from sitl.can_config import DEFAULT_SITL_CAN_CONFIG_PATH, SitlCanConfig, load_sitl_can_config
 from sitl.can_drives import SimulatedDrives
-from sitl.plant import Plant
+from sitl.plant import Plant, without_waves
 from sitl.sensors import SensorSuite
 
 # 20 Hz exchange step (the plant integrates it in RK4 steps of 0.01 s). 0.05 s is the period of
@@ -285,6 +286,7 @@ def add_run_subcommand(sub: argparse._SubParsersAction) -> None:
                         "(default 1: real time)")
     p.add_argument("--seed", type=int, default=None, help="environment and sensor seed")
     p.add_argument("--calm", action="store_true", help="no current, wind or waves")
+    p.add_argument("--no-waves", action="store_true", help="current and wind only")
     p.add_argument("--step-s", type=float, default=DEFAULT_STEP_S,
                    help="exchange step in s of simulation time (default 0.05)")
     p.add_argument("--candump", type=Path, default=None, metavar="FILE",
@@ -307,6 +309,8 @@ def _check_args(a: argparse.Namespace) -> str | None:
         return f"--gateway-port must be in 1024 … 65535, got {a.gateway_port}"
     if a.seed is not None and a.seed < 0:
         return f"--seed must be >= 0, got {a.seed}"
+    if a.calm and a.no_waves:
+        return "--calm and --no-waves exclude each other (--calm has no waves either)"
     return None
 
 
@@ -322,6 +326,8 @@ def run_command(a: argparse.Namespace) -> int:
         return 2
     try:
         cfg = load_config(a.config)
+        if a.no_waves:
+            cfg = without_waves(cfg)
         can_cfg = load_sitl_can_config(a.can_config)
         can_cfg = with_bus_overrides(can_cfg, a.can_config, a.bus, a.gateway_port)
         db = load_database(resolve_dbc(a.can_config, can_cfg.dbc))
@@ -344,7 +350,7 @@ def run_command(a: argparse.Namespace) -> int:
         truth = TruthCsv(a.truth_csv, node.origin) if a.truth_csv else None
         _log(f"{READY_LINE} on {can_cfg.bus.interface} at {a.speedup:g}x real time, step "
              f"{a.step_s:g} s, watchdog {can_cfg.drives.watchdog_period_s:g} s"
-             + (", calm water" if a.calm else ""))
+             + (", calm water" if a.calm else "") + (", no waves" if a.no_waves else ""))
         wall_s, behind = run_paced(node, a.speedup, stop.is_set, duration_s=a.duration_s,
                                    on_step=truth.write if truth else None)
         e2e = node.drives.e2e_counts

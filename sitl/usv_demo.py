@@ -3,7 +3,8 @@
 ::
 
     usv-demo [--controller {rdo-mpc,los-pid}] [--cruise U] [--speedup K] [--report DIR]
-             [--json FILE] [--seed N] [--calm] [--timeout-s S] [--inprocess [--nav truth]]
+             [--json FILE] [--seed N] [--calm | --no-waves] [--timeout-s S]
+             [--inprocess [--nav truth]]
     usv-demo --serve [--serve-port PORT] [--controller ...] [--speedup K] [--seed N] [--calm]
     usv-demo --bus socketcan:vcan0 [...]     # on SocketCAN instead of a local gateway
 
@@ -65,6 +66,7 @@ from autopilot.config import load_config
 from autopilot.vehicle.geo import GeoOrigin
 from drivers.can_bus import BusConfigError, parse_bus_spec
 from sitl.launch import SitlSystem
+from sitl.plant import without_waves
 
 ROVER_AUTO = 10  # ArduPilot Rover custom mode numbers (docs/mavlink.md)
 MAX_SPEEDUP = 20.0
@@ -237,6 +239,7 @@ def _gcs_message(msg, src=(255, 190)):
 
 def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   cruise_m_s: float | None = None, seed: int = 1, calm: bool = False,
+                  no_waves: bool = False,
                   sim_limit_s: float = 1500.0, mission_ne_m=None, loiter_s: float | None = None,
                   loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
                   nav: str = "filter", log=print) -> tuple[dict, bool]:
@@ -285,6 +288,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg = load_config()
+    if no_waves:
+        cfg = without_waves(cfg)
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
     argv = ["--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(run_dir / "state"),
@@ -401,6 +406,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     summary["harness"] = "inprocess-lockstep"
     summary["seed"] = seed
     summary["calm"] = calm
+    summary["waves"] = not (calm or no_waves)
     summary["nav"] = nav
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (run_dir / "autopilot-stderr.log").write_text("\n".join(lines) + "\n")
@@ -499,7 +505,8 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
                "p95_distance_m": p95(dist), "max_distance_m": round(dist[-1], 3),
                "p95_distance_after_60s_m": p95(late),
                "p95_estimate_distance_m": p95(sorted(d_est)), "sim_time_s": io.node.t_s,
-               "harness": "inprocess-lockstep", "seed": seed, "calm": calm}
+               "harness": "inprocess-lockstep", "seed": seed, "calm": calm,
+               "waves": io.node.plant.environment.waves_on}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -629,6 +636,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="also write the summary here")
     p.add_argument("--seed", type=int, default=1, help="plant seed (default 1)")
     p.add_argument("--calm", action="store_true", help="no current, wind or waves")
+    p.add_argument("--no-waves", action="store_true",
+                   help="current and wind only (issue 10's station-keeping setting)")
     p.add_argument("--timeout-s", type=float, default=600.0,
                    help="wall-clock limit for the mission (default 600 s)")
     p.add_argument("--serve", action="store_true",
@@ -700,6 +709,8 @@ def _check(a: argparse.Namespace) -> str | None:
         return f"--loiter-from-auto-s must be in [0, 3600] s, got {a.loiter_from_auto_s}"
     if a.loiter_from_auto_s != 0.0 and (a.loiter_s is None or a.loiter_after_s != 0.0):
         return "--loiter-from-auto-s needs --loiter-s and excludes --loiter-after-s"
+    if a.calm and a.no_waves:
+        return "--calm and --no-waves exclude each other (--calm has no waves either)"
     if a.nav != "filter" and not a.inprocess:
         return "--nav truth needs --inprocess (the processes navigate on the filter only)"
     if not (math.isfinite(a.sim_limit_s) and a.sim_limit_s > 0):
@@ -718,7 +729,8 @@ def main(argv: list[str] | None = None) -> int:
     run_dir = a.report or Path("runs") / datetime.now().strftime("demo-%Y%m%d-%H%M%S")
     if a.inprocess:
         summary, completed = run_inprocess(run_dir, controller=a.controller, cruise_m_s=a.cruise,
-                                           seed=a.seed, calm=a.calm, sim_limit_s=a.sim_limit_s,
+                                           seed=a.seed, calm=a.calm, no_waves=a.no_waves,
+                                           sim_limit_s=a.sim_limit_s,
                                            loiter_s=a.loiter_s, loiter_after_s=a.loiter_after_s,
                                            loiter_from_auto_s=a.loiter_from_auto_s, nav=a.nav)
         print("usv-demo: " + json.dumps(summary))
@@ -736,6 +748,7 @@ def main(argv: list[str] | None = None) -> int:
     if a.controller is not None:
         ap_args += ("--controller", a.controller)
     system = SitlSystem(run_dir, speedup=a.speedup, seed=a.seed, calm=a.calm,
+                        no_waves=a.no_waves,
                         mavlink=mavlink, autopilot_args=ap_args, bus=a.bus)
     print(f"usv-demo: starting gateway, usv-sitl and usv-autopilot at {a.speedup:g}x "
           f"(logs in {run_dir})")

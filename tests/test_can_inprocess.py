@@ -168,6 +168,7 @@ def test_can_inprocess_plant_follows_the_wall_clock(cfg):
         (["--bus", "socketcan"], "expected INTERFACE:ARGUMENTS"),
         (["--bus", "remote:port"], "the port must be a number"),
         (["--bus", "socketcan:can 0"], "--bus: channel: String should match"),
+        (["--calm", "--no-waves"], "--calm and --no-waves exclude each other"),
     ],
 )
 def test_can_usv_sitl_run_bad_arguments_exit_2(args, phrase, capsys):

@@ -63,7 +63,8 @@ def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
      (["--bus", "udp_multicast:x"], "unknown interface 'udp_multicast'"),
      (["--bus", "socketcan:vcan0", "--inprocess"], "--bus and --inprocess exclude"),
      (["--seed", "-2"], "--seed must be >= 0"),
-     (["--nav", "truth"], "--nav truth needs --inprocess")],
+     (["--nav", "truth"], "--nav truth needs --inprocess"),
+     (["--inprocess", "--calm", "--no-waves"], "--calm and --no-waves exclude each other")],
 )
 def test_usv_demo_bad_arguments_exit_2(args, phrase, capsys):
     from sitl.usv_demo import main as demo_main
@@ -139,3 +140,23 @@ def test_nav_truth_gives_the_controller_the_true_state_once_the_filter_is_valid(
     assert (s.current_n_m_s, s.current_e_m_s, got.eph_m, got.xy_valid) == (0.2, -0.1, 1.5, True)
     assert _LastEstimate(_FixedFilter(est0), truth=lambda: truth).estimate(5.0) is est0
     assert _LastEstimate(_FixedFilter(valid)).estimate(5.0) is valid  # the product: untouched
+
+
+def test_no_waves_reaches_the_plant_in_process_and_as_a_process(tmp_path):
+    """``usv-demo --no-waves``: the in-process plant runs without waves (the summary says so,
+    from the plant's own environment), and the plant process is started with ``--no-waves``,
+    which its parser accepts."""
+    from sitl.launch import SitlSystem
+    from sitl.sitl_cli import build_parser
+    from sitl.usv_demo import run_inprocess
+
+    m, _ok = run_inprocess(tmp_path / "a", controller="rdo-mpc", loiter_s=2.0, no_waves=True,
+                      log=lambda s: None)
+    assert m["waves"] is False and m["calm"] is False
+    m, _ok = run_inprocess(tmp_path / "b", controller="rdo-mpc", loiter_s=2.0,
+                           log=lambda s: None)
+    assert m["waves"] is True
+    cmd = SitlSystem(tmp_path / "c", no_waves=True).sitl_command(["--gateway-port", "5000"])
+    assert "--no-waves" in cmd and "--calm" not in cmd
+    assert "--no-waves" not in SitlSystem(tmp_path / "d").sitl_command([])
+    assert build_parser().parse_args(cmd[cmd.index("run"):]).no_waves

@@ -366,3 +366,19 @@ def test_relative_motion_wave_check_is_the_plants_wave_load_at_rest():
         plant_y = [plant_ref.environment.wave_forces_step(k, 0.0, 0.0, chi + 1.2, xd, yd)[1]
                    for k in range(0, 4000, 3)]
         assert (np.std(ours) < 0.9 * np.std(plant_y)) == smaller
+
+
+def test_without_waves_turns_the_waves_off_and_keeps_current_and_wind(cfg):
+    """``--no-waves`` (usv-sitl run, usv-demo): the plant's environment has current and wind as
+    configured and no wave load; nothing else in the config changes."""
+    from sitl.plant import Plant, without_waves
+
+    calm_waves = without_waves(cfg)
+    assert cfg.environment.waves.enabled  # the default sea has waves
+    assert not calm_waves.environment.waves.enabled
+    assert calm_waves.environment.current == cfg.environment.current
+    assert calm_waves.environment.wind == cfg.environment.wind
+    assert calm_waves.model_copy(update={"environment": cfg.environment}) == cfg
+    env = Plant(calm_waves, seed=3).environment
+    assert env.current_on and env.wind_on and not env.waves_on
+    assert Plant(cfg, seed=3).environment.waves_on
