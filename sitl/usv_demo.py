@@ -5,7 +5,8 @@
     usv-demo [--controller {rdo-mpc,los-pid}] [--cruise U] [--speedup K] [--report DIR]
              [--json FILE] [--seed N] [--calm | --no-waves] [--timeout-s S]
              [--inprocess [--nav truth]]
-    usv-demo --serve [--serve-port PORT] [--controller ...] [--speedup K] [--seed N] [--calm]
+    usv-demo --serve [--serve-port PORT] [--controller ...] [--speedup K] [--seed N]
+                     [--calm | --no-waves]
     usv-demo --bus socketcan:vcan0 [...]     # on SocketCAN instead of a local gateway
 
 Starts the local CAN gateway, the plant (``usv-sitl run``) and the autopilot
@@ -282,6 +283,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                          f"got {loiter_from_auto_s!r}")
     if nav not in NAV_SOURCES:
         raise ValueError(f"nav must be one of {NAV_SOURCES}, got {nav!r}")
+    if calm and no_waves:
+        raise ValueError("calm and no_waves exclude each other (calm has no waves either)")
     if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
         raise ValueError("loiter_from_auto_s needs loiter_s and excludes loiter_after_s")
     pts = tuple(mission_ne_m) if mission_ne_m is not None else MISSION_NE_M

@@ -99,7 +99,8 @@ def test_run_inprocess_refuses_a_bad_drift_time_before_it_starts(tmp_path, bad):
     ({"loiter_from_auto_s": 30.0}, "loiter_from_auto_s needs loiter_s"),
     ({"loiter_s": 60.0, "loiter_after_s": 5.0, "loiter_from_auto_s": 30.0},
      "excludes loiter_after_s"),
-    ({"nav": "gps"}, r"nav must be one of \('filter', 'truth'\), got 'gps'")])
+    ({"nav": "gps"}, r"nav must be one of \('filter', 'truth'\), got 'gps'"),
+    ({"calm": True, "no_waves": True}, "calm and no_waves exclude each other")])
 def test_run_inprocess_refuses_a_bad_time_in_auto_before_it_starts(tmp_path, kw, phrase):
     """run_inprocess(loiter_from_auto_s=...) says what was wrong and what is allowed, before
     it creates the report folder, the bus or any file."""
