@@ -49,7 +49,7 @@ from mission.plan_files import load_plan_file
 from mission.sequencer import ItemReached, MissionFinished, MissionSequencer
 from sitl.environment import EnvironmentToggles
 from sitl.plant import Plant
-from sitl.scenarios import CONTROLLERS, RunLog, _NavLoop, input_limits, make_controller
+from sitl.scenarios import CONTROLLERS, NavLoop, RunLog, input_limits, make_controller
 
 MISSION_CONTROLLERS = CONTROLLERS
 
@@ -315,7 +315,7 @@ def run_loiter(
     ts = ctrl.period_s
     n = round(duration_s / ts)
     log = MissionLog()
-    nav = _NavLoop(cfg, seed, plant, ts) if estimator == "ekf" else None
+    nav = NavLoop(cfg, seed, plant, ts) if estimator == "ekf" else None
     nav_log = RunLog()
     state = nav.estimate(0.0, plant.state, nav_log) if nav is not None else plant.state
     truth0 = plant.state

@@ -328,7 +328,7 @@ def run_scenario(
     n = round(sc.duration_s / ts)
     log = RunLog()
     state = plant.state
-    nav = (_NavLoop(cfg, seed, plant, ts, only=DIAGNOSTIC_GROUPS.get(estimator))
+    nav = (NavLoop(cfg, seed, plant, ts, only=DIAGNOSTIC_GROUPS.get(estimator))
            if estimator != "truth" else None)
     prev_cmd = None
     t0 = time.perf_counter()
@@ -398,7 +398,7 @@ def run_scenario(
     return RunResult(scenario, controller, seed, as_printed, metrics, log)
 
 
-class _NavLoop:
+class NavLoop:
     """Sensors → navigation filter around the plant: the plant is stepped in SENSOR_STEP_S
     pieces within a control period and the sensors polled after each."""
 

@@ -409,7 +409,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     summary["harness"] = "inprocess-lockstep"
     summary["seed"] = seed
     summary["calm"] = calm
-    summary["waves"] = not (calm or no_waves)
+    summary["waves"] = io.node.plant.environment.waves_on
     summary["nav"] = nav
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (run_dir / "autopilot-stderr.log").write_text("\n".join(lines) + "\n")

@@ -659,12 +659,12 @@ class Guidance:
         heading starts at the boat's own: its sideslip is blended in)."""
         sk = self.cfg.station_keeping
         for st, kind in (self._start_state(nav), self._boat_start(nav)):
+            if st.speed_m_s <= sk.direct_entry_speed_m_s:
+                continue
             chi = st.psi_rad + st.beta_rad
             dx, dy = point[0] - st.x_m, point[1] - st.y_m
             along = dx * math.cos(chi) + dy * math.sin(chi)
             across = -dx * math.sin(chi) + dy * math.cos(chi)
-            if st.speed_m_s <= sk.direct_entry_speed_m_s:
-                continue
             _a, d = accel_limits(self.hull, self.limits, self.cfg, np.array([st.speed_m_s]))
             reach = st.speed_m_s ** 2 / (2.0 * float(d[0]))  # at the planned deceleration
             if 0.0 < along <= reach and abs(across) <= max(sk.brake_lateral_share * along, 2.0):
