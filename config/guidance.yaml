@@ -128,6 +128,21 @@ station_keeping:
     max_turn_rate_rad_s: 0.35
     rate_slew_time_s: 1.0      # s; 10 s (the force law's) put a lag in the loop: 5–6.5 m p95
     lateral_rate_time_s: 10.0  # s; T_e above (0: a lightly damped loop, ζ ≈ 0.12)
+    # Integral action along the hold axis: the reference point moves ahead of P by I,
+    # İ = −k_a · (the boat's offset ahead of P along ψ_h), |I| ≤ max_along_shift_m, I = 0 at
+    # every new hold. On the navigation filter's estimate the MPC settled 2.1–2.6 m behind its
+    # point in current and wind (on the true state 0.1 m; the filter's velocity error moves the
+    # MPC's along-axis balance, and more so the heavier its surge-error weight: 1.35 m with
+    # q_u_error 1e4). Measured (docs/guidance.md, "LOITER: integral action along the hold
+    # axis"), usv-demo --inprocess --loiter-s 300, seeds 1–10, true p95: without waves median
+    # 3.39 → 2.55 m with 0.03 (≤ 3 m on 4 → 8 of 10); in the default sea 2.85 → 3.10 m (7 → 4),
+    # the receiver's drift deciding which seeds gain. 0 turns it off.
+    along_integral_gain_per_s: 0.03   # s⁻¹
+    max_along_shift_m: 5.0            # m
+    # rad/s; the integral is frozen while the hold heading turns faster (the first swing into
+    # the current, a wind shift): "along" turns with the axis, and a shifted point circling P
+    # drove the kinematic hull of tests/test_guidance.py round and round
+    along_integral_max_turn_rate_rad_s: 0.02
   # The force law's gains (heading_law: force):
   # Weathervane: the hold heading turns towards the direction the resultant disturbance comes
   # from at rate gain × error, at most max_turn_rate (rad/s), with a slow filter on the force.

@@ -602,12 +602,13 @@ def test_weathervane_converges_into_the_current(setup):
 
 
 def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
-                     t_end_s: float = 400.0, dt: float = 0.1):
+                     t_end_s: float = 400.0, dt: float = 0.1, lag_m: float = 0.0):
     """LOITER at the origin with a kinematic hull in a current: the boat moves at its speed
     through the water along its heading plus the current (it cannot push sideways), turns
     towards the reference heading with a 3 s lag (≤ 0.2 rad/s) and closes the along-axis error
-    to the reference point with surge (the MPC's job, here with the current's axial part known).
-    Returns (t, x, y, ψ, ψ_h) per tick."""
+    to the reference point with surge (the MPC's job, here with the current's axial part known),
+    settling ``lag_m`` behind it (a controller with a steady along-axis offset, as the MPC has
+    on the navigation filter's estimate). Returns (t, x, y, ψ, ψ_h) per tick."""
     x = y = 0.0
     psi = psi0
     cn, ce = current_ne
@@ -623,7 +624,7 @@ def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
         c, s_ = math.cos(psi), math.sin(psi)
         r = max(-0.2, min(0.2, float(wrap_pi(ref.psi_rad - psi)) / 3.0))
         e_ax = (ref.x_m - x) * c + (ref.y_m - y) * s_
-        u_w = max(-0.5, min(1.5, 0.3 * e_ax - (cn * c + ce * s_)))
+        u_w = max(-0.5, min(1.5, 0.3 * (e_ax - lag_m) - (cn * c + ce * s_)))
         vn, ve = u_w * c + cn, u_w * s_ + ce
         ug, vg = vn * c + ve * s_, -vn * s_ + ve * c
         x, y, psi = x + vn * dt, y + ve * dt, float(wrap_pi(psi + r * dt))
@@ -766,6 +767,41 @@ def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup
         assert np.hypot(run[:, 1], run[:, 2]).max() < 8.0, psi0
         rate = np.diff(np.unwrap(run[:, 4])) / 0.1
         assert np.abs(rate).max() <= p.max_turn_rate_rad_s + 1e-9
+
+
+def _with_along_integral(setup, gain_per_s: float, max_shift_m: float = 5.0):
+    hull, alloc, limits, gcfg = setup
+    sk = gcfg.station_keeping
+    pe = sk.pendulum.model_copy(update={"along_integral_gain_per_s": gain_per_s,
+                                        "max_along_shift_m": max_shift_m})
+    cfg = gcfg.model_copy(update={"station_keeping": sk.model_copy(update={"pendulum": pe})})
+    return Guidance(hull, limits, ORIGIN, cfg, alloc=alloc)
+
+
+def test_pendulum_hold_takes_out_a_steady_along_axis_offset(setup):
+    """The along-axis integral (station_keeping.pendulum.along_integral_gain_per_s) moves the
+    reference point ahead of P until the boat sits on P: a follower that settles 2 m behind its
+    reference ends within 0.3 m of P with it, and 2 m off without it (the MPC on the filter's
+    estimate sat 2.1–2.6 m behind its point in current and wind, docs/guidance.md). The shift
+    is bounded by max_along_shift_m, and starts from zero at every new hold."""
+    cur = (0.5 * math.cos(math.radians(45)), 0.5 * math.sin(math.radians(45)))
+    default = setup[3].station_keeping.pendulum.along_integral_gain_per_s
+    assert default > 0.0
+    for gain, bound, lo, hi in ((default, 5.0, 0.0, 0.3), (0.0, 5.0, 1.8, 2.2),
+                                (default, 1.0, 0.8, 1.2)):
+        g = _with_along_integral(setup, gain, bound)
+        run = _hold_in_current(g, 0.0, cur, t_end_s=500.0, lag_m=2.0)
+        late = run[run[:, 0] >= 400.0]
+        d = np.hypot(late[:, 1], late[:, 2])
+        assert lo <= d.min() and d.max() <= hi, (gain, bound, d.min(), d.max())
+        # bow still into the current: the shift is along the axis, not across it
+        assert np.all(np.abs(wrap_pi(late[:, 3] - math.radians(225.0))) < 0.05)
+    assert g._sk_along == pytest.approx(-1.0)  # at its bound, ahead of P
+    nav = VesselState(600.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    g.update(600.0, nav, GuidanceRequest(600.0, GuidanceMode.HOLD, 2.0))
+    g.update(600.1, nav, GuidanceRequest(600.1, GuidanceMode.LOITER, 2.0,
+                                         target_ned_m=(0.0, 0.0)))
+    assert g._sk_along == 0.0  # a new hold starts without the old one's shift
 
 
 @pytest.mark.slow
@@ -966,6 +1002,14 @@ def test_station_reference_integral_shifts_the_heading():
      "station_keeping.pendulum.lateral_rate_time_s"),
     ("    lateral_rate_time_s: 10.0", "    lateral_rate_time_s: 10.0\n    lateral_rate: 1.0",
      "station_keeping.pendulum.lateral_rate"),
+    ("    along_integral_gain_per_s: 0.", "    along_integral_gain_per_s: -0.",
+     "station_keeping.pendulum.along_integral_gain_per_s"),
+    ("    max_along_shift_m: 5.0", "    max_along_shift_m: -1.0",
+     "station_keeping.pendulum.max_along_shift_m"),
+    ("    max_along_shift_m: 5.0            # m\n", "",
+     "station_keeping.pendulum.max_along_shift_m"),
+    ("    along_integral_max_turn_rate_rad_s: 0.02", "    along_integral_max_turn_rate_rad_s: 2",
+     "station_keeping.pendulum.along_integral_max_turn_rate_rad_s"),
     ("direct_join_heading_deg: 20.0", "direct_join_heading_deg: 120.0",
      "rejoin.direct_join_heading_deg"),
     ("  max_corner_offset_m: null\n", "  max_corner_offset_m: 0.0\n",

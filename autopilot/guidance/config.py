@@ -104,6 +104,9 @@ class PendulumParams(_S):
     max_turn_rate_rad_s: float = _f(0.0, 1.0, open_lo=True)
     rate_slew_time_s: float = _f(0.0, 600.0, open_lo=True)
     lateral_rate_time_s: float = _f(0.0, 600.0)
+    along_integral_gain_per_s: float = _f(0.0, 1.0)
+    max_along_shift_m: float = _f(0.0, 100.0)
+    along_integral_max_turn_rate_rad_s: float = _f(0.0, 1.0)
 
 
 class StationKeepingParams(_S):

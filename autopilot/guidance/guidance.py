@@ -313,6 +313,7 @@ class Guidance:
         self._mission_id: int | None = None
         self._crab = 0.0  # crab angle at the reference now (status)
         self._sk_int = 0.0  # integral of the offset from the hold axis (station keeping), m·s
+        self._sk_along = 0.0  # the pendulum hold's along-axis shift of its point, m
         # turn on the spot before a plan: (t0, x, y, ψ0, turn, waypoints, origin, reason)
         self._pivot: tuple | None = None
 
@@ -474,6 +475,7 @@ class Guidance:
         self._sk = (PendulumHeading(sk.pendulum, sk.lookahead_m, sk.max_correction_rad, psi)
                     if sk.heading_law == "pendulum" else Weathervane(sk, psi))
         self._sk_int = 0.0
+        self._sk_along = 0.0
         self._pivot = None
         self._sk_point = (x, y)
         events.append(StationKeepingStarted(t_s, x, y, psi))
@@ -798,10 +800,23 @@ class Guidance:
                                             nav.u_m_s * sb + nav.v_m_s * cb)
                 self._sk.step(dt, e, e_dot)
                 ph, rate0 = self._sk.psi_rad, self._sk.rate_rad_s
-                # the reference point P moved abeam of the boat (only the along-axis error is
-                # the MPC's), the heading ψ_h + c at the offset now, turning at ψ̇_h
-                sx, sy, c_now = station_reference(px, py, ph, nav.x_m, nav.y_m,
-                                                  sk.lookahead_m, sk.max_correction_rad)
+                ch, shh = math.cos(ph), math.sin(ph)
+                ka = sk.pendulum.along_integral_gain_per_s
+                if (dt > 0.0 and ka > 0.0
+                        and abs(rate0) <= sk.pendulum.along_integral_max_turn_rate_rad_s):
+                    # the boat's offset ahead of P along the hold axis, integrated while the
+                    # hold heading is settled: the shift of the reference point that takes out
+                    # a steady along-axis offset (while the axis swings, "along" turns with it,
+                    # and the shifted point circling P drove a kinematic hull round: frozen)
+                    along = (nav.x_m - px) * ch + (nav.y_m - py) * shh
+                    lim = sk.pendulum.max_along_shift_m
+                    self._sk_along = sat(self._sk_along + ka * along * dt, -lim, lim)
+                # the reference point P (shifted against the steady offset) moved abeam of the
+                # boat (only the along-axis error is the MPC's), the heading ψ_h + c at the
+                # offset now, turning at ψ̇_h
+                sx, sy, c_now = station_reference(px - self._sk_along * ch,
+                                                  py - self._sk_along * shh, ph, nav.x_m,
+                                                  nav.y_m, sk.lookahead_m, sk.max_correction_rad)
                 return self._still_window(t_s, times, sx, sy, ph + c_now + rate0 * times,
                                           np.full(times.size, rate0), "station", nav, events)
             if dt > 0.0 and sk.current_gain_per_s2 > 0.0:
