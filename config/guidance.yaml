@@ -132,17 +132,20 @@ station_keeping:
     # İ = −k_a · (the boat's offset ahead of P along ψ_h), |I| ≤ max_along_shift_m, I = 0 at
     # every new hold. On the navigation filter's estimate the MPC settled 2.1–2.6 m behind its
     # point in current and wind (on the true state 0.1 m; the filter's velocity error moves the
-    # MPC's along-axis balance, and more so the heavier its surge-error weight: 1.35 m with
+    # MPC's along-axis balance, the more the heavier its surge-error weight: 1.35 m with
     # q_u_error 1e4). Measured (docs/guidance.md, "LOITER: integral action along the hold
     # axis"), usv-demo --inprocess --loiter-s 300, seeds 1–10, true p95: without waves median
-    # 3.39 → 2.55 m with 0.03 (≤ 3 m on 4 → 8 of 10); in the default sea 2.85 → 3.10 m (7 → 4),
-    # the receiver's drift deciding which seeds gain. 0 turns it off.
+    # 3.39 → 2.75 m (≤ 3 m on 4 → 7 of 10; the estimate held within 0.75–2.0 m after the first
+    # minute instead of 2.8–3.2 m); in the default sea 2.85 → 2.93 m (7 → 6), the receiver's
+    # drift deciding which seeds gain. 0 turns it off.
     along_integral_gain_per_s: 0.03   # s⁻¹
     max_along_shift_m: 5.0            # m
     # rad/s; the integral is frozen while the hold heading turns faster (the first swing into
-    # the current, a wind shift): "along" turns with the axis, and a shifted point circling P
-    # drove the kinematic hull of tests/test_guidance.py round and round
-    along_integral_max_turn_rate_rad_s: 0.02
+    # the current at up to max_turn_rate_rad_s, a wind shift): "along" turns with the axis, and
+    # without the freeze the shifted point circling P drove the kinematic hull of
+    # tests/test_guidance.py round and round. 0.02 (below the heading's noise) froze it half the
+    # time: the estimate stayed 0.3–0.6 m behind.
+    along_integral_max_turn_rate_rad_s: 0.1
   # The force law's gains (heading_law: force):
   # Weathervane: the hold heading turns towards the direction the resultant disturbance comes
   # from at rate gain × error, at most max_turn_rate (rad/s), with a slow filter on the force.

@@ -2,14 +2,15 @@
 AUTO (docs/guidance.md, "LOITER" and "LOITER entered under way").
 
     .venv/bin/python scripts/loiter_study.py [--seeds 1-10] [--entries rest,adrift10,auto2]
-        [--loiter-s 300] [--jobs J] [--json FILE]
+        [--loiter-s 300] [--no-waves] [--jobs J] [--json FILE]
 
 Each run is `usv-demo --inprocess --controller rdo-mpc --seed S --loiter-s 300` with, per entry,
 ``rest`` (nothing else), ``adriftT`` (``--loiter-after-s T``: T s adrift, disarmed, first) or
 ``autoU`` (``--cruise U --loiter-from-auto-s 60``: 60 s of the mission in AUTO at U m/s, then
 LOITER under way, held at the stopping point). It prints, per entry, the true p95 distance from
 the held point over the whole hold and after its first minute, per seed, with the median and
-how many seeds are within the issue's 3 m. The runs are deterministic (lockstep on the plant's
+how many seeds are within the issue's 3 m. ``--no-waves`` runs them in current and wind
+only (``usv-demo --no-waves``: the issue's setting for station keeping). The runs are deterministic (lockstep on the plant's
 clock); --jobs J > 1 runs them on a Dask LocalCluster of J workers on 127.0.0.1 (the `study`
 extra), as `usv-sim study` does; --jobs 1 in this process.
 """
@@ -64,13 +65,15 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def one_run(job: tuple[str, int, float]) -> dict:
-    """One LOITER run on the product path; the summary of `usv-demo --inprocess --loiter-s`."""
+def one_run(job: tuple) -> dict:
+    """One LOITER run on the product path; the summary of `usv-demo --inprocess --loiter-s`.
+    ``job`` is (entry, seed, loiter_s) or (entry, seed, loiter_s, no_waves)."""
     from sitl.usv_demo import run_inprocess
 
-    entry, seed, loiter_s = job
+    entry, seed, loiter_s = job[:3]
+    no_waves = bool(job[3]) if len(job) > 3 else False
     kind, value = parse_entry(entry)
-    kw: dict = {"loiter_s": loiter_s}
+    kw: dict = {"loiter_s": loiter_s, "no_waves": no_waves}
     if kind == "adrift":
         kw["loiter_after_s"] = value
     elif kind == "auto":
@@ -80,7 +83,7 @@ def one_run(job: tuple[str, int, float]) -> dict:
                                      log=lambda _m: None, **kw)
     return {"entry": entry, "seed": seed, **{k: summary.get(k) for k in (
         "p95_distance_m", "p95_distance_after_60s_m", "max_distance_m", "speed_at_switch_m_s",
-        "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m")}}
+        "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m", "waves")}}
 
 
 def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
@@ -112,6 +115,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--entries", default="rest,adrift10,adrift60,auto2,auto3",
                     help="comma-separated: rest, adriftT, autoU (default: all five)")
     ap.add_argument("--loiter-s", type=float, default=300.0, help="hold time (default 300 s)")
+    ap.add_argument("--no-waves", action="store_true",
+                    help="current and wind only (the issue's setting for station keeping)")
     ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
     ap.add_argument("--json", default=None, help="write the runs and the summary here")
     a = ap.parse_args(argv)
@@ -129,7 +134,7 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"loiter_study: {exc}", file=sys.stderr)
         return 2
-    jobs = [(e, s, a.loiter_s) for e in entries for s in seeds]
+    jobs = [(e, s, a.loiter_s, a.no_waves) for e in entries for s in seeds]
     runs = _run_jobs(jobs, a.jobs, "LOITER study", fn=one_run)
     table = summarise(runs, entries)
     for row in table:

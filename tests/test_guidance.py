@@ -1008,7 +1008,7 @@ def test_station_reference_integral_shifts_the_heading():
      "station_keeping.pendulum.max_along_shift_m"),
     ("    max_along_shift_m: 5.0            # m\n", "",
      "station_keeping.pendulum.max_along_shift_m"),
-    ("    along_integral_max_turn_rate_rad_s: 0.02", "    along_integral_max_turn_rate_rad_s: 2",
+    ("    along_integral_max_turn_rate_rad_s: 0.1", "    along_integral_max_turn_rate_rad_s: 2",
      "station_keeping.pendulum.along_integral_max_turn_rate_rad_s"),
     ("direct_join_heading_deg: 20.0", "direct_join_heading_deg: 120.0",
      "rejoin.direct_join_heading_deg"),

@@ -73,3 +73,14 @@ def test_the_printed_table_counts_seeds(tmp_path, capsys):
     assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "70", "--jobs", "1"]) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]
     assert line.count("/1") == 2, line
+
+
+def test_no_waves_runs_in_current_and_wind_only():
+    """--no-waves (the issue's setting): the plant runs without waves, as usv-demo --no-waves
+    does; the default keeps them."""
+    from scripts.loiter_study import one_run
+
+    calm = one_run(("rest", 1, 5.0, True))
+    sea = one_run(("rest", 1, 5.0))
+    assert calm["waves"] is False and sea["waves"] is True
+    assert calm["p95_distance_m"] != sea["p95_distance_m"]
