@@ -136,7 +136,7 @@ station_keeping:
     # q_u_error 1e4). Measured (docs/guidance.md, "LOITER: integral action along the hold
     # axis"), usv-demo --inprocess --loiter-s 300, seeds 1–10, true p95: without waves median
     # 3.39 → 2.75 m (≤ 3 m on 4 → 7 of 10; the estimate held within 0.75–2.0 m after the first
-    # minute instead of 2.8–3.2 m); in the default sea 2.85 → 2.93 m (7 → 6), the receiver's
+    # minute instead of 2.8–3.2 m); in the default sea 2.85 → 2.92 m (7 → 6), the receiver's
     # drift deciding which seeds gain. 0 turns it off.
     along_integral_gain_per_s: 0.03   # s⁻¹
     max_along_shift_m: 5.0            # m
