@@ -10,9 +10,9 @@ Each run is `usv-demo --inprocess --controller rdo-mpc --seed S --loiter-s 300` 
 LOITER under way, held at the stopping point). It prints, per entry, the true p95 distance from
 the held point over the whole hold and after its first minute, per seed, with the median and
 how many seeds are within the issue's 3 m. ``--no-waves`` runs them in current and wind
-only (``usv-demo --no-waves``: the issue's setting for station keeping). The runs are deterministic (lockstep on the plant's
-clock); --jobs J > 1 runs them on a Dask LocalCluster of J workers on 127.0.0.1 (the `study`
-extra), as `usv-sim study` does; --jobs 1 in this process.
+only (``usv-demo --no-waves``: the issue's setting for station keeping). The runs are
+deterministic (lockstep on the plant's clock); --jobs J > 1 runs them on a Dask LocalCluster of
+J workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1 in this process.
 """
 
 from __future__ import annotations
