@@ -143,6 +143,9 @@ class GuidanceStatus:
     crab_rad: float = 0.0  # ψ offset into the current at the reference (ψ_d = χ − crab)
     current_n_m_s: float = 0.0  # the integral current estimate (NED, m/s)
     current_e_m_s: float = 0.0
+    # station keeping: how far the reference point is moved ahead of the hold point along the
+    # hold axis by the along-axis integral (m; 0 off, NaN when not holding)
+    hold_shift_m: float = math.nan
 
 
 @dataclass(frozen=True, slots=True)
@@ -945,6 +948,7 @@ class Guidance:
             crab_rad=self._crab,
             current_n_m_s=float(self._c_int[0]),
             current_e_m_s=float(self._c_int[1]),
+            hold_shift_m=-self._sk_along if sk is not None else nan,
         )
 
 
