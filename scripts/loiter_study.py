@@ -83,7 +83,8 @@ def one_run(job: tuple) -> dict:
                                      log=lambda _m: None, **kw)
     return {"entry": entry, "seed": seed, **{k: summary.get(k) for k in (
         "p95_distance_m", "p95_distance_after_60s_m", "max_distance_m", "speed_at_switch_m_s",
-        "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m", "waves")}}
+        "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m",
+        "p95_estimate_distance_after_60s_m", "waves")}}
 
 
 def summarise(runs: list[dict], entries: list[str]) -> list[dict]:

@@ -484,7 +484,8 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
     past = 0.0  # how far the boat ran past the point along its course at the switch
     log(f"usv-demo: LOITER at sim t = {t0:.1f} s ({name}), holding for {loiter_s:g} s")
     d: list[tuple[float, float]] = []
-    d_est: list[float] = []  # the estimate's distance from the point it was at (what control sees)
+    # the estimate's distance from the point it was at (what control sees), with its time
+    d_est: list[tuple[float, float]] = []
     while io.node.t_s < t0 + loiter_s:
         step()
         s_ = io.node.plant.state
@@ -492,7 +493,8 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
         past = max(past, (s_.x_m - px) * math.cos(chi) + (s_.y_m - py) * math.sin(chi))
         e_ = nav_filter.last.state if nav_filter.last is not None else None
         if e0 is not None and e_ is not None:
-            d_est.append(math.hypot(e_.x_m - e0.x_m - ahead[0], e_.y_m - e0.y_m - ahead[1]))
+            d_est.append((s_.t_s - t0,
+                          math.hypot(e_.x_m - e0.x_m - ahead[0], e_.y_m - e0.y_m - ahead[1])))
     truth.close()
     dist = sorted(x for _, x in d)
     late = sorted(x for t, x in d if t >= 60.0)
@@ -507,7 +509,9 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
                "max_past_point_m": round(past, 3),
                "p95_distance_m": p95(dist), "max_distance_m": round(dist[-1], 3),
                "p95_distance_after_60s_m": p95(late),
-               "p95_estimate_distance_m": p95(sorted(d_est)), "sim_time_s": io.node.t_s,
+               "p95_estimate_distance_m": p95(sorted(x for _, x in d_est)),
+               "p95_estimate_distance_after_60s_m": p95(sorted(x for t, x in d_est if t >= 60.0)),
+               "sim_time_s": io.node.t_s,
                "harness": "inprocess-lockstep", "seed": seed, "calm": calm,
                "waves": io.node.plant.environment.waves_on}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
