@@ -40,6 +40,7 @@ from autopilot.messages import ActuatorCommand, VesselState
 from drivers.mavlink_link import LinkError
 from drivers.mavlink_signing import SigningKeyError
 from explorer_config import default_path
+from sitl.environment import EnvironmentToggles
 from sitl.plant import Plant
 
 CAN_SITL_CONFIG_PATH = default_path("can_sitl.yaml")  # shipped as package data
@@ -179,6 +180,9 @@ class InProcessCanPlant:
         Validated vessel configuration.
     seed, env_enabled, speedup, wall
         As :class:`InProcessPlant`.
+    toggles
+        Current, wind and waves switched individually (``usv-demo --no-waves``), as
+        :class:`~sitl.plant.Plant` takes them.
     candump
         Candump ``.log`` of the autopilot's side of the bus (None: none).
     channel
@@ -194,6 +198,7 @@ class InProcessCanPlant:
         *,
         seed: int | None = None,
         env_enabled: bool = True,
+        toggles: EnvironmentToggles | None = None,
         speedup: float = 1.0,
         candump: Path | None = None,
         channel: str | None = None,
@@ -223,7 +228,7 @@ class InProcessCanPlant:
         self.io = CanIO(ap_cfg, CAN_SITL_CONFIG_PATH, endpoint=ap_ep, candump=candump)
         self._plant_ep = CanEndpoint(open_bus(bus))
         self.node = PlantNode(cfg, sitl_cfg, db, self._plant_ep, seed=seed,
-                              env_enabled=env_enabled)
+                              env_enabled=env_enabled, toggles=toggles)
         self.speedup = float(speedup)
         self.lagging_calls = 0
         self._wall = wall

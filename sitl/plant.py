@@ -330,15 +330,6 @@ class Plant:
         )
 
 
-def without_waves(cfg: ExplorerConfig) -> ExplorerConfig:
-    """``cfg`` with the waves off and everything else as it is: current and wind only (the
-    ``--no-waves`` of ``usv-sitl run`` and ``usv-demo``; issue 10's station-keeping setting,
-    "a 0.5 m/s current and 8 m/s wind")."""
-    env = cfg.environment
-    return cfg.model_copy(update={"environment": env.model_copy(
-        update={"waves": env.waves.model_copy(update={"enabled": False})})})
-
-
 def _make_flow_load(p: HullParams, env: Environment):
     """Current + wind load (X N, Y N, N N·m) at heading (cos ψ, sin ψ) and ground velocity
     (u, v, r), given ``fv`` = :attr:`Environment.flow_velocities_ned_m_s` of this step: the

@@ -52,7 +52,8 @@ from drivers.measurements import GnssFix, HeadingMeasurement, Measurement, YawRa
 from drivers.nav_can import SID_MODULO, NavAddresses, NavCanEncoder
 from sitl.can_config import DEFAULT_SITL_CAN_CONFIG_PATH, SitlCanConfig, load_sitl_can_config
 from sitl.can_drives import SimulatedDrives
-from sitl.plant import Plant, without_waves
+from sitl.environment import EnvironmentToggles
+from sitl.plant import Plant
 from sitl.sensors import SensorSuite
 
 # 20 Hz exchange step (the plant integrates it in RK4 steps of 0.01 s). 0.05 s is the period of
@@ -145,6 +146,9 @@ class PlantNode:
         Seed of the environment and of the sensor noise.
     env_enabled
         False: calm water.
+    toggles
+        Current, wind and waves switched individually (``--no-waves``), as :class:`Plant` takes
+        them.
     step_s
         Physics and sensor step, s of simulation time.
     """
@@ -158,13 +162,14 @@ class PlantNode:
         *,
         seed: int | None = None,
         env_enabled: bool = True,
+        toggles: EnvironmentToggles | None = None,
         step_s: float = DEFAULT_STEP_S,
     ) -> None:
         if not (math.isfinite(step_s) and 0.0 < step_s <= 0.1):
             raise ValueError(f"step_s must be in (0, 0.1] s, got {step_s!r}")
         self.step_s = float(step_s)
         seed = cfg.simulation.seed if seed is None else int(seed)
-        self.plant = Plant(cfg, seed=seed, env_enabled=env_enabled)
+        self.plant = Plant(cfg, seed=seed, env_enabled=env_enabled, toggles=toggles)
         h = cfg.vehicle.home
         self.origin = GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
         self.sensors = SensorSuite(cfg, self.origin, seed)
@@ -326,8 +331,6 @@ def run_command(a: argparse.Namespace) -> int:
         return 2
     try:
         cfg = load_config(a.config)
-        if a.no_waves:
-            cfg = without_waves(cfg)
         can_cfg = load_sitl_can_config(a.can_config)
         can_cfg = with_bus_overrides(can_cfg, a.can_config, a.bus, a.gateway_port)
         db = load_database(resolve_dbc(a.can_config, can_cfg.dbc))
@@ -346,11 +349,13 @@ def run_command(a: argparse.Namespace) -> int:
     truth = None
     try:
         node = PlantNode(cfg, can_cfg, db, endpoint, seed=a.seed, env_enabled=not a.calm,
+                         toggles=EnvironmentToggles(waves=False) if a.no_waves else None,
                          step_s=a.step_s)
         truth = TruthCsv(a.truth_csv, node.origin) if a.truth_csv else None
         _log(f"{READY_LINE} on {can_cfg.bus.interface} at {a.speedup:g}x real time, step "
              f"{a.step_s:g} s, watchdog {can_cfg.drives.watchdog_period_s:g} s"
-             + (", calm water" if a.calm else "") + (", no waves" if a.no_waves else ""))
+             + (", calm water" if a.calm else "")
+             + (", no waves" if not (a.calm or node.plant.environment.waves_on) else ""))
         wall_s, behind = run_paced(node, a.speedup, stop.is_set, duration_s=a.duration_s,
                                    on_step=truth.write if truth else None)
         e2e = node.drives.e2e_counts

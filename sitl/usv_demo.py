@@ -66,8 +66,8 @@ from pymavlink import mavutil
 from autopilot.config import load_config
 from autopilot.vehicle.geo import GeoOrigin
 from drivers.can_bus import BusConfigError, parse_bus_spec
+from sitl.environment import EnvironmentToggles
 from sitl.launch import SitlSystem
-from sitl.plant import without_waves
 
 ROVER_AUTO = 10  # ArduPilot Rover custom mode numbers (docs/mavlink.md)
 MAX_SPEEDUP = 20.0
@@ -291,8 +291,6 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
     cfg = load_config()
-    if no_waves:
-        cfg = without_waves(cfg)
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
     argv = ["--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(run_dir / "state"),
@@ -301,6 +299,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         argv += ["--controller", controller]
     args = ap_parser().parse_args(argv)
     io = InProcessCanPlant(cfg, seed=seed, env_enabled=not calm,
+                           toggles=EnvironmentToggles(waves=False) if no_waves else None,
                            candump=run_dir / "autopilot.log", wall=_WallOfSteps(0.05))
     wall = io._wall
     assert isinstance(wall, _WallOfSteps)

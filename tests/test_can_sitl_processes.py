@@ -56,6 +56,19 @@ def _sitl(gw: GatewayProcess, tmp: Path, *extra: str) -> tuple[subprocess.Popen,
     return p, log
 
 
+# ============================================================================ environment
+def test_can_plant_process_no_waves_runs_current_and_wind_only(gateway, tmp_path):
+    """``usv-sitl run --no-waves``: the plant process's ready line, written from its own
+    environment, says it runs without waves (and nothing of the kind without the flag)."""
+    for extra, says in ((("--no-waves",), True), ((), False)):
+        p, log = _sitl(gateway, tmp_path, "--speedup", "2", *extra)
+        try:
+            ready = next(x for x in log.read_text().splitlines() if "usv-sitl: running" in x)
+            assert ("no waves" in ready) is says, ready
+        finally:
+            stop_process(p)
+
+
 # =============================================================================== watchdog
 def _plant_view(log: Path, db, epoch: str):
     """From the plant's own candump: (sim time of every valid command received, every port

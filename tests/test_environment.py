@@ -368,17 +368,23 @@ def test_relative_motion_wave_check_is_the_plants_wave_load_at_rest():
         assert (np.std(ours) < 0.9 * np.std(plant_y)) == smaller
 
 
-def test_without_waves_turns_the_waves_off_and_keeps_current_and_wind(cfg):
-    """``--no-waves`` (usv-sitl run, usv-demo): the plant's environment has current and wind as
-    configured and no wave load; nothing else in the config changes."""
-    from sitl.plant import Plant, without_waves
+def test_no_waves_toggles_reach_the_can_plant_and_keep_current_and_wind(cfg):
+    """``--no-waves`` (usv-sitl run, usv-demo): the CAN plant (PlantNode, through
+    InProcessCanPlant) built with the waves toggled off has current and wind as configured and
+    no wave load; without the toggles it has waves."""
+    from sitl.environment import EnvironmentToggles
+    from sitl.inprocess import InProcessCanPlant
 
-    calm_waves = without_waves(cfg)
     assert cfg.environment.waves.enabled  # the default sea has waves
-    assert not calm_waves.environment.waves.enabled
-    assert calm_waves.environment.current == cfg.environment.current
-    assert calm_waves.environment.wind == cfg.environment.wind
-    assert calm_waves.model_copy(update={"environment": cfg.environment}) == cfg
-    env = Plant(calm_waves, seed=3).environment
-    assert env.current_on and env.wind_on and not env.waves_on
-    assert Plant(cfg, seed=3).environment.waves_on
+    io = InProcessCanPlant(cfg, seed=3, toggles=EnvironmentToggles(waves=False))
+    try:
+        env = io.node.plant.environment
+        assert env.current_on and env.wind_on and not env.waves_on
+        assert env.wave_forces_step(0, 0.0, 0.0, 0.3, 0.0, 0.0) == (0.0,) * 6
+    finally:
+        io.close()
+    io = InProcessCanPlant(cfg, seed=3)
+    try:
+        assert io.node.plant.environment.waves_on
+    finally:
+        io.close()
