@@ -65,13 +65,12 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def one_run(job: tuple) -> dict:
+def one_run(job: tuple[str, int, float, bool]) -> dict:
     """One LOITER run on the product path; the summary of `usv-demo --inprocess --loiter-s`.
-    ``job`` is (entry, seed, loiter_s) or (entry, seed, loiter_s, no_waves)."""
+    ``job`` is (entry, seed, loiter_s, no_waves)."""
     from sitl.usv_demo import run_inprocess
 
-    entry, seed, loiter_s = job[:3]
-    no_waves = bool(job[3]) if len(job) > 3 else False
+    entry, seed, loiter_s, no_waves = job
     kind, value = parse_entry(entry)
     kw: dict = {"loiter_s": loiter_s, "no_waves": no_waves}
     if kind == "adrift":

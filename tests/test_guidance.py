@@ -796,15 +796,14 @@ def test_pendulum_hold_takes_out_a_steady_along_axis_offset(setup):
         assert lo <= d.min() and d.max() <= hi, (gain, bound, d.min(), d.max())
         # bow still into the current: the shift is along the axis, not across it
         assert np.all(np.abs(wrap_pi(late[:, 3] - math.radians(225.0))) < 0.05)
-    assert g._sk_along == pytest.approx(-1.0)  # at its bound, ahead of P
     o = g.update(500.1, VesselState(500.1, *run[-1, 1:4], 0.0, 0.0, 0.0),
                  GuidanceRequest(500.1, GuidanceMode.LOITER, 2.0, target_ned_m=(0.0, 0.0)))
-    assert o.status.hold_shift_m == pytest.approx(1.0, abs=0.01)  # reported for the logs
+    assert o.status.hold_shift_m == pytest.approx(1.0)  # at its bound, ahead of P
     nav = VesselState(600.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
     g.update(600.0, nav, GuidanceRequest(600.0, GuidanceMode.HOLD, 2.0))
-    g.update(600.1, nav, GuidanceRequest(600.1, GuidanceMode.LOITER, 2.0,
-                                         target_ned_m=(0.0, 0.0)))
-    assert g._sk_along == 0.0  # a new hold starts without the old one's shift
+    o = g.update(600.1, nav, GuidanceRequest(600.1, GuidanceMode.LOITER, 2.0,
+                                             target_ned_m=(0.0, 0.0)))
+    assert o.status.hold_shift_m == 0.0  # a new hold starts without the old one's shift
     o = g.update(600.2, nav, GuidanceRequest(600.2, GuidanceMode.GUIDED, 2.0,
                                              target_ned_m=(300.0, 0.0)))
     assert o.status.phase != "station" and math.isnan(o.status.hold_shift_m)  # not holding

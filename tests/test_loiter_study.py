@@ -56,6 +56,7 @@ def test_a_short_study_gives_what_usv_demo_gives(tmp_path):
                                 loiter_s=20.0, log=lambda _m: None)
     assert run["p95_distance_m"] == direct["p95_distance_m"]
     assert data["summary"][0]["median_p95_after_60s_m"] is None  # nothing after 60 s
+    assert run["p95_estimate_distance_after_60s_m"] is None
 
 
 def test_an_under_way_entry_flies_the_mission_first():
@@ -63,7 +64,7 @@ def test_an_under_way_entry_flies_the_mission_first():
     (seed 1 at 2 m/s: 1.85 m/s at the switch, the point 7.1 m ahead)."""
     from scripts.loiter_study import one_run
 
-    r = one_run(("auto2", 1, 10.0))
+    r = one_run(("auto2", 1, 10.0, False))
     assert r["entry"] == "auto2" and r["seed"] == 1
     assert r["speed_at_switch_m_s"] > 1.5 and r["hold_point_ahead_m"] > 3.0, r
 
@@ -81,6 +82,6 @@ def test_no_waves_runs_in_current_and_wind_only():
     from scripts.loiter_study import one_run
 
     calm = one_run(("rest", 1, 5.0, True))
-    sea = one_run(("rest", 1, 5.0))
+    sea = one_run(("rest", 1, 5.0, False))
     assert calm["waves"] is False and sea["waves"] is True
     assert calm["p95_distance_m"] != sea["p95_distance_m"]

@@ -316,7 +316,7 @@ class Guidance:
         self._mission_id: int | None = None
         self._crab = 0.0  # crab angle at the reference now (status)
         self._sk_int = 0.0  # integral of the offset from the hold axis (station keeping), m·s
-        self._sk_along = 0.0  # the pendulum hold's along-axis shift of its point, m
+        self._sk_shift = 0.0  # the pendulum hold's point moved ahead along its axis, m
         # turn on the spot before a plan: (t0, x, y, ψ0, turn, waypoints, origin, reason)
         self._pivot: tuple | None = None
 
@@ -478,7 +478,7 @@ class Guidance:
         self._sk = (PendulumHeading(sk.pendulum, sk.lookahead_m, sk.max_correction_rad, psi)
                     if sk.heading_law == "pendulum" else Weathervane(sk, psi))
         self._sk_int = 0.0
-        self._sk_along = 0.0
+        self._sk_shift = 0.0
         self._pivot = None
         self._sk_point = (x, y)
         events.append(StationKeepingStarted(t_s, x, y, psi))
@@ -813,12 +813,12 @@ class Guidance:
                     # and the shifted point circling P drove a kinematic hull round: frozen)
                     along = (nav.x_m - px) * ch + (nav.y_m - py) * shh
                     lim = sk.pendulum.max_along_shift_m
-                    self._sk_along = sat(self._sk_along + ka * along * dt, -lim, lim)
+                    self._sk_shift = sat(self._sk_shift - ka * along * dt, -lim, lim)
                 # the reference point P (shifted against the steady offset) moved abeam of the
                 # boat (only the along-axis error is the MPC's), the heading ψ_h + c at the
                 # offset now, turning at ψ̇_h
-                sx, sy, c_now = station_reference(px - self._sk_along * ch,
-                                                  py - self._sk_along * shh, ph, nav.x_m,
+                sx, sy, c_now = station_reference(px + self._sk_shift * ch,
+                                                  py + self._sk_shift * shh, ph, nav.x_m,
                                                   nav.y_m, sk.lookahead_m, sk.max_correction_rad)
                 return self._still_window(t_s, times, sx, sy, ph + c_now + rate0 * times,
                                           np.full(times.size, rate0), "station", nav, events)
@@ -948,7 +948,7 @@ class Guidance:
             crab_rad=self._crab,
             current_n_m_s=float(self._c_int[0]),
             current_e_m_s=float(self._c_int[1]),
-            hold_shift_m=-self._sk_along if sk is not None else nan,
+            hold_shift_m=self._sk_shift if sk is not None else nan,
         )
 
 
