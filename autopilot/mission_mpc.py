@@ -71,6 +71,24 @@ def mission_controller_set(ccfg: ControllerConfig, gcfg: GuidanceConfig) -> Cont
     })
 
 
+def build_mission_mpc(
+    ccfg: ControllerConfig, gcfg: GuidanceConfig, hull: HullParams, limits: InputLimits,
+    drive_lag_s: float,
+) -> RdoMpcController:
+    """The mission controller's RDO-MPC: :func:`mission_controller_set` with guidance.yaml's
+    ``mission_mpc`` options on the controller itself — the drives' lag ``drive_lag_s``
+    (``thrusters.time_constant_s``) in the prediction when ``model_actuator_lag``, and
+    model-based increments when ``model_increments``. The lockstep guidance harness
+    (``usv-sim mission|loiter``) builds the same."""
+    mm = gcfg.mission_mpc
+    return build_mpc_family(
+        "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, limits,
+        actuator_lag_s=drive_lag_s if mm.model_actuator_lag else 0.0,
+        model_increments=mm.model_increments,
+        increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
+    )
+
+
 def mission_input_limits(cfg: ExplorerConfig, alloc: Allocator | None = None) -> InputLimits:
     """The controller's box (Table 2 ∩ the thrusters' attainable set with rudders, over
     :data:`TAU_U_RANGE_N`) and Table 2's rates — the limits the lockstep scenarios use."""
@@ -178,8 +196,8 @@ class MpcMissionController:
         self._reset_loop()
 
     def _new_mpc(self) -> RdoMpcController:
-        return build_mpc_family("rdo-mpc", mission_controller_set(self._ccfg, self.guidance.cfg),
-                                self.hull, self.limits)
+        return build_mission_mpc(self._ccfg, self.guidance.cfg, self.hull, self.limits,
+                                 self.cfg.thrusters.time_constant_s)
 
     def _reset_loop(self) -> None:
         self._active = False

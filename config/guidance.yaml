@@ -201,3 +201,16 @@ mission_mpc:
   residual_filter_time_constant_s: 0.0
   # s; the notch wave filter on the fed-back (ψ_e, u, v, r) ("ours": 0 = off).
   wave_notch_period_s: 0.0
+  # The drives' first-order lag (thrusters.time_constant_s, 0.3 s) inside the MPC's prediction
+  # (ours; the paper's model has the input act at once). The MPC then knows that a yaw moment
+  # it asks for arrives over the next 0.3 s. Measured (docs/guidance.md, "The calm-water swing"):
+  # on the true state at 3 m/s in calm water the loop held the plan with 0.1 s of delay in the
+  # fed-back state and fell into a heading swing with 0.2 s; with a drive lag of 0.03 s it held
+  # with 0.2 s — the unmodelled lag took the loop's delay margin.
+  model_actuator_lag: true
+  # ΔX_k as the model's own step from this sample plus the low-passed residual of the measured
+  # increments (ours; the paper's Eq. 28 differences two samples). The difference of two noisy
+  # estimates is one period's noise, which the incremental model carries on as a trend over the
+  # horizon: 0.037 m/s of white noise on v then turned a 0.5 m plan RMS into 3.7 m.
+  model_increments: true
+  increment_residual_time_constant_s: 2.0  # s; the residual's low-pass (a steady disturbance)

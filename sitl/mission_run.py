@@ -36,12 +36,12 @@ from pymavlink.dialects.v20 import common as mavlink2
 from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import TrackingController
-from autopilot.control.params import build_mpc_family, load_controller_config
+from autopilot.control.params import load_controller_config
 from autopilot.gnc import stopping_point_ned_m
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest
 from autopilot.guidance.config import GuidanceConfig
 from autopilot.messages import AppliedWrench, VesselState, WrenchDemand
-from autopilot.mission_mpc import mission_controller_set
+from autopilot.mission_mpc import build_mission_mpc
 from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vessel import HullParams, steady_surge_thrust_N
 from mission.items import NAV_COMMANDS, MissionItem, position_deg
@@ -126,13 +126,14 @@ def _nav_items(items: tuple[MissionItem, ...]) -> int:
     return sum(1 for it in items[1:] if it.command in NAV_COMMANDS)
 
 
-def _controller(name: str, hull: HullParams, limits, guid: Guidance) -> TrackingController:
+def _controller(name: str, hull: HullParams, limits, guid: Guidance,
+                drive_lag_s: float) -> TrackingController:
     """The controller the harness flies: ``rdo-mpc`` exactly as the product's mission controller
-    runs it (:func:`autopilot.mission_mpc.mission_controller_set`: ``ours`` with guidance.yaml's
-    ``mission_mpc`` changes), the others as the lockstep scenarios build them."""
+    runs it (:func:`autopilot.mission_mpc.build_mission_mpc`: ``ours`` with guidance.yaml's
+    ``mission_mpc`` changes, the drives' lag ``drive_lag_s``), the others as the lockstep
+    scenarios build them."""
     if name == "rdo-mpc":
-        return build_mpc_family("rdo-mpc", mission_controller_set(load_controller_config(),
-                                                                  guid.cfg), hull, limits)
+        return build_mission_mpc(load_controller_config(), guid.cfg, hull, limits, drive_lag_s)
     return make_controller(name, hull, limits)
 
 
@@ -163,7 +164,8 @@ def run_mission(
     alloc = Allocator(geom)
     limits = input_limits(cfg, alloc)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
-    ctrl: TrackingController = _controller(controller, nominal, limits, guid)
+    ctrl: TrackingController = _controller(controller, nominal, limits, guid,
+                                           cfg.thrusters.time_constant_s)
     seqr = MissionSequencer(
         items, default_acceptance_radius_m=cfg.vehicle.navigation.acceptance_radius_m,
         default_loiter_radius_m=cfg.vehicle.navigation.loiter_radius_m,
@@ -308,7 +310,7 @@ def run_loiter(
     limits = input_limits(cfg, alloc)
     origin = GeoOrigin(cfg.vehicle.home.latitude_deg, cfg.vehicle.home.longitude_deg)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
-    ctrl = _controller(controller, nominal, limits, guid)
+    ctrl = _controller(controller, nominal, limits, guid, cfg.thrusters.time_constant_s)
     trim_N = steady_surge_thrust_N(nominal, start_speed_m_s)
     plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad),
                   nu0=(start_speed_m_s, 0.0, 0.0), thrust0_N=(0.5 * trim_N, 0.5 * trim_N))

@@ -91,6 +91,11 @@ class MpcSettings:
     # Weight on Δτ_r while the reference is a catch-up (ours: ``Trajectory.catch_up_end_s``,
     # autopilot/guidance/catch_up.py); None = ``r_diag[1]`` throughout (the paper).
     r_tau_r_catch_up: float | None = None
+    # The drives' first-order lag (s) on the input, inside the prediction (ours, option: the
+    # mission controller's ``mission_mpc.model_actuator_lag``). 0 = the input acts at once (the
+    # paper's model). With a lag T the incremental state gains the delivered input's increment:
+    # see :func:`lag_augment`.
+    actuator_lag_s: float = 0.0
 
     @property
     def r_diag_catch_up(self) -> tuple[float, float]:
@@ -107,6 +112,15 @@ class MpcSettings:
                 f"r_tau_r_catch_up must be a finite number > 0 or None, "
                 f"got {self.r_tau_r_catch_up!r}"
             )
+        if not (math.isfinite(self.actuator_lag_s) and 0.0 <= self.actuator_lag_s <= 10.0):
+            raise ValueError(
+                f"actuator_lag_s must be a number of seconds in [0, 10], "
+                f"got {self.actuator_lag_s!r}"
+            )
+        if self.actuator_lag_s > 0.0 and self.prestabilise:
+            raise ValueError("actuator_lag_s > 0 is not supported with prestabilise (the "
+                             "pre-stabilised prediction has no drive-lag states); "
+                             "set one of them off")
         if self.qp_solver not in ("osqp", "daqp"):
             raise ValueError(f"qp_solver must be 'osqp' or 'daqp', got {self.qp_solver!r}")
         if self.horizon_nc < 1 or self.horizon_np < self.horizon_nc:
@@ -317,6 +331,44 @@ def step_model(
     return ref_window, np.eye(6) + ts * ac, ts * bc, dc
 
 
+def lag_coefficients(period_s: float, lag_s: float) -> tuple[float, float]:
+    """(α, β) of a first-order lag T sampled at T_s with the input held over each period:
+    the delivered value moves by α = 1 − e^(−T_s/T) of the way to the command per period, and
+    its mean over the period is (1 − β) of the start value plus β of the command,
+    β = 1 − (T/T_s) α."""
+    if lag_s <= 0.0:
+        return 1.0, 1.0
+    alpha = -math.expm1(-period_s / lag_s)
+    return alpha, 1.0 - lag_s / period_s * alpha
+
+
+def lag_augment(
+    a: np.ndarray, b: np.ndarray, dc: np.ndarray, period_s: float, lag_s: float
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The incremental model with the drives' lag T on the input (``lag_s`` > 0).
+
+    The hull sees the delivered input τ_a, which follows the command U through
+    τ_a,k+1 = (1 − α) τ_a,k + α U_k; over period k it sees the mean (1 − β) τ_a,k + β U_k
+    (:func:`lag_coefficients`). In increments, with ΔX' = [ΔX; Δτ_a]:
+
+        ΔX_{k+1}  = A ΔX_k + (1 − β) B Δτ_a,k + β B ΔU_k
+        Δτ_a,k+1 = (1 − α) Δτ_a,k + α ΔU_k
+
+    Returns (A' (n+2, n+2), B' (n+2, 2), Δc' (N_p, n+2)); the outputs stay rows 0–2 of X."""
+    alpha, beta = lag_coefficients(period_s, lag_s)
+    n = a.shape[0]
+    a2 = np.zeros((n + 2, n + 2))
+    a2[:n, :n] = a
+    a2[:n, n:] = (1.0 - beta) * b
+    a2[n:, n:] = (1.0 - alpha) * np.eye(2)
+    b2 = np.zeros((n + 2, 2))
+    b2[:n] = beta * b
+    b2[n:] = alpha * np.eye(2)
+    dc2 = np.zeros((dc.shape[0], n + 2))
+    dc2[:, :n] = dc
+    return a2, b2, dc2
+
+
 def refine_active_set(
     p: np.ndarray,
     q: np.ndarray,
@@ -466,10 +518,12 @@ class IncrementalMpc:
         self._lo_all = np.array(self._lo_idx)
 
         self._nblk = int(np.ceil((npred + 1) / self._blk))
-        self._pw = np.empty((self._blk, 6, 6))  # work arrays of the prediction
-        self._pw[0] = np.eye(6)
-        self._big = np.empty((self._nblk, 6, 6))
-        self._big[0] = np.eye(6)
+        # the incremental state: ΔX (6), plus the delivered input's increment with a drive lag
+        self.nx = nx = 6 if settings.actuator_lag_s <= 0.0 else 8
+        self._pw = np.empty((self._blk, nx, nx))  # work arrays of the prediction
+        self._pw[0] = np.eye(nx)
+        self._big = np.empty((self._nblk, nx, nx))
+        self._big[0] = np.eye(nx)
         self._inf = np.full(2 * nc, np.inf)
         # outputs: x_e, y_e, ψ_e, then r − r_d and u − u_d when weighted
         self._out = [0, 1, 2]
@@ -499,15 +553,16 @@ class IncrementalMpc:
         self._sfull = self._scale[self._tile]
         self._diag = np.diag_indices(2 * nc)
         self._set_r(self._r)
-        qt = np.zeros((9, 9))
-        qt[6:, 6:] = np.diag(settings.q_diag)
+        qt = np.zeros((nx + 3, nx + 3))
+        qt[nx:, nx:] = np.diag(settings.q_diag)
         self._qt = qt
-        self._at = np.zeros((9, 9))
-        self._at[6:, 6:] = np.eye(3)
-        self._bt = np.zeros((9, 2))
+        self._at = np.zeros((nx + 3, nx + 3))
+        self._at[nx:, nx:] = np.eye(3)
+        self._bt = np.zeros((nx + 3, 2))
         self._prev_plan: np.ndarray | None = None
         self._p_term: np.ndarray | None = None
-        self.last_model: tuple[np.ndarray, np.ndarray] | None = None  # (A, B) of the last solve
+        # (A, B) of the last solve: the hull's 6-state model, without the drive lag's states
+        self.last_model: tuple[np.ndarray, np.ndarray] | None = None
         self._prob: osqp.OSQP | object | None = None  # object: _DAQP_SET_UP
         self._p_idx: np.ndarray | None = None
         self._obj_scale = 1.0
@@ -524,7 +579,7 @@ class IncrementalMpc:
         self._ext_cols = np.asarray([c for c, _ in self._extra_out], dtype=np.int64)
         self._ext_rows = np.asarray([r for _, r in self._extra_out], dtype=np.int64)
         self._no_ext = np.zeros((0, npred))
-        self._no_term = np.zeros((9, 9))
+        self._no_term = np.zeros((nx + 3, nx + 3))
         # P's upper triangle in CSC order (column-major, rows ascending), zeros kept explicit
         cols_, rows_ = np.nonzero(np.tril(np.ones((self._nz, self._nz))))
         self._p_rows_all, self._p_cols_all = rows_, cols_
@@ -561,7 +616,7 @@ class IncrementalMpc:
         big = self._big  # big[0] = I
         for j in range(1, nb):
             np.matmul(ab, big[j - 1], out=big[j])
-        m = np.empty((6, 3))
+        m = np.empty((self.nx, 3))
         m[:, 0] = dx0
         m[:, 1:] = b
         pm = pw @ m  # (blk, 6, 3)
@@ -581,22 +636,24 @@ class IncrementalMpc:
         theta = (cgg[self._hi_all] - cgg[self._lo_all]).transpose(1, 2, 0, 3)  # (Np, ny, Nc, 2)
         # ΔX_N = A^N ΔX_k + Σ_b Σ_{l∈b} A^{N−1−l} B w_b ;  Σ_{l=s}^{e−1} A^{N−1−l} B = G_{N−1−s} −
         # G_{N−1−e} with G_{−1} = 0
-        gz = np.zeros((npred + 1, 6, 2))
+        nx = self.nx
+        gz = np.zeros((npred + 1, nx, 2))
         gz[1:] = g
-        phi = (gz[self._hi_all[:, -1]] - gz[self._lo_all[:, -1]]).transpose(1, 0, 2)  # (6, Nc, 2)
-        return y_free, theta.reshape(ny * npred, 2 * nc), dxs[-1], phi.reshape(6, 2 * nc)
+        phi = (gz[self._hi_all[:, -1]] - gz[self._lo_all[:, -1]]).transpose(1, 0, 2)  # (nx, Nc, 2)
+        return y_free, theta.reshape(ny * npred, 2 * nc), dxs[-1], phi.reshape(nx, 2 * nc)
 
     def _terminal_weight(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """LQR cost-to-go P of ξ_{k+1} = Ã ξ_k + B̃ ΔU_k (Eq. 29) for Q on Y and R on ΔU,
         refined by a few Riccati iterations from the last step's P (the model changes slowly).
         The first step starts from the DARE's stabilising solution when there is one, else from
         Q̃ (:func:`stabilising_dare`: for this model there never is one)."""
+        nx = self.nx
         at = self._at  # its constant blocks (0 and I) were set at construction
-        at[:6, :6] = a
-        at[6:, :6] = a[:3]
+        at[:nx, :nx] = a
+        at[nx:, :nx] = a[:3]
         bt = self._bt
-        bt[:6] = b
-        bt[6:] = b[:3]
+        bt[:nx] = b
+        bt[nx:] = b[:3]
         qt, rt = self._qt, self._rt
         if self._p_term is None:
             p0 = stabilising_dare(at, bt, qt, rt)
@@ -814,7 +871,8 @@ class IncrementalMpc:
         Parameters
         ----------
         x : (6,) current X = [x_e, y_e, ψ_e, u, v, r].
-        dx : (6,) ΔX_k = X_k − X_{k−1} (possibly wave-filtered by the caller).
+        dx : (6,) ΔX_k = X_k − X_{k−1} (possibly wave-filtered by the caller); (8,) with an
+            actuator lag: then also Δτ_a,k, the delivered input's increment (:func:`lag_augment`).
         u_prev : (2,) U(k−1), the input applied over the last interval (N, N·m).
         ref_window : (8, N_p + 1) reference samples at t_k … t_{k+N_p} (Trajectory.sample_many).
         bounds : magnitude and per-step rate bounds for this solve.
@@ -833,6 +891,14 @@ class IncrementalMpc:
                 self.hull, s, x, ref_window, d_accel_rate, current_ned
             )
         self.last_model = (a, b)
+        if s.actuator_lag_s > 0.0:
+            a, b, dc = lag_augment(a, b, dc, s.period_s, s.actuator_lag_s)
+        if dx.shape != (self.nx,):
+            raise ValueError(
+                f"dx must be ({self.nx},): ΔX_k"
+                + (" and the delivered input's increment" if self.nx > 6 else "")
+                + f", got shape {dx.shape}"
+            )
         first = self._prob is None
         scale = self._scale
         if self.fast:

@@ -58,6 +58,7 @@ class PrestabilisedMpc:
                 f"unit-length move blocks, got move_blocks={settings.move_blocks}"
             )
         self.hull = hull
+        self.nx = 6  # the incremental state ΔX (no drive-lag states: MpcSettings rejects them)
         self.s = settings
         self._np = settings.horizon_np
         self._nc = settings.horizon_nc

@@ -25,52 +25,53 @@ def condense(
 ):
     """Prediction and condensed QP of one step, into the preallocated outputs.
 
-    a (6, 6), b (6, 2), dx0 (6,), y0 (ny,), dc (N_p, 6): the model, as in
+    a (nx, nx), b (nx, 2), dx0 (nx,), y0 (ny,), dc (N_p, nx): the model, as in
     IncrementalMpc._condense_reference. out (ny,): state index of each output; ext_cols
     (n_ext,): the outputs r − r_d, u − u_d, whose reference rows along the horizon are ref_rows
     (n_ext, N_p); hi_all, lo_all (N_c, N_p): the ramp-block indices of Θ; qy (ny,) output
     weights; sfull (2 N_c,) variable scale; r_diag_full (2 N_c,) the ΔU weight on the diagonal;
-    p_term (9, 9): the terminal weight, used when ``use_term``. obj_scale ≤ 0: compute it
+    p_term (nx + 3, nx + 3): the terminal weight, used when ``use_term``. obj_scale ≤ 0: compute it
     from diag(H) (the first step) and return it. Fills y_free (N_p, ny), theta (ny N_p, 2 N_c),
     p_full (n_z, n_z) and q (n_z,) (both scaled), px (n_z (n_z + 1) / 2,): P's upper
     triangle in CSC order. Returns obj_scale.
     """
     npred = dc.shape[0]
+    nx = a.shape[0]
     ny = out.size
     nc = hi_all.shape[0]
     n2 = 2 * nc
     nz = n2 + 1
     # A^i [ΔX_k | B], i = 0 … N_p, by recursion; free response and G_n = Σ_{m≤n} A^m B
-    cur = np.empty((6, 3))
-    nxt = np.empty((6, 3))
-    for r in range(6):
+    cur = np.empty((nx, 3))
+    nxt = np.empty((nx, 3))
+    for r in range(nx):
         cur[r, 0] = dx0[r]
         cur[r, 1] = b[r, 0]
         cur[r, 2] = b[r, 1]
-    gacc = np.zeros((6, 2))
-    g = np.empty((npred, 6, 2))
-    csum = np.zeros(6)
+    gacc = np.zeros((nx, 2))
+    g = np.empty((npred, nx, 2))
+    csum = np.zeros(nx)
     yf = y0.copy()
-    dxn = np.empty(6)
+    dxn = np.empty(nx)
     for i in range(npred + 1):
         if i < npred:
-            for r in range(6):
+            for r in range(nx):
                 gacc[r, 0] += cur[r, 1]
                 gacc[r, 1] += cur[r, 2]
                 g[i, r, 0] = gacc[r, 0]
                 g[i, r, 1] = gacc[r, 1]
         if i >= 1:
-            for r in range(6):
+            for r in range(nx):
                 csum[r] += dc[i - 1, r]
                 dxn[r] = cur[r, 0] + csum[r]
             for k in range(ny):
                 yf[k] += dxn[out[k]]
                 y_free[i - 1, k] = yf[k]
         if i < npred:
-            for r in range(6):
+            for r in range(nx):
                 for c in range(3):
                     acc = 0.0
-                    for m in range(6):
+                    for m in range(nx):
                         acc += a[r, m] * cur[m, c]
                     nxt[r, c] = acc
             cur, nxt = nxt, cur
@@ -108,23 +109,23 @@ def condense(
     for c in range(n2):
         h[c, c] += r_diag_full[c]
     if use_term:
-        xi_free = np.empty(9)
-        xi_w = np.empty((9, n2))
-        for r in range(6):
+        xi_free = np.empty(nx + 3)
+        xi_w = np.empty((nx + 3, n2))
+        for r in range(nx):
             xi_free[r] = dxn[r]
         for k in range(3):
-            xi_free[6 + k] = y_free[npred - 1, k]
+            xi_free[nx + k] = y_free[npred - 1, k]
         for j in range(nc):
             hi = hi_all[j, npred - 1]
             lo = lo_all[j, npred - 1]
             for c in range(2):
                 col = 2 * j + c
-                for r in range(6):
+                for r in range(nx):
                     ghi = g[hi - 1, r, c] if hi > 0 else 0.0
                     glo = g[lo - 1, r, c] if lo > 0 else 0.0
                     xi_w[r, col] = (ghi - glo) * sfull[col]
                 for k in range(3):
-                    xi_w[6 + k, col] = ts[(npred - 1) * ny + k, col]
+                    xi_w[nx + k, col] = ts[(npred - 1) * ny + k, col]
         pw = np.dot(p_term, xi_w)
         h += np.dot(xi_w.T, pw)
         gv += np.dot(pw.T, xi_free)

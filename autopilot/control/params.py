@@ -6,6 +6,7 @@ and values are range-checked. :func:`build_controller` turns a set into a contro
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 from typing import Literal
 
@@ -209,10 +210,18 @@ def build_mpc_family(
     *,
     rho_zeta: float | None = None,
     observer_k: float | None = None,
+    actuator_lag_s: float = 0.0,
+    model_increments: bool = False,
+    increment_residual_time_constant_s: float = 2.0,
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
     the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
-    residual instead of an observer (and the feedback notch, when ours enables it)."""
+    residual instead of an observer (and the feedback notch, when ours enables it).
+
+    ``actuator_lag_s`` (the drives' lag inside the prediction, :func:`~autopilot.control.mpc.
+    lag_augment`) and ``model_increments`` (ΔX_k from the model's step, :class:`~autopilot.
+    control.rdo_mpc.CompositeSettings`) are the mission controller's options
+    (config/guidance.yaml ``mission_mpc``); the lockstep scenarios' sets leave them off."""
     if name not in MPC_FAMILY:
         raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
     c = cset.composite
@@ -243,5 +252,8 @@ def build_mpc_family(
         wave_notch_quality=c.wave_notch_quality,
         # the current-aware model is part of the MPC (all three use it when enabled)
         current_aware=c.current_aware,
+        model_increments=model_increments,
+        increment_residual_time_constant_s=increment_residual_time_constant_s,
     )
-    return RdoMpcController(name, hull, limits, mpc_settings(cset.mpc, rho_zeta), comp, obs)
+    ms = dataclasses.replace(mpc_settings(cset.mpc, rho_zeta), actuator_lag_s=actuator_lag_s)
+    return RdoMpcController(name, hull, limits, ms, comp, obs)

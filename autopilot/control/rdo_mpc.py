@@ -25,6 +25,7 @@ Per step k (Steps 1–4 of Section 3.3):
 
 from __future__ import annotations
 
+import math
 import time
 from dataclasses import dataclass
 
@@ -36,6 +37,8 @@ from autopilot.control.mpc import (
     MpcBounds,
     MpcSettings,
     current_in_body,
+    lag_augment,
+    lag_coefficients,
     refine_active_set,
 )
 from autopilot.control.mpc_closed_loop import PrestabilisedMpc
@@ -44,7 +47,7 @@ from autopilot.control.wave_filter import NotchWaveFilter
 from autopilot.gnc import wrap_pi
 from autopilot.messages import VesselState, WrenchDemand
 from autopilot.trajectory import ReferencePoint, Trajectory
-from autopilot.vessel import HullParams
+from autopilot.vessel import HullParams, nu_dot_decoupled
 
 
 @dataclass(frozen=True, slots=True)
@@ -63,8 +66,22 @@ class CompositeSettings:
     # current-aware model (ours, option): velocities relative to the water, from the current
     # estimate in VesselState (autopilot/control/mpc.py, error_jacobians)
     current_aware: bool = False
+    # Model-based increments (ours, option; the mission controller's
+    # ``mission_mpc.model_increments``): ΔX_k is the model's own step from this sample,
+    # T_s f(X_k, τ), plus the low-passed residual of the measured increments against the
+    # model's (time constant below), instead of X_k − X_{k−1}. The difference of two noisy
+    # samples is noise over one period, which the incremental model carries on as a trend
+    # over the horizon; the residual still brings in a steady disturbance (docs/guidance.md).
+    model_increments: bool = False
+    increment_residual_time_constant_s: float = 2.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.increment_residual_time_constant_s)
+                and self.increment_residual_time_constant_s > 0.0):
+            raise ValueError(
+                "increment_residual_time_constant_s must be a finite number of seconds > 0, "
+                f"got {self.increment_residual_time_constant_s!r}"
+            )
         if self.reconstruction not in ("none", "symmetric", "shifted"):
             raise ValueError(
                 "reconstruction must be 'none', 'symmetric' or 'shifted', "
@@ -88,7 +105,9 @@ def _warm_up(
         window = np.zeros((8, mpc.horizon_np + 1))
         window[3] = 1.0
         ref_window, a, b, dc = m._step_model_fast(x, window, None, None)
-        m._condense_fast(a, b, np.zeros(6), x, dc, ref_window, True)
+        if mpc.actuator_lag_s > 0.0:
+            a, b, dc = lag_augment(a, b, dc, mpc.period_s, mpc.actuator_lag_s)
+        m._condense_fast(a, b, np.zeros(m.nx), x, dc, ref_window, True)
         one = np.ones((1, 1))
         refine_active_set(one, np.ones(1), one, -np.ones(1), np.ones(1), np.zeros(1),
                           np.zeros(1))
@@ -142,6 +161,36 @@ class RdoMpcController:
         self._u_total_prev = np.zeros(2)
         self._u_mpc_prev = np.zeros(2)
         self._last_model: tuple[np.ndarray, np.ndarray] | None = None
+        # the drives' lag (MpcSettings.actuator_lag_s): the delivered total and the delivered
+        # share of the MPC's own input, each a first-order lag of what was commanded
+        self._lag_alpha, self._lag_beta = lag_coefficients(ts, mpc.actuator_lag_s)
+        self._tau_a_total: np.ndarray | None = None
+        self._tau_a_mpc: np.ndarray | None = None
+        # model-based increments: the model's step over the last period, its input, and the
+        # low-passed residual of the measured increments against it
+        self._f_prev: np.ndarray | None = None
+        self._input_prev = np.zeros(2)
+        self._inc_resid = np.zeros(6)
+
+    def _model_step(self, x: np.ndarray, tau: np.ndarray, ref: np.ndarray,
+                    current: tuple[float, float] | None, psi_rad: float) -> np.ndarray:
+        """T_s Ẋ of the error state X = [x_e, y_e, ψ_e, u, v, r] (Eqs. 19–22 and the hull
+        of Eq. 17 with its cross damping) under the wrench ``tau`` = (τ_u, τ_r), the reference
+        at ``ref`` (its column: x_d … r_d); with ``current`` the velocities are relative to
+        the water (the kinematics gain the current in body axes at heading ``psi_rad``)."""
+        u_d, v_d, r_d = float(ref[3]), float(ref[4]), float(ref[5])
+        u, v = float(x[3]), float(x[4])
+        if current is not None:
+            uc, vc = current_in_body(current, psi_rad)
+            u, v = u + uc, v + vc
+        c, s_ = math.cos(float(x[2])), math.sin(float(x[2]))
+        r = float(x[5])
+        out = np.empty(6)
+        out[0] = u - u_d * c - v_d * s_ + r * float(x[1])
+        out[1] = v + u_d * s_ - v_d * c - r * float(x[0])
+        out[2] = r - r_d
+        out[3:] = nu_dot_decoupled(self.hull, x[3:], np.array([tau[0], 0.0, tau[1]]))
+        return self.period_s * out
 
     @property
     def observer(self) -> RbfDisturbanceObserver | None:
@@ -218,6 +267,25 @@ class RdoMpcController:
                 )
                 dx_meas[3] += duc
                 dx_meas[4] += dvc
+        # the drives' lag: what they deliver now of the totals and of the MPC's own input
+        alpha, beta = self._lag_alpha, self._lag_beta
+        if self._tau_a_total is None:
+            # first step: the drives are taken as settled on what they were last given
+            self._tau_a_total, self._tau_a_mpc = u_total_prev.copy(), u_mpc_prev.copy()
+            dtau_a_mpc = np.zeros(2)
+        else:
+            self._tau_a_total = self._tau_a_total + alpha * (u_total_prev - self._tau_a_total)
+            new_mpc = self._tau_a_mpc + alpha * (u_mpc_prev - self._tau_a_mpc)
+            dtau_a_mpc = new_mpc - self._tau_a_mpc
+            self._tau_a_mpc = new_mpc
+        if self.cs.model_increments:
+            # the model's step from this sample under the last period's input, plus the
+            # low-passed residual of the measured increment against the model's step
+            f_now = self._model_step(x, self._input_prev, window[:, 0], current, state.psi_rad)
+            if self._x_prev is not None and self._f_prev is not None:
+                a_r = ts / (self.cs.increment_residual_time_constant_s + ts)
+                self._inc_resid += a_r * ((dx_meas - self._f_prev) - self._inc_resid)
+                dx_meas = f_now + self._inc_resid
         tc = self.cs.residual_filter_time_constant_s
         if tc > 0.0 and self._last_model is not None:
             a, b = self._last_model
@@ -276,7 +344,8 @@ class RdoMpcController:
         catching_up = end is not None and t_s < end
         self._mpc.set_catch_up(catching_up)
         status["catch_up"] = catching_up
-        sol = self._mpc.solve(x, dx_used, u_mpc_prev, window, bounds, current_ned=current)
+        dx_mpc = dx_used if self._mpc.nx == 6 else np.concatenate([dx_used, dtau_a_mpc])
+        sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, current_ned=current)
         u_total = sol.u_mpc + u_comp
         projected = False
         if self.cs.project_total:
@@ -288,6 +357,12 @@ class RdoMpcController:
                 # the MPC sees next period what was really applied: U(k) = U_total − U_comp
                 u_total = clipped
 
+        if self.cs.model_increments:
+            # the input the hull sees over the coming period (its mean under the drives' lag)
+            # and the model's step over it from this sample: the next step's residual
+            self._input_prev = (1.0 - beta) * self._tau_a_total + beta * u_total
+            self._f_prev = self._model_step(x, self._input_prev, window[:, 0], current,
+                                            state.psi_rad)
         self._x_prev = x
         self._current_prev = current
         self._psi_prev = state.psi_rad

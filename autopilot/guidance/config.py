@@ -162,6 +162,11 @@ class MissionMpcParams(_S):
     q_u_error: float = _f(0.0, 1e12)
     residual_filter_time_constant_s: float = _f(0.0, 100.0)
     wave_notch_period_s: float = _f(0.0, 100.0)
+    # the drives' lag (thrusters.time_constant_s) inside the MPC's prediction
+    model_actuator_lag: bool
+    # ΔX_k from the model's own step plus the low-passed residual, not X_k − X_{k−1}
+    model_increments: bool
+    increment_residual_time_constant_s: float = _f(0.01, 100.0)
 
 
 class GuidanceConfig(_S):
