@@ -1,0 +1,151 @@
+"""Mission tracking on the product path over seeds, controllers and cruise speeds
+(docs/guidance.md, "Measured (issue 10)").
+
+    .venv/bin/python scripts/tracking_study.py [--seeds 1-10] [--controllers rdo-mpc,los-pid]
+        [--cruise 2,3,4] [--calm] [--nav filter|truth] [--jobs J] [--json FILE]
+
+Each run is `usv-demo --inprocess --controller C --cruise U --seed S` (the demonstration
+mission, the default sea or ``--calm``): the gateway-free lockstep twin of the main job, on the
+plant's clock, the controller on the navigation filter's estimate (``--nav truth``: on the
+plant's true state, a diagnostic). It prints, per controller and cruise speed, the RMS
+cross-track error from the legs per seed, the median RMS and median max, the worst max, the
+worst turn overshoot, the seeds whose RMS exceeds 15 m (the heading lost at least once), the
+median RMS to the plan guidance made (rdo-mpc only), the median mission time, and — at 3 m/s for
+the RDO-MPC — the issue's target (RMS ≤ 1.5 m and max ≤ 5 m), met on how many seeds. The runs
+are deterministic; --jobs J > 1 runs them on a Dask LocalCluster of J workers on 127.0.0.1 (the
+`study` extra), as `usv-sim study` does; --jobs 1 in this process.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+import tempfile
+from pathlib import Path
+
+from scripts.loiter_study import parse_seeds
+from sitl.control_cli import _run_jobs
+
+TARGET_RMS_M, TARGET_MAX_M, TARGET_CRUISE_M_S = 1.5, 5.0, 3.0  # issue 10, the RDO-MPC at 3 m/s
+LOST_RMS_M = 15.0  # an RMS above this means the heading was lost at least once
+CONTROLLERS = ("rdo-mpc", "los-pid")
+KEYS = ("waypoints_total", "waypoints_reached", "rms_cross_track_m", "max_cross_track_m",
+        "rms_cross_track_to_plan_m", "max_cross_track_to_plan_m", "worst_turn_overshoot_m",
+        "sim_time_s", "controller")
+
+
+def parse_speeds(text: str) -> list[float]:
+    """"2,3,4" → [2.0, 3.0, 4.0] (each in (0, 6] m/s)."""
+    try:
+        speeds = [float(x) for x in text.split(",") if x.strip()]
+    except ValueError:
+        raise ValueError(f"cruise {text!r}: expected speeds in m/s like 2,3,4") from None
+    if not speeds or not all(math.isfinite(u) and 0.0 < u <= 6.0 for u in speeds):
+        raise ValueError(f"cruise {text!r}: need at least one speed, each in (0, 6] m/s")
+    return speeds
+
+
+def one_run(job: tuple[str, float, int, bool, str]) -> dict:
+    """One mission on the product path; the summary of `usv-demo --inprocess --json`.
+    ``job`` is (controller, cruise_m_s, seed, calm, nav)."""
+    from sitl.usv_demo import run_inprocess
+
+    controller, cruise, seed, calm, nav = job
+    with tempfile.TemporaryDirectory(prefix="tracking-study-") as d:
+        summary, ok = run_inprocess(Path(d) / "run", controller=controller, cruise_m_s=cruise,
+                                    seed=seed, calm=calm, nav=nav, log=lambda _m: None)
+    return {"controller_asked": controller, "cruise_m_s": cruise, "seed": seed,
+            "completed": bool(ok), **{k: summary.get(k) for k in KEYS}}
+
+
+def summarise(runs: list[dict], controllers: list[str], speeds: list[float]) -> list[dict]:
+    """Per controller and cruise speed: the seeds' figures, medians, worst cases, the target."""
+    out = []
+    for c in controllers:
+        for u in speeds:
+            rows = [r for r in runs if r["controller_asked"] == c and r["cruise_m_s"] == u]
+            if not rows:
+                continue
+            rms = [r["rms_cross_track_m"] for r in rows]
+            mx = [r["max_cross_track_m"] for r in rows]
+            plan = [r["rms_cross_track_to_plan_m"] for r in rows
+                    if r.get("rms_cross_track_to_plan_m") is not None]
+            over = [r["worst_turn_overshoot_m"] for r in rows
+                    if r.get("worst_turn_overshoot_m") is not None]
+            row = {
+                "controller": c, "cruise_m_s": u, "seeds": [r["seed"] for r in rows],
+                "rms_m": rms, "max_m": mx,
+                "median_rms_m": statistics.median(rms), "median_max_m": statistics.median(mx),
+                "worst_max_m": max(mx), "lost": sum(v > LOST_RMS_M for v in rms),
+                "worst_turn_overshoot_m": max(over) if over else None,
+                "median_rms_to_plan_m": statistics.median(plan) if plan else None,
+                "median_sim_time_s": statistics.median(r["sim_time_s"] for r in rows),
+                "completed": sum(r["completed"] for r in rows),
+                "target_met": None,
+            }
+            if c == "rdo-mpc" and u == TARGET_CRUISE_M_S:
+                row["target_met"] = sum(a <= TARGET_RMS_M and b <= TARGET_MAX_M
+                                        for a, b in zip(rms, mx, strict=True))
+            out.append(row)
+    return out
+
+
+def _fmt(v: float | None) -> str:
+    return "—" if v is None else f"{v:.2f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--seeds", default="1-10", help="a range like 1-10 or a list like 1,3,5")
+    ap.add_argument("--controllers", default="rdo-mpc,los-pid",
+                    help=f"comma-separated, of {', '.join(CONTROLLERS)} (default both)")
+    ap.add_argument("--cruise", default="2,3,4", help="cruise speeds in m/s (default 2,3,4)")
+    ap.add_argument("--calm", action="store_true", help="no current, wind or waves")
+    ap.add_argument("--nav", choices=("filter", "truth"), default="filter",
+                    help="the controller on the filter's estimate (the product) or the truth")
+    ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
+    ap.add_argument("--json", default=None, help="write the runs and the summary here")
+    a = ap.parse_args(argv)
+    try:
+        seeds = parse_seeds(a.seeds)
+        speeds = parse_speeds(a.cruise)
+        controllers = [c.strip() for c in a.controllers.split(",") if c.strip()]
+        bad = [c for c in controllers if c not in CONTROLLERS]
+        if not controllers or bad:
+            raise ValueError(f"--controllers {a.controllers!r}: give one or more of "
+                             f"{', '.join(CONTROLLERS)}")
+        if a.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
+    except ValueError as exc:
+        print(f"tracking_study: {exc}", file=sys.stderr)
+        return 2
+    jobs = [(c, u, s, a.calm, a.nav) for c in controllers for u in speeds for s in seeds]
+    runs = _run_jobs(jobs, a.jobs, "tracking study", fn=one_run)
+    table = summarise(runs, controllers, speeds)
+    for row in table:
+        per_seed = " ".join(f"{v:.2f}" for v in row["rms_m"])
+        line = (f"{row['controller']:>8} {row['cruise_m_s']:g} m/s: RMS {per_seed} | median "
+                f"{row['median_rms_m']:.2f} / max {row['median_max_m']:.2f} m, worst max "
+                f"{row['worst_max_m']:.2f} m, lost {row['lost']}/{len(row['rms_m'])}, worst "
+                f"overshoot {_fmt(row['worst_turn_overshoot_m'])} m, to plan "
+                f"{_fmt(row['median_rms_to_plan_m'])} m, time {row['median_sim_time_s']:.0f} s, "
+                f"completed {row['completed']}/{len(row['rms_m'])}")
+        if row["target_met"] is not None:
+            line += (f"; target (RMS <= {TARGET_RMS_M:g} m, max <= {TARGET_MAX_M:g} m) met on "
+                     f"{row['target_met']}/{len(row['rms_m'])}")
+        print(line)
+    if a.json:
+        p = Path(a.json)
+        p.parent.mkdir(parents=True, exist_ok=True)
+        tmp = p.with_suffix(p.suffix + ".tmp")
+        tmp.write_text(json.dumps({"calm": a.calm, "nav": a.nav, "runs": runs,
+                                   "summary": table}, indent=2) + "\n")
+        tmp.replace(p)  # never a half-written file
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
