@@ -91,9 +91,9 @@ def test_lag_augmented_model_predicts_the_response_to_a_command_step():
 
 
 def _line_run(hull, cfg, *, lag_model: bool, model_increments: bool, seed: int = 1,
-              delay_steps: int = 2, noise_v_m_s: float = 0.037, duration_s: float = 60.0):
+              delay_steps: int = 3, noise_v_m_s: float = 0.037, duration_s: float = 60.0):
     """The mission RDO-MPC holding a straight line at 3 m/s on the controller's own hull model
-    (Euler at 10 ms) whose wrench lags the command by the drives' 0.3 s, fed a state 0.2 s old
+    (Euler at 10 ms) whose wrench lags the command by the drives' 0.3 s, fed a state 0.3 s old
     with white noise of the navigation filter's size on v (0.037 m/s). Starts 2 m off the
     line, 0.1 rad off its heading. Returns (RMS y_e, max |ψ_e|) over the second half."""
     lag_s = cfg.thrusters.time_constant_s
@@ -130,10 +130,12 @@ def _line_run(hull, cfg, *, lag_model: bool, model_increments: bool, seed: int =
 
 
 def test_noise_and_delay_need_both_the_lag_model_and_model_increments(hull, cfg):
-    """With noise on v and 0.2 s of delay (above), the MPC with both options holds the line
-    within 0.5 m RMS and 0.1 rad (measured 0.115 m, 0.027 rad); with either off it swings and
-    loses the line, beyond 5 m RMS (measured: neither 73 m, the lag alone 70 m, model
-    increments alone 56 m; seeds 2 and 3 the same)."""
+    """With noise on v and 0.3 s of delay (above), the MPC with both options holds the line
+    within 0.5 m RMS and 0.1 rad (measured 0.126 m, 0.033 rad; seeds 2, 3: 0.113, 0.097 m);
+    with either off it swings and loses the line, beyond 5 m RMS (measured: model increments
+    alone 66 m, the lag alone 58 m, neither 55 m; seeds 2 and 3 alike). With the lag only in
+    the increments' input and not in the prediction (lag_augment's states left out) it loses
+    the line too (67 m), so both halves of the lag are tested here."""
     both = _line_run(hull, cfg, lag_model=True, model_increments=True)
     assert both[0] < 0.5 and both[1] < 0.1, both
     for lag_model, incr in ((False, True), (True, False)):
