@@ -213,4 +213,4 @@ mission_mpc:
   # estimates is one period's noise, which the incremental model carries on as a trend over the
   # horizon: 0.037 m/s of white noise on v then turned a 0.5 m plan RMS into 3.7 m.
   model_increments: true
-  increment_residual_time_constant_s: 2.0  # s; the residual's low-pass (a steady disturbance)
+  increment_residual_time_constant_s: 0.5  # s; the residual's low-pass (see below)
