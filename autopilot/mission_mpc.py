@@ -86,6 +86,7 @@ def build_mission_mpc(
         actuator_lag_s=drive_lag_s if mm.model_actuator_lag else 0.0,
         model_increments=mm.model_increments,
         increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
+        tracking_options_min_speed_m_s=mm.tracking_options_min_speed_m_s,
     )
 
 

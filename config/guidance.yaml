@@ -214,3 +214,9 @@ mission_mpc:
   # horizon: 0.037 m/s of white noise on v then turned a 0.5 m plan RMS into 3.7 m.
   model_increments: true
   increment_residual_time_constant_s: 0.5  # s; the residual's low-pass (see below)
+  # m/s; both options only while the reference moves at least this fast (above the hull's
+  # neutral speed, 0.91 m/s, where the sway–yaw mode is unstable and the loop marginal).
+  # Station keeping (u_d = 0) keeps the paper's increments and the instant-input prediction:
+  # LOITER in the default sea needs the waves' increments at once (seeds 1–10 from rest, with
+  # both options at every speed: median p95 6.76 m, against 2.92 m without them).
+  tracking_options_min_speed_m_s: 1.0

@@ -865,6 +865,7 @@ class IncrementalMpc:
         bounds: MpcBounds,
         d_accel_rate: np.ndarray | None = None,
         current_ned: tuple[float, float] | None = None,
+        lag_active: bool = True,
     ) -> MpcSolution:
         """One receding-horizon solve.
 
@@ -880,6 +881,9 @@ class IncrementalMpc:
             the horizon (an observer's predicted trend), added to Δc.
         current_ned : optional water current (north, east) m/s; then x[3:5] and dx[3:5] are
             velocities relative to the water (the current-aware model).
+        lag_active : with ``settings.actuator_lag_s`` > 0, False predicts this step as if the
+            input acted at once (the lag's states kept, inert: α = β = 1 in
+            :func:`lag_augment`), so a caller can use the lag only where it helps.
         """
         t0 = time.perf_counter()
         s = self.s
@@ -892,7 +896,7 @@ class IncrementalMpc:
             )
         self.last_model = (a, b)
         if s.actuator_lag_s > 0.0:
-            a, b, dc = lag_augment(a, b, dc, s.period_s, s.actuator_lag_s)
+            a, b, dc = lag_augment(a, b, dc, s.period_s, s.actuator_lag_s if lag_active else 0.0)
         if dx.shape != (self.nx,):
             raise ValueError(
                 f"dx must be ({self.nx},): ΔX_k"

@@ -213,6 +213,7 @@ def build_mpc_family(
     actuator_lag_s: float = 0.0,
     model_increments: bool = False,
     increment_residual_time_constant_s: float = 2.0,
+    tracking_options_min_speed_m_s: float = 0.0,
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
     the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
@@ -254,6 +255,7 @@ def build_mpc_family(
         current_aware=c.current_aware,
         model_increments=model_increments,
         increment_residual_time_constant_s=increment_residual_time_constant_s,
+        tracking_options_min_speed_m_s=tracking_options_min_speed_m_s,
     )
     ms = dataclasses.replace(mpc_settings(cset.mpc, rho_zeta), actuator_lag_s=actuator_lag_s)
     return RdoMpcController(name, hull, limits, ms, comp, obs)

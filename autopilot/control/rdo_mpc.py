@@ -74,8 +74,18 @@ class CompositeSettings:
     # over the horizon; the residual still brings in a steady disturbance (docs/guidance.md).
     model_increments: bool = False
     increment_residual_time_constant_s: float = 2.0
+    # The tracking options (model increments, the drives' lag in the prediction) apply while
+    # the reference's speed u_d is at least this; below it the paper's differenced increments
+    # and the instant-input prediction. 0 = always.
+    tracking_options_min_speed_m_s: float = 0.0
 
     def __post_init__(self) -> None:
+        if not (math.isfinite(self.tracking_options_min_speed_m_s)
+                and self.tracking_options_min_speed_m_s >= 0.0):
+            raise ValueError(
+                "tracking_options_min_speed_m_s must be a finite speed >= 0 m/s, "
+                f"got {self.tracking_options_min_speed_m_s!r}"
+            )
         if not (math.isfinite(self.increment_residual_time_constant_s)
                 and self.increment_residual_time_constant_s > 0.0):
             raise ValueError(
@@ -278,14 +288,18 @@ class RdoMpcController:
             new_mpc = self._tau_a_mpc + alpha * (u_mpc_prev - self._tau_a_mpc)
             dtau_a_mpc = new_mpc - self._tau_a_mpc
             self._tau_a_mpc = new_mpc
+        # the tracking options hold while the reference moves fast enough (CompositeSettings)
+        tracking = float(window[3, 0]) >= self.cs.tracking_options_min_speed_m_s
         if self.cs.model_increments:
             # the model's step from this sample under the last period's input, plus the
-            # low-passed residual of the measured increment against the model's step
+            # low-passed residual of the measured increment against the model's step (the
+            # residual is followed at every speed, so the switch does not jump)
             f_now = self._model_step(x, self._input_prev, window[:, 0], current, state.psi_rad)
             if self._x_prev is not None and self._f_prev is not None:
                 a_r = ts / (self.cs.increment_residual_time_constant_s + ts)
                 self._inc_resid += a_r * ((dx_meas - self._f_prev) - self._inc_resid)
-                dx_meas = f_now + self._inc_resid
+                if tracking:
+                    dx_meas = f_now + self._inc_resid
         tc = self.cs.residual_filter_time_constant_s
         if tc > 0.0 and self._last_model is not None:
             a, b = self._last_model
@@ -345,7 +359,13 @@ class RdoMpcController:
         self._mpc.set_catch_up(catching_up)
         status["catch_up"] = catching_up
         dx_mpc = dx_used if self._mpc.nx == 6 else np.concatenate([dx_used, dtau_a_mpc])
-        sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, current_ned=current)
+        if self._mpc.nx == 6:
+            sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, current_ned=current)
+        else:
+            sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, current_ned=current,
+                                  lag_active=tracking)
+        status["tracking_options"] = bool(tracking and (self.cs.model_increments
+                                                        or self._mpc.nx > 6))
         u_total = sol.u_mpc + u_comp
         projected = False
         if self.cs.project_total:

@@ -167,6 +167,8 @@ class MissionMpcParams(_S):
     # ΔX_k from the model's own step plus the low-passed residual, not X_k − X_{k−1}
     model_increments: bool
     increment_residual_time_constant_s: float = _f(0.01, 100.0)
+    # both options only while the reference moves at least this fast
+    tracking_options_min_speed_m_s: float = _f(0.0, 10.0)
 
 
 class GuidanceConfig(_S):
