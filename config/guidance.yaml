@@ -213,7 +213,11 @@ mission_mpc:
   # estimates is one period's noise, which the incremental model carries on as a trend over the
   # horizon: 0.037 m/s of white noise on v then turned a 0.5 m plan RMS into 3.7 m.
   model_increments: true
-  increment_residual_time_constant_s: 0.5  # s; the residual's low-pass (see below)
+  # s; the residual's low-pass: the noise it lets through against how fast a disturbance
+  # comes in. Measured at 3 m/s in the default sea (seeds 1–10): 2 s slowed the answer to the
+  # waves (median RMS 9.91 m, 3 lost), 0.5 s did not (6.70 m, none lost); calm water holds the
+  # plan with either (docs/guidance.md, "The calm-water swing").
+  increment_residual_time_constant_s: 0.5
   # m/s; both options only while the reference moves at least this fast (above the hull's
   # neutral speed, 0.91 m/s, where the sway–yaw mode is unstable and the loop marginal).
   # Station keeping (u_d = 0) keeps the paper's increments and the instant-input prediction:

@@ -341,3 +341,24 @@ def test_the_flight_log_records_the_rdo_mpc_reference_qp_and_observer(cfg, tmp_p
 
     los = make_mission_controller("los-pid", cfg, glue.sequencer, origin)
     assert math.isnan(record_from_tick_output(ap.step(plant.t_s, [plant.state]), los).x_ref_m)
+
+
+@pytest.mark.slow
+def test_the_rdo_mpc_on_the_estimate_tracks_its_plan_at_3_m_s_in_calm_water(tmp_path):
+    """usv-demo --inprocess --calm --cruise 3, the first four waypoints of the demonstration
+    mission, on the navigation filter: the RDO-MPC holds its plan at its cruise speed, without
+    the heading swing it fell into before the drives' lag and model increments
+    (config/guidance.yaml mission_mpc; docs/guidance.md, "The calm-water swing"). Measured,
+    seed 3: RMS / max distance from the plan 0.70 / 1.57 m, the fourth waypoint at 144 s; without
+    the two options 3.52 / 8.57 m and 243 s, the boat swinging and slowing (seeds 1, 2: 1.97 /
+    3.41 m, 143 s and 2.37 / 3.95 m, 144 s, against 4.18 / 11.7 m, 216 s, and 5.20 / 15.7 m with
+    only 2 waypoints in 400 s)."""
+    from sitl.usv_demo import MISSION_NE_M, run_inprocess
+
+    summary, completed = run_inprocess(tmp_path / "run", controller="rdo-mpc", calm=True,
+                                       cruise_m_s=3.0, seed=3, mission_ne_m=MISSION_NE_M[:4],
+                                       sim_limit_s=400.0, log=lambda s: None)
+    assert completed and summary["waypoints_reached"] == 4, summary
+    assert summary["rms_cross_track_to_plan_m"] <= 2.0, summary
+    assert summary["max_cross_track_to_plan_m"] <= 5.0, summary
+    assert summary["sim_time_s"] <= 160.0, summary

@@ -97,10 +97,12 @@ def _line_run(hull, cfg, *, lag_model: bool, model_increments: bool, seed: int =
     with white noise of the navigation filter's size on v (0.037 m/s). Starts 2 m off the
     line, 0.1 rad off its heading. Returns (RMS y_e, max |ψ_e|) over the second half."""
     lag_s = cfg.thrusters.time_constant_s
-    cs = mission_controller_set(load_controller_config(), load_guidance_config())
-    ctrl = build_mpc_family("rdo-mpc", cs, hull, mission_input_limits(cfg),
-                            actuator_lag_s=lag_s if lag_model else 0.0,
-                            model_increments=model_increments)
+    gcfg = load_guidance_config()
+    cs = mission_controller_set(load_controller_config(), gcfg)
+    ctrl = build_mpc_family(
+        "rdo-mpc", cs, hull, mission_input_limits(cfg),
+        actuator_lag_s=lag_s if lag_model else 0.0, model_increments=model_increments,
+        increment_residual_time_constant_s=gcfg.mission_mpc.increment_residual_time_constant_s)
     speed = 3.0
     t = np.arange(0.0, duration_s + 20.0, 0.1)
     z = np.zeros_like(t)
@@ -131,11 +133,11 @@ def _line_run(hull, cfg, *, lag_model: bool, model_increments: bool, seed: int =
 
 def test_noise_and_delay_need_both_the_lag_model_and_model_increments(hull, cfg):
     """With noise on v and 0.3 s of delay (above), the MPC with both options holds the line
-    within 0.5 m RMS and 0.1 rad (measured 0.126 m, 0.033 rad; seeds 2, 3: 0.113, 0.097 m);
+    within 0.5 m RMS and 0.1 rad (measured 0.074 m, 0.020 rad; seeds 2, 3: 0.090, 0.075 m);
     with either off it swings and loses the line, beyond 5 m RMS (measured: model increments
     alone 66 m, the lag alone 58 m, neither 55 m; seeds 2 and 3 alike). With the lag only in
-    the increments' input and not in the prediction (lag_augment's states left out) it loses
-    the line too (67 m), so both halves of the lag are tested here."""
+    the increments' input and not in the prediction (lag_augment's states inert) it loses the
+    line too (67, 59, 67 m), so both halves of the lag are tested here."""
     both = _line_run(hull, cfg, lag_model=True, model_increments=True)
     assert both[0] < 0.5 and both[1] < 0.1, both
     for lag_model, incr in ((False, True), (True, False)):
