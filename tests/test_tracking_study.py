@@ -1,0 +1,48 @@
+"""scripts/tracking_study.py: the tracking figures of docs/guidance.md over seeds, one command."""
+
+from __future__ import annotations
+
+import pytest
+
+from scripts.tracking_study import main, parse_speeds, summarise
+
+
+def test_speeds_parse_and_bad_ones_say_what_is_allowed():
+    assert parse_speeds("2,3,4") == [2.0, 3.0, 4.0]
+    for bad in ("", "x", "0", "7", "nan", "2,inf"):
+        with pytest.raises(ValueError, match=r"cruise .*m/s"):
+            parse_speeds(bad)
+
+
+@pytest.mark.parametrize(("argv", "phrase"), [
+    (["--controllers", "asmc"], "give one or more of rdo-mpc, los-pid"),
+    (["--controllers", ","], "give one or more of"),
+    (["--cruise", "9"], "each in (0, 6] m/s"),
+    (["--seeds", "x"], "expected a range like 1-10"),
+    (["--jobs", "0"], "--jobs must be >= 1")])
+def test_bad_arguments_exit_2_with_the_reason(argv, phrase, capsys):
+    assert main(argv) == 2
+    assert phrase in capsys.readouterr().err
+
+
+def _run(c, u, seed, rms, mx, plan=None, t=300.0, done=True):
+    return {"controller_asked": c, "cruise_m_s": u, "seed": seed, "completed": done,
+            "rms_cross_track_m": rms, "max_cross_track_m": mx, "rms_cross_track_to_plan_m": plan,
+            "worst_turn_overshoot_m": mx / 2, "sim_time_s": t}
+
+
+def test_summary_counts_lost_seeds_and_the_target_only_for_the_rdo_mpc_at_3_m_s():
+    runs = [_run("rdo-mpc", 3.0, 1, 1.2, 4.0, 0.9), _run("rdo-mpc", 3.0, 2, 1.4, 6.0, 1.0),
+            _run("rdo-mpc", 3.0, 3, 20.0, 80.0, 9.0, done=False),
+            _run("rdo-mpc", 2.0, 1, 1.0, 3.0, 0.5),
+            _run("los-pid", 3.0, 1, 1.0, 3.0)]
+    rows = {(r["controller"], r["cruise_m_s"]): r for r in summarise(
+        runs, ["rdo-mpc", "los-pid"], [2.0, 3.0])}
+    r = rows[("rdo-mpc", 3.0)]
+    assert r["median_rms_m"] == 1.4 and r["median_max_m"] == 6.0 and r["worst_max_m"] == 80.0
+    assert r["lost"] == 1 and r["completed"] == 2
+    assert r["target_met"] == 1  # seed 1 only: seed 2's max is over 5 m, seed 3 lost
+    assert r["median_rms_to_plan_m"] == 1.0 and r["worst_turn_overshoot_m"] == 40.0
+    assert rows[("rdo-mpc", 2.0)]["target_met"] is None  # the target is the 3 m/s one
+    assert rows[("los-pid", 3.0)]["target_met"] is None
+    assert rows[("los-pid", 3.0)]["median_rms_to_plan_m"] is None  # the LOS + PID has no plan
