@@ -13,6 +13,11 @@ Per step k (Steps 1–4 of Section 3.3):
 1. X_k from the state and the reference; ΔX_k = X_k − X_{k−1}. With a wave filter, ΔX_k is
    replaced by the model's prediction plus the low-passed residual: the motion the model
    explains is used at once, the unexplained (wave-frequency) part only through a filter.
+   With model-based increments (ours, the mission controller's option) ΔX_k is the model's
+   step from X_k under the drives' delivered wrench plus the low-passed residual of the
+   measured increments, so one sample's noise is not carried on as a trend; with the drives'
+   lag in the MPC (``MpcSettings.actuator_lag_s``) ΔX_k also carries the delivered input's
+   increment. Both only while the reference moves at ≥ ``tracking_options_min_speed_m_s``.
 2. The observer updates d̂ with X_k and U_total(k−1); U_comp = −g⁺ d̂ = [−m11 d̂_u, −m33 d̂_r].
    Ours rate-limits U_comp to a fraction of the rate budget and caps its magnitude.
 3. Reconstruction: the paper's symmetric rule τ_max_eff = τ_lim − |τ_comp| − U_safe (both
