@@ -109,6 +109,16 @@ def _fmt(v: float | None) -> str:
     return "—" if v is None else f"{v:.2f}"
 
 
+def write_json(path: str, data: dict) -> None:
+    """``data`` as JSON at ``path`` (its folder made), through a temporary file renamed into
+    place: never a half-written file."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    tmp = p.with_suffix(p.suffix + ".tmp")
+    tmp.write_text(json.dumps(data, indent=2) + "\n")
+    tmp.replace(p)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-10", help="a range like 1-10 or a list like 1,3,5")
@@ -146,11 +156,7 @@ def main(argv: list[str] | None = None) -> int:
               f"<= {TARGET_M:g} m on {row['within_target_after_60s']}/"
               f"{len(row['p95_after_60s_m'])}")
     if a.json:
-        p = Path(a.json)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_suffix(p.suffix + ".tmp")
-        tmp.write_text(json.dumps({"runs": runs, "summary": table}, indent=2) + "\n")
-        tmp.replace(p)  # never a half-written file
+        write_json(a.json, {"runs": runs, "summary": table})
     return 0
 
 

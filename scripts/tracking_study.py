@@ -19,14 +19,13 @@ are deterministic; --jobs J > 1 runs them on a Dask LocalCluster of J workers on
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import statistics
 import sys
 import tempfile
 from pathlib import Path
 
-from scripts.loiter_study import parse_seeds
+from scripts.loiter_study import _fmt, parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 
 TARGET_RMS_M, TARGET_MAX_M, TARGET_CRUISE_M_S = 1.5, 5.0, 3.0  # issue 10, the RDO-MPC at 3 m/s
@@ -93,10 +92,6 @@ def summarise(runs: list[dict], controllers: list[str], speeds: list[float]) -> 
     return out
 
 
-def _fmt(v: float | None) -> str:
-    return "—" if v is None else f"{v:.2f}"
-
-
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-10", help="a range like 1-10 or a list like 1,3,5")
@@ -138,12 +133,7 @@ def main(argv: list[str] | None = None) -> int:
                      f"{row['target_met']}/{len(row['rms_m'])}")
         print(line)
     if a.json:
-        p = Path(a.json)
-        p.parent.mkdir(parents=True, exist_ok=True)
-        tmp = p.with_suffix(p.suffix + ".tmp")
-        tmp.write_text(json.dumps({"calm": a.calm, "nav": a.nav, "runs": runs,
-                                   "summary": table}, indent=2) + "\n")
-        tmp.replace(p)  # never a half-written file
+        write_json(a.json, {"calm": a.calm, "nav": a.nav, "runs": runs, "summary": table})
     return 0
 
 
