@@ -14,6 +14,7 @@ import scipy.sparse as sp
 
 from autopilot.control.mpc import (
     IncrementalMpc,
+    lag_augment,
     refine_active_set,
     refine_active_set_reference,
     step_model,
@@ -35,6 +36,8 @@ def _settings(which: str):
         s = dataclasses.replace(s, q_u_error=50.0)
     if which == "ours-term":
         s = dataclasses.replace(s, riccati_iterations=0)
+    if which == "ours+lag":  # the drives' lag in the prediction: eight incremental states
+        s = dataclasses.replace(s, actuator_lag_s=0.3)
     return s
 
 
@@ -57,7 +60,7 @@ def _close(new, ref, what):
     assert err <= RTOL, f"{what}: max relative difference {err:.3g}"
 
 
-@pytest.mark.parametrize("which", ["ours", "as_printed", "ours+u", "ours-term"])
+@pytest.mark.parametrize("which", ["ours", "as_printed", "ours+u", "ours-term", "ours+lag"])
 def test_fast_condensation_matches_the_reference_on_random_ltv_models(cfg, which):
     hull = HullParams.from_config(cfg.vessel)
     s = _settings(which)
@@ -65,6 +68,10 @@ def test_fast_condensation_matches_the_reference_on_random_ltv_models(cfg, which
     rng = np.random.default_rng(5)
     for trial in range(40):
         a, b, dx, x, dc, win = _random_ltv(rng, s.horizon_np)
+        if s.actuator_lag_s > 0.0:
+            a, b, dc = lag_augment(a, b, dc, s.period_s, s.actuator_lag_s)
+            dx = np.concatenate([dx, rng.normal(0, [30.0, 50.0])])
+            assert a.shape == (8, 8) and mpc.nx == 8
         first = trial % 2 == 0
         p_start = mpc._p_term
         scale_start = mpc._obj_scale

@@ -603,7 +603,8 @@ class IncrementalMpc:
         self, a: np.ndarray, b: np.ndarray, dx0: np.ndarray, y0: np.ndarray, dc: np.ndarray
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """Free response Y_free (N_p, 3), Θ (3 N_p, 2 N_c), and the terminal ΔX_N: its free
-        value (6,) and its sensitivity to the block variables (6, 2 N_c)."""
+        value (nx,) and its sensitivity to the block variables (nx, 2 N_c); nx = 6, or 8 with
+        the drives' lag (:func:`lag_augment`)."""
         npred, nc = self._np, self._nc
         # Powers A^0 … A^{N_p} by blocks, with two batched products instead of N_p small ones:
         # A^{bj+i} = (A^b)^j A^i. Column 0 of M is ΔX_k, columns 1–2 are B.
@@ -619,14 +620,14 @@ class IncrementalMpc:
         m = np.empty((self.nx, 3))
         m[:, 0] = dx0
         m[:, 1:] = b
-        pm = pw @ m  # (blk, 6, 3)
-        cols = np.matmul(big[:, None], pm[None, :]).reshape(nb * blk, 6, 3)[: npred + 1]
+        pm = pw @ m  # (blk, nx, 3)
+        cols = np.matmul(big[:, None], pm[None, :]).reshape(nb * blk, self.nx, 3)[: npred + 1]
         # free ΔX_i = A^i ΔX_k + Σ_{j<i} A^{i−1−j} Δc_j; the known reference change Δc is small
         # (T_s times the change of u_d, r_d per step) and is propagated without A (A ≈ I for
         # this correction) — second order in T_s, and it saves N_p products.
         dxs = cols[1:, :, 0] + np.cumsum(dc, axis=0)
         y_free = y0 + np.cumsum(dxs[:, self._out], axis=0)
-        g = np.cumsum(cols[:npred, :, 1:], axis=0)  # G_n = Σ_{m≤n} A^m B, (Np, 6, 2)
+        g = np.cumsum(cols[:npred, :, 1:], axis=0)  # G_n = Σ_{m≤n} A^m B, (Np, nx, 2)
         # Θ for ramp blocks: block b = steps [s_b, e_b) contributes to Y_i (i = 1..N_p)
         # Σ_{l=s_b}^{min(e_b, i)−1} C G_{i−1−l} = CGG[i − s_b] − CGG[i − min(e_b, i)],
         # with CGG[n] = Σ_{m<n} C G_m.
