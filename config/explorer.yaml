@@ -143,12 +143,13 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # Mission controller: "rdo-mpc" = guidance (config/guidance.yaml) + the RDO-MPC ("ours" in
     # config/controller.yaml), autopilot/mission_mpc.py; "los-pid" = the LOS guidance + speed/
     # heading PID below (autopilot/waypoint_nav.py), the simple fallback. usv-autopilot
-    # --controller overrides it. Default los-pid: on the navigation filter's estimate, over
-    # seeds 1-5 of the 6-waypoint demo (`usv-demo --inprocess --controller C --cruise U --seed
-    # S`, docs/guidance.md "Measured"), guidance + RDO-MPC is better at 2 m/s (median RMS / max
-    # cross-track 2.7 / 8.8 m against 3.6 / 9.2 m) but loses its heading on seed 1 of 5 at 3
-    # and 4 m/s (48 / 76 m off; the LOS + PID at most 16 / 30 m), and holds a GUIDED point
-    # worse. It becomes the default when it holds every speed.
+    # --controller overrides it. Default los-pid: on the navigation filter's estimate in the
+    # default sea (the 6-waypoint demo, `scripts/tracking_study.py`, docs/guidance.md
+    # "Measured"), guidance + RDO-MPC matches it at 2 m/s (median RMS / max cross-track 3.57 /
+    # 11.2 m over seeds 1-10, against 3.59 / 9.16 m over seeds 1-5) but loses its heading in
+    # following waves at 3 and 4 m/s (9 of 30 seeds at 3 m/s; the LOS + PID at most 16 / 30 m
+    # off on seeds 1-5). In calm water it holds its plan at 1.1 m at 3 m/s. It becomes the
+    # default when it holds every speed in the sea.
     controller: los-pid
     # m/s; the hull is directionally unstable and the growth rate rises with speed
     # (docs/vessel.md): at 3 m/s the PID below settles into a ±80° heading limit cycle under
