@@ -222,3 +222,50 @@ def test_guidance_config_requires_the_mission_mpc_options(tmp_path):
     p.write_text(yaml.safe_dump(d))
     with pytest.raises(ConfigError, match="model_actuator_lag"):
         load_guidance_config(p)
+
+
+def _demands(ctrl, speed_m_s: float, steps: int = 30) -> tuple[np.ndarray, list[bool]]:
+    """Demands of ``ctrl`` fed a fixed noisy sequence of states near a reference moving north
+    at ``speed_m_s`` (0: holding a point), and its status' ``tracking_options`` flags."""
+    t = np.arange(0.0, 20.0, 0.1)
+    z = np.zeros_like(t)
+    ref = Trajectory(t, {"x_m": speed_m_s * t, "y_m": z, "psi_rad": z, "u_m_s": speed_m_s + z,
+                         "v_m_s": z, "r_rad_s": z, "u_dot_m_s2": z, "r_dot_rad_s2": z})
+    rng = np.random.default_rng(7)
+    prev, out, flags = WrenchDemand(0.0, 0.0, 0.0), [], []
+    for k in range(steps):
+        ts = 0.1 * k
+        st = VesselState(ts, speed_m_s * ts + 0.5 * rng.standard_normal(),
+                         1.0 + 0.5 * rng.standard_normal(), 0.05 * rng.standard_normal(),
+                         speed_m_s + 0.03 * rng.standard_normal(), 0.037 * rng.standard_normal(),
+                         0.005 * rng.standard_normal())
+        o = ctrl.step(ts, st, ref, prev)
+        prev = WrenchDemand(ts, o.demand.tau_u_N, o.demand.tau_r_Nm)
+        out.append((o.demand.tau_u_N, o.demand.tau_r_Nm))
+        flags.append(o.status["tracking_options"])
+    return np.array(out), flags
+
+
+def test_below_the_speed_threshold_the_mpc_is_the_papers(hull, cfg):
+    """Holding a point (u_d = 0 < ``tracking_options_min_speed_m_s``) the mission MPC with both
+    options demands exactly what it demands without them (station keeping keeps the paper's
+    increments and instant-input prediction; LOITER in the default sea needs them); at 3 m/s
+    the two differ."""
+    gcfg = load_guidance_config()
+    assert gcfg.mission_mpc.tracking_options_min_speed_m_s == 1.0
+    off = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
+        update={"model_actuator_lag": False, "model_increments": False})})
+    lim = mission_input_limits(cfg)
+    lag = cfg.thrusters.time_constant_s
+
+    def pair(speed):
+        a, fa = _demands(build_mission_mpc(load_controller_config(), gcfg, hull, lim, lag), speed)
+        b, fb = _demands(build_mission_mpc(load_controller_config(), off, hull, lim, lag), speed)
+        return a, b, fa, fb
+
+    a, b, fa, fb = pair(0.0)
+    assert not any(fa) and not any(fb)
+    np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
+    a, b, fa, fb = pair(3.0)
+    assert all(fa) and not any(fb)
+    assert float(np.abs(a - b).max()) > 100.0
