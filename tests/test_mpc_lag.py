@@ -193,6 +193,31 @@ def test_composite_settings_reject_a_bad_residual_time_constant(bad):
                           model_increments=True, increment_residual_time_constant_s=bad)
 
 
+@pytest.mark.parametrize("bad", [-0.5, math.nan, math.inf])
+def test_composite_settings_reject_a_bad_speed_threshold(bad):
+    with pytest.raises(ValueError, match="tracking_options_min_speed_m_s must be a finite"):
+        CompositeSettings(compensation=False, reconstruction="none", u_safe=(0.0, 0.0),
+                          comp_rate_fraction=0.0, comp_max_fraction=0.0, rate_aware=False,
+                          project_total=False, residual_filter_time_constant_s=0.0,
+                          tracking_options_min_speed_m_s=bad)
+
+
+@pytest.mark.parametrize(("key", "value"), [("tracking_options_min_speed_m_s", -1.0),
+                                            ("increment_residual_time_constant_s", 0.0),
+                                            ("model_increments", "yes")])
+def test_guidance_config_rejects_bad_mission_mpc_options(tmp_path, key, value):
+    """An out-of-range or mistyped option is an error that names the key."""
+    from autopilot.config import ConfigError
+    from explorer_config import default_path
+
+    d = yaml.safe_load(open(default_path("guidance.yaml")).read())
+    d["mission_mpc"][key] = value
+    p = tmp_path / "guidance.yaml"
+    p.write_text(yaml.safe_dump(d))
+    with pytest.raises(ConfigError, match=key):
+        load_guidance_config(p)
+
+
 def test_solve_names_the_increment_it_needs(hull):
     """With the lag the MPC needs ΔX_k and the delivered input's increment (8 values): a
     6-vector is an error that says so."""

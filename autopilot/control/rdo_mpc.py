@@ -299,12 +299,12 @@ class RdoMpcController:
             # the model's step from this sample under the last period's input, plus the
             # low-passed residual of the measured increment against the model's step (the
             # residual is followed at every speed, so the switch does not jump)
-            f_now = self._model_step(x, self._input_prev, window[:, 0], current, state.psi_rad)
             if self._x_prev is not None and self._f_prev is not None:
                 a_r = ts / (self.cs.increment_residual_time_constant_s + ts)
                 self._inc_resid += a_r * ((dx_meas - self._f_prev) - self._inc_resid)
                 if tracking:
-                    dx_meas = f_now + self._inc_resid
+                    dx_meas = self._model_step(x, self._input_prev, window[:, 0], current,
+                                               state.psi_rad) + self._inc_resid
         tc = self.cs.residual_filter_time_constant_s
         if tc > 0.0 and self._last_model is not None:
             a, b = self._last_model
