@@ -146,6 +146,12 @@ station_keeping:
     # tests/test_guidance.py round and round. 0.02 (below the heading's noise) froze it half the
     # time: the estimate stayed 0.3–0.6 m behind.
     along_integral_max_turn_rate_rad_s: 0.1
+    # m; the integral runs only while the boat is within this distance of P along the axis
+    # (conditional integration, the anti-windup): beyond it the offset is a transient (a push,
+    # an overrun while braking) the MPC closes, not the steady 2–3 m the integral is for.
+    # Without the band, the MPC on the truth in calm water, 15 m behind its point, wound the
+    # shift up to 5 m on the way in and ran 3.1 m past P, back within 1 m only after 50 s.
+    along_integral_band_m: 4.0
   # The force law's gains (heading_law: force):
   # Weathervane: the hold heading turns towards the direction the resultant disturbance comes
   # from at rate gain × error, at most max_turn_rate (rad/s), with a slow filter on the force.

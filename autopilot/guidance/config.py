@@ -107,6 +107,7 @@ class PendulumParams(_S):
     along_integral_gain_per_s: float = _f(0.0, 1.0)
     max_along_shift_m: float = _f(0.0, 100.0)
     along_integral_max_turn_rate_rad_s: float = _f(0.0, 1.0)
+    along_integral_band_m: float = _f(0.0, 100.0, open_lo=True)
 
 
 class StationKeepingParams(_S):

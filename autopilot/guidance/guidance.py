@@ -811,9 +811,14 @@ class Guidance:
                     # hold heading is settled: the shift of the reference point that takes out
                     # a steady along-axis offset (while the axis swings, "along" turns with it,
                     # and the shifted point circling P drove a kinematic hull round: frozen)
+                    # Only within along_integral_band_m of P (conditional integration, the
+                    # anti-windup): a boat pushed or braking 15 m off is a transient the MPC
+                    # closes, and integrating it wound the shift up to its bound on the way in
+                    # and took the boat 3 m past P for a minute after (docs/guidance.md).
                     along = (nav.x_m - px) * ch + (nav.y_m - py) * shh
-                    lim = sk.pendulum.max_along_shift_m
-                    self._sk_shift = sat(self._sk_shift - ka * along * dt, -lim, lim)
+                    if abs(along) <= sk.pendulum.along_integral_band_m:
+                        lim = sk.pendulum.max_along_shift_m
+                        self._sk_shift = sat(self._sk_shift - ka * along * dt, -lim, lim)
                 # the reference point P (shifted against the steady offset) moved abeam of the
                 # boat (only the along-axis error is the MPC's), the heading ψ_h + c at the
                 # offset now, turning at ψ̇_h
