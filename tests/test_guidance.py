@@ -602,13 +602,16 @@ def test_weathervane_converges_into_the_current(setup):
 
 
 def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
-                     t_end_s: float = 400.0, dt: float = 0.1, lag_m: float = 0.0):
+                     t_end_s: float = 400.0, dt: float = 0.1, lag_m: float = 0.0,
+                     gain_per_s: float = 0.3, kick: tuple[float, float, float] | None = None):
     """LOITER at the origin with a kinematic hull in a current: the boat moves at its speed
     through the water along its heading plus the current (it cannot push sideways), turns
     towards the reference heading with a 3 s lag (≤ 0.2 rad/s) and closes the along-axis error
-    to the reference point with surge (the MPC's job, here with the current's axial part known),
-    settling ``lag_m`` behind it (a controller with a steady along-axis offset, as the MPC has
-    on the navigation filter's estimate). Returns (t, x, y, ψ, ψ_h) per tick."""
+    to the reference point with surge at ``gain_per_s`` × the error (the MPC's job, here with
+    the current's axial part known), settling ``lag_m`` behind it (a controller with a steady
+    along-axis offset, as the MPC has on the navigation filter's estimate). ``kick`` = (t, dx,
+    dy): at t the boat is moved by (dx, dy) m (pushed off). Returns (t, x, y, ψ, ψ_h) per
+    tick."""
     x = y = 0.0
     psi = psi0
     cn, ce = current_ne
@@ -616,6 +619,8 @@ def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
     t = 0.0
     ug = vg = r = 0.0
     while t <= t_end_s + 1e-9:
+        if kick is not None and abs(t - kick[0]) < dt / 2:
+            x, y = x + kick[1], y + kick[2]
         nav = VesselState(t, x, y, psi, ug, vg, r)
         o = g.update(t, nav, GuidanceRequest(t, GuidanceMode.LOITER, 2.0,
                                              target_ned_m=(0.0, 0.0)))
@@ -624,7 +629,7 @@ def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
         c, s_ = math.cos(psi), math.sin(psi)
         r = max(-0.2, min(0.2, float(wrap_pi(ref.psi_rad - psi)) / 3.0))
         e_ax = (ref.x_m - x) * c + (ref.y_m - y) * s_
-        u_w = max(-0.5, min(1.5, 0.3 * (e_ax - lag_m) - (cn * c + ce * s_)))
+        u_w = max(-0.5, min(1.5, gain_per_s * (e_ax - lag_m) - (cn * c + ce * s_)))
         vn, ve = u_w * c + cn, u_w * s_ + ce
         ug, vg = vn * c + ve * s_, -vn * s_ + ve * c
         x, y, psi = x + vn * dt, y + ve * dt, float(wrap_pi(psi + r * dt))
@@ -769,11 +774,14 @@ def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup
         assert np.abs(rate).max() <= p.max_turn_rate_rad_s + 1e-9
 
 
-def _with_along_integral(setup, gain_per_s: float, max_shift_m: float = 5.0):
+def _with_along_integral(setup, gain_per_s: float, max_shift_m: float = 5.0,
+                         band_m: float | None = None):
     hull, alloc, limits, gcfg = setup
     sk = gcfg.station_keeping
     pe = sk.pendulum.model_copy(update={"along_integral_gain_per_s": gain_per_s,
                                         "max_along_shift_m": max_shift_m})
+    if band_m is not None:
+        pe = pe.model_copy(update={"along_integral_band_m": band_m})
     cfg = gcfg.model_copy(update={"station_keeping": sk.model_copy(update={"pendulum": pe})})
     return Guidance(hull, limits, ORIGIN, cfg, alloc=alloc)
 
@@ -807,6 +815,29 @@ def test_pendulum_hold_takes_out_a_steady_along_axis_offset(setup):
     o = g.update(600.2, nav, GuidanceRequest(600.2, GuidanceMode.GUIDED, 2.0,
                                              target_ned_m=(300.0, 0.0)))
     assert o.status.phase != "station" and math.isnan(o.status.hold_shift_m)  # not holding
+
+
+def test_along_axis_integral_does_not_wind_up_on_a_large_offset(setup):
+    """Anti-windup (station_keeping.pendulum.along_integral_band_m): a boat pushed 15 m
+    behind its point, closed by a follower as slow as the MPC at rest (0.07 × the error, the
+    MPC on the truth in calm water approached at about d / 16 s), must not run far past the
+    point: the integral waits until the boat is within the band. Without the band it winds up
+    on the way in (the MPC's run: to its 5 m bound) and the boat runs metres past P."""
+    band = setup[3].station_keeping.pendulum.along_integral_band_m
+    assert 0.0 < band < 15.0
+    past = {}
+    for b in (band, 100.0):
+        g = _with_along_integral(setup, setup[3].station_keeping.pendulum
+                                 .along_integral_gain_per_s, 5.0, b)
+        run = _hold_in_current(g, 0.0, (0.0, 0.0), t_end_s=250.0, gain_per_s=0.07,
+                               kick=(50.0, -15.0, 0.0))
+        after = run[run[:, 0] > 50.0]
+        assert after[0, 1] == pytest.approx(-15.0, abs=0.1)  # the kick, behind P on its axis
+        assert np.abs(after[:, 2]).max() < 1e-6  # along the axis only
+        past[b] = float(after[:, 1].max())  # how far past P (ahead along ψ_h = 0)
+        # it gets back: within 1.5 m of P for the last 50 s
+        assert np.hypot(after[-500:, 1], after[-500:, 2]).max() < 1.5, (b, past)
+    assert past[band] < 1.2 and past[100.0] > 2.0, past  # measured 0.76 and 2.85 m
 
 
 @pytest.mark.slow
@@ -1015,6 +1046,10 @@ def test_station_reference_integral_shifts_the_heading():
      "station_keeping.pendulum.max_along_shift_m"),
     ("    along_integral_max_turn_rate_rad_s: 0.1", "    along_integral_max_turn_rate_rad_s: 2",
      "station_keeping.pendulum.along_integral_max_turn_rate_rad_s"),
+    ("    along_integral_band_m: 4.0", "    along_integral_band_m: 0.0",
+     "station_keeping.pendulum.along_integral_band_m"),
+    ("    along_integral_band_m: 4.0\n", "",
+     "station_keeping.pendulum.along_integral_band_m"),
     ("direct_join_heading_deg: 20.0", "direct_join_heading_deg: 120.0",
      "rejoin.direct_join_heading_deg"),
     ("  max_corner_offset_m: null\n", "  max_corner_offset_m: 0.0\n",
