@@ -152,6 +152,20 @@ station_keeping:
     # Without the band, the MPC on the truth in calm water, 15 m behind its point, wound the
     # shift up to 5 m on the way in and ran 3.1 m past P, back within 1 m only after 50 s.
     along_integral_band_m: 4.0
+  # Return to the point (pendulum law): a boat more than start_distance_m behind its point
+  # along the hold axis (pushed off, or overrun while braking into LOITER) gets a reference
+  # that sails up the axis to the point at most speed_m_s, within the planned acceleration and
+  # deceleration, instead of a still point that far off: the MPC linearised about a reference
+  # at rest closes a large offset slowly (on the truth in calm water, 15 m at about d / 16 s;
+  # in the default sea, seed 7 entered from AUTO at 2 m/s sat 8–20 m off for two minutes).
+  # docs/guidance.md, "LOITER: the return to the point". speed_m_s stays below the mission
+  # MPC's tracking_options_min_speed_m_s, so the station keeper's MPC is the same.
+  # start_distance_m may not exceed pendulum.along_integral_band_m: between the two neither
+  # the integral nor the return would act (6 m left seed 7 sitting 5 m off for 30 s).
+  return_to_point:
+    enabled: true
+    start_distance_m: 4.0
+    speed_m_s: 0.8
   # The force law's gains (heading_law: force):
   # Weathervane: the hold heading turns towards the direction the resultant disturbance comes
   # from at rate gain × error, at most max_turn_rate (rad/s), with a slow filter on the force.

@@ -607,9 +607,10 @@ def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
     """LOITER at the origin with a kinematic hull in a current: the boat moves at its speed
     through the water along its heading plus the current (it cannot push sideways), turns
     towards the reference heading with a 3 s lag (≤ 0.2 rad/s) and closes the along-axis error
-    to the reference point with surge at ``gain_per_s`` × the error (the MPC's job, here with
-    the current's axial part known), settling ``lag_m`` behind it (a controller with a steady
-    along-axis offset, as the MPC has on the navigation filter's estimate). ``kick`` = (t, dx,
+    to the reference point with surge at the reference's speed + ``gain_per_s`` × the error
+    (the MPC's job, here with the current's axial part known), settling ``lag_m`` behind it (a
+    controller with a steady along-axis offset, as the MPC has on the navigation filter's
+    estimate). ``kick`` = (t, dx,
     dy): at t the boat is moved by (dx, dy) m (pushed off). Returns (t, x, y, ψ, ψ_h) per
     tick."""
     x = y = 0.0
@@ -629,7 +630,8 @@ def _hold_in_current(g: Guidance, psi0: float, current_ne: tuple[float, float],
         c, s_ = math.cos(psi), math.sin(psi)
         r = max(-0.2, min(0.2, float(wrap_pi(ref.psi_rad - psi)) / 3.0))
         e_ax = (ref.x_m - x) * c + (ref.y_m - y) * s_
-        u_w = max(-0.5, min(1.5, gain_per_s * (e_ax - lag_m) - (cn * c + ce * s_)))
+        u_w = max(-0.5, min(1.5, ref.u_m_s + gain_per_s * (e_ax - lag_m)
+                            - (cn * c + ce * s_)))
         vn, ve = u_w * c + cn, u_w * s_ + ce
         ug, vg = vn * c + ve * s_, -vn * s_ + ve * c
         x, y, psi = x + vn * dt, y + ve * dt, float(wrap_pi(psi + r * dt))
@@ -775,9 +777,11 @@ def test_pendulum_hold_swings_the_bow_into_the_current_without_an_estimate(setup
 
 
 def _with_along_integral(setup, gain_per_s: float, max_shift_m: float = 5.0,
-                         band_m: float | None = None):
+                         band_m: float | None = None, return_to_point: bool = True):
     hull, alloc, limits, gcfg = setup
     sk = gcfg.station_keeping
+    sk = sk.model_copy(update={"return_to_point": sk.return_to_point.model_copy(
+        update={"enabled": return_to_point})})
     pe = sk.pendulum.model_copy(update={"along_integral_gain_per_s": gain_per_s,
                                         "max_along_shift_m": max_shift_m})
     if band_m is not None:
@@ -820,15 +824,16 @@ def test_pendulum_hold_takes_out_a_steady_along_axis_offset(setup):
 def test_along_axis_integral_does_not_wind_up_on_a_large_offset(setup):
     """Anti-windup (station_keeping.pendulum.along_integral_band_m): a boat pushed 15 m
     behind its point, closed by a follower as slow as the MPC at rest (0.07 × the error, the
-    MPC on the truth in calm water approached at about d / 16 s), must not run far past the
-    point: the integral waits until the boat is within the band. Without the band it winds up
-    on the way in (the MPC's run: to its 5 m bound) and the boat runs metres past P."""
+    MPC on the truth in calm water approached at about d / 16 s; the return to the point,
+    tested below, off), must not run far past the point: the integral waits until the boat is
+    within the band. Without the band it winds up on the way in (the MPC's run: to its 5 m
+    bound) and the boat runs metres past P."""
     band = setup[3].station_keeping.pendulum.along_integral_band_m
     assert 0.0 < band < 15.0
     past = {}
     for b in (band, 100.0):
         g = _with_along_integral(setup, setup[3].station_keeping.pendulum
-                                 .along_integral_gain_per_s, 5.0, b)
+                                 .along_integral_gain_per_s, 5.0, b, return_to_point=False)
         run = _hold_in_current(g, 0.0, (0.0, 0.0), t_end_s=250.0, gain_per_s=0.07,
                                kick=(50.0, -15.0, 0.0))
         after = run[run[:, 0] > 50.0]
@@ -838,6 +843,54 @@ def test_along_axis_integral_does_not_wind_up_on_a_large_offset(setup):
         # it gets back: within 1.5 m of P for the last 50 s
         assert np.hypot(after[-500:, 1], after[-500:, 2]).max() < 1.5, (b, past)
     assert past[band] < 1.2 and past[100.0] > 2.0, past  # measured 0.76 and 2.85 m
+
+
+def _with_return(setup, enabled: bool):
+    hull, alloc, limits, gcfg = setup
+    sk = gcfg.station_keeping
+    rp = sk.return_to_point.model_copy(update={"enabled": enabled})
+    cfg = gcfg.model_copy(update={"station_keeping": sk.model_copy(
+        update={"return_to_point": rp})})
+    return Guidance(hull, limits, ORIGIN, cfg, alloc=alloc)
+
+
+def test_station_keeping_returns_to_its_point_from_far_behind(setup):
+    """station_keeping.return_to_point: a boat pushed 15 m behind its point gets a reference
+    that sails up the hold axis to the point (at most speed_m_s, braking to rest at P), not a
+    still point 15 m off. The follower is as slow on a position error as the MPC at rest
+    (0.07 × the error; it adds the reference's speed, as the MPC's feedforward does). With the
+    return it is back within 1 m in under 26 s (21 s measured) and never runs more than 0.5 m
+    past P; without it, it takes over 30 s (33 s, the along-axis integral helping). The
+    reference's speed never exceeds speed_m_s, and the return ends (u_d = 0, the still point)
+    once at P."""
+    rp = setup[3].station_keeping.return_to_point
+    assert rp.enabled and rp.start_distance_m < 15.0
+    back_s = {}
+    for enabled in (True, False):
+        g = _with_return(setup, enabled)
+        seen = []
+        orig = g.update
+
+        def update(t, nav, req, mission=None, _o=orig, _seen=seen):
+            o = _o(t, nav, req, mission)
+            _seen.append((t, o.reference.sample(t).u_m_s))
+            return o
+        g.update = update
+        run = _hold_in_current(g, 0.0, (0.0, 0.0), t_end_s=200.0, gain_per_s=0.07,
+                               kick=(50.0, -15.0, 0.0))
+        after = run[run[:, 0] > 50.0]
+        d = np.hypot(after[:, 1], after[:, 2])
+        far = np.flatnonzero(d > 1.0)
+        back_s[enabled] = float(after[far[-1] + 1, 0] - 50.0)
+        u_ref = np.array([x[1] for x in seen])
+        if enabled:
+            assert float(after[:, 1].max()) < 0.5  # not past P
+            assert u_ref.max() == pytest.approx(rp.speed_m_s, abs=1e-6)  # sailed, capped
+            assert np.all(u_ref >= 0.0)
+            assert np.all(u_ref[-200:] == 0.0)  # held at P again: the still point
+        else:
+            assert np.all(u_ref == 0.0)
+    assert back_s[True] < 26.0 and back_s[False] > 30.0, back_s  # measured 21.1 and 33.4 s
 
 
 @pytest.mark.slow
@@ -1050,6 +1103,17 @@ def test_station_reference_integral_shifts_the_heading():
      "station_keeping.pendulum.along_integral_band_m"),
     ("    along_integral_band_m: 4.0\n", "",
      "station_keeping.pendulum.along_integral_band_m"),
+    ("    start_distance_m: 4.0", "    start_distance_m: 0.0",
+     "station_keeping.return_to_point.start_distance_m"),
+    ("    start_distance_m: 4.0", "    start_distance_m: 5.0",  # beyond the band: a dead zone
+     "return_to_point.start_distance_m (5.0) must not exceed pendulum.along_integral_band_m"),
+    ("    along_integral_band_m: 4.0", "    along_integral_band_m: 3.0",
+     "must not exceed pendulum.along_integral_band_m (3.0)"),
+    ("    speed_m_s: 0.8\n", "    speed_m_s: -0.8\n",
+     "station_keeping.return_to_point.speed_m_s"),
+    ("  return_to_point:\n    enabled: true", "  return_to_point:\n    enabled: maybe",
+     "station_keeping.return_to_point.enabled"),
+    ("    start_distance_m: 4.0\n", "", "station_keeping.return_to_point.start_distance_m"),
     ("direct_join_heading_deg: 20.0", "direct_join_heading_deg: 120.0",
      "rejoin.direct_join_heading_deg"),
     ("  max_corner_offset_m: null\n", "  max_corner_offset_m: 0.0\n",

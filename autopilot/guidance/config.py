@@ -110,9 +110,17 @@ class PendulumParams(_S):
     along_integral_band_m: float = _f(0.0, 100.0, open_lo=True)
 
 
+class ReturnToPointParams(_S):
+    # station keeping's return to its point from far behind it (guidance.py, _station_return)
+    enabled: bool
+    start_distance_m: float = _f(0.0, 100.0, open_lo=True)
+    speed_m_s: float = _f(0.0, 5.0, open_lo=True)
+
+
 class StationKeepingParams(_S):
     heading_law: Literal["pendulum", "force"]
     pendulum: PendulumParams
+    return_to_point: ReturnToPointParams
     # LOITER entered this slowly (ground speed, m/s) near its point holds it at once
     direct_entry_speed_m_s: float = _f(0.0, 3.0)
     # Under way, a LOITER point ahead within this share of its distance along the course
@@ -130,6 +138,16 @@ class StationKeepingParams(_S):
     @property
     def max_correction_rad(self) -> float:
         return math.radians(self.max_correction_deg)
+
+    @model_validator(mode="after")
+    def _no_dead_zone(self) -> StationKeepingParams:
+        rp, band = self.return_to_point, self.pendulum.along_integral_band_m
+        if rp.enabled and rp.start_distance_m > band:
+            raise ValueError(
+                f"return_to_point.start_distance_m ({rp.start_distance_m}) must not exceed "
+                f"pendulum.along_integral_band_m ({band}): between the two neither the "
+                "along-axis integral nor the return to the point would act")
+        return self
 
 
 class CrabParams(_S):

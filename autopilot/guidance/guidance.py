@@ -317,6 +317,9 @@ class Guidance:
         self._crab = 0.0  # crab angle at the reference now (status)
         self._sk_int = 0.0  # integral of the offset from the hold axis (station keeping), m·s
         self._sk_shift = 0.0  # the pendulum hold's point moved ahead along its axis, m
+        # station keeping's return to its point: (s, v), the reference's place along the hold
+        # axis relative to P (m, < 0 behind) and its speed towards P (m/s); None: held at P
+        self._sk_return: tuple[float, float] | None = None
         # turn on the spot before a plan: (t0, x, y, ψ0, turn, waypoints, origin, reason)
         self._pivot: tuple | None = None
 
@@ -479,6 +482,7 @@ class Guidance:
                     if sk.heading_law == "pendulum" else Weathervane(sk, psi))
         self._sk_int = 0.0
         self._sk_shift = 0.0
+        self._sk_return = None
         self._pivot = None
         self._sk_point = (x, y)
         events.append(StationKeepingStarted(t_s, x, y, psi))
@@ -805,7 +809,7 @@ class Guidance:
                 ph, rate0 = self._sk.psi_rad, self._sk.rate_rad_s
                 ch, shh = math.cos(ph), math.sin(ph)
                 ka = sk.pendulum.along_integral_gain_per_s
-                if (dt > 0.0 and ka > 0.0
+                if (dt > 0.0 and ka > 0.0 and self._sk_return is None
                         and abs(rate0) <= sk.pendulum.along_integral_max_turn_rate_rad_s):
                     # the boat's offset ahead of P along the hold axis, integrated while the
                     # hold heading is settled: the shift of the reference point that takes out
@@ -825,8 +829,16 @@ class Guidance:
                 sx, sy, c_now = station_reference(px + self._sk_shift * ch,
                                                   py + self._sk_shift * shh, ph, nav.x_m,
                                                   nav.y_m, sk.lookahead_m, sk.max_correction_rad)
-                return self._still_window(t_s, times, sx, sy, ph + c_now + rate0 * times,
-                                          np.full(times.size, rate0), "station", nav, events)
+                psi_w = ph + c_now + rate0 * times
+                rate_w = np.full(times.size, rate0)
+                s_w = self._station_return(dt, nav, px, py, ch, shh, times)
+                if s_w is not None:
+                    # returning: the reference sails up the hold axis to P at s_w[1]
+                    return self._station_window(t_s, times, sx + s_w[0] * ch,
+                                                sy + s_w[0] * shh, psi_w, rate_w, s_w[1],
+                                                "station", nav, events)
+                return self._still_window(t_s, times, sx, sy, psi_w, rate_w, "station", nav,
+                                          events)
             if dt > 0.0 and sk.current_gain_per_s2 > 0.0:
                 # the boat's offset across its heading: a current pushing it that way
                 c, s_ = math.cos(nav.psi_rad), math.sin(nav.psi_rad)
@@ -886,6 +898,73 @@ class Guidance:
             self._crab = 0.0
             ref = self._last_window
         return GuidanceOutput(ref, self._status(t_s, nav, "path"), tuple(events))
+
+    def _station_return(
+        self, dt: float, nav: VesselState, px: float, py: float, ch: float, shh: float,
+        times: np.ndarray,
+    ) -> tuple[np.ndarray, np.ndarray] | None:
+        """Station keeping's return to its point (``station_keeping.return_to_point``).
+
+        A boat pushed (or overrun while braking) more than ``start_distance_m`` behind P along
+        the hold axis (ψ_h = (ch, shh)) is given a reference that sails up the axis to P, at
+        most ``speed_m_s`` and within the planned acceleration and deceleration
+        (:func:`~autopilot.guidance.plan.accel_limits`), instead of a still point that far
+        away: the MPC linearised about a reference at rest closed 15 m at about d / 16 s
+        (docs/guidance.md, "LOITER: the return to the point"). It starts where the boat is
+        along the axis, at its speed over ground along it (≥ 0), and ends at P.
+        Returns (s, v) over ``times`` (s ≤ 0 relative to P along the axis, v ≥ 0 towards P),
+        or ``None`` while the reference is held at P."""
+        rp = self.cfg.station_keeping.return_to_point
+        if not rp.enabled:
+            return None
+        along = (nav.x_m - px) * ch + (nav.y_m - py) * shh
+        if self._sk_return is None:
+            if along >= -rp.start_distance_m:
+                return None
+            cb, sb = math.cos(nav.psi_rad), math.sin(nav.psi_rad)
+            v_along = ((nav.u_m_s * cb - nav.v_m_s * sb) * ch
+                       + (nav.u_m_s * sb + nav.v_m_s * cb) * shh)
+            self._sk_return = (along, sat(v_along, 0.0, rp.speed_m_s))
+        s0, v0 = self._sk_return
+        a_, d_ = accel_limits(self.hull, self.limits, self.cfg, np.array([v0]))
+        acc, dec = float(a_[0]), float(d_[0])  # at its speed now, kept over the window
+
+        def advance(s: float, v: float, h: float) -> tuple[float, float]:
+            want = min(rp.speed_m_s, math.sqrt(2.0 * dec * max(-s, 0.0)))
+            v = sat(want, v - dec * h, v + acc * h)
+            return min(s + v * h, 0.0), v
+
+        if dt > 0.0:
+            s0, v0 = advance(s0, v0, dt)
+            if s0 >= -1e-3:
+                self._sk_return = None  # at P: held there from now on
+                return None
+            self._sk_return = (s0, v0)
+        n = times.size
+        s_arr, v_arr = np.empty(n), np.empty(n)
+        s_arr[0], v_arr[0] = s0, v0
+        for k in range(1, n):
+            s_arr[k], v_arr[k] = advance(float(s_arr[k - 1]), float(v_arr[k - 1]),
+                                         float(times[k] - times[k - 1]))
+        return s_arr, v_arr
+
+    def _station_window(self, t_s: float, times: np.ndarray, x_m: np.ndarray, y_m: np.ndarray,
+                        psi: np.ndarray, rate: np.ndarray, u_m_s: np.ndarray, phase: str,
+                        nav: VesselState, events: list) -> GuidanceOutput:
+        """Like :meth:`_still_window`, with the reference moving over (x_m, y_m) at u_m_s."""
+        step = self.cfg.reference.step_s
+        arrays = {
+            "x_m": np.asarray(x_m, dtype=float), "y_m": np.asarray(y_m, dtype=float),
+            "psi_rad": psi, "u_m_s": np.asarray(u_m_s, dtype=float),
+            "v_m_s": np.zeros(times.size), "r_rad_s": rate,
+            "u_dot_m_s2": _rate_of(np.asarray(u_m_s, dtype=float), step),
+            "r_dot_rad_s2": _rate_of(rate, step),
+        }
+        self._last_ref = (float(x_m[0]), float(y_m[0]), float(psi[0]), 0.0, float(u_m_s[0]))
+        self._crab = 0.0
+        ref = Trajectory(t_s + times, arrays, f"guidance-{phase}")
+        self._last_window = ref
+        return GuidanceOutput(ref, self._status(t_s, nav, phase), tuple(events))
 
     def _learn_current(self, step_m_s: float, normal_ned: tuple[float, float]) -> None:
         """Add ``step`` (m/s) along ``normal`` to the integral current estimate (bounded)."""
