@@ -861,8 +861,8 @@ def test_station_keeping_returns_to_its_point_from_far_behind(setup):
     (0.07 × the error; it adds the reference's speed, as the MPC's feedforward does). With the
     return it is back within 1 m in under 26 s (21 s measured) and never runs more than 0.5 m
     past P; without it, it takes over 30 s (33 s, the along-axis integral helping). The
-    reference's speed never exceeds speed_m_s, and the return ends (u_d = 0, the still point)
-    once at P."""
+    reference's speed never exceeds speed_m_s, and the return ends (u_d = 0, the still point,
+    the along-axis integral running again) once at P."""
     rp = setup[3].station_keeping.return_to_point
     assert rp.enabled and rp.start_distance_m < 15.0
     back_s = {}
@@ -891,6 +891,11 @@ def test_station_keeping_returns_to_its_point_from_far_behind(setup):
         else:
             assert np.all(u_ref == 0.0)
     assert back_s[True] < 26.0 and back_s[False] > 30.0, back_s  # measured 21.1 and 33.4 s
+    # the return ends at P, and the along-axis integral, frozen while it runs, takes out a
+    # follower's steady 2 m offset after it (as in the test above, within 0.3 m)
+    run = _hold_in_current(_with_return(setup, True), 0.0, (0.0, 0.0), t_end_s=500.0,
+                           gain_per_s=0.07, lag_m=2.0, kick=(50.0, -15.0, 0.0))
+    assert np.hypot(run[-500:, 1], run[-500:, 2]).max() < 0.3
 
 
 @pytest.mark.slow
