@@ -29,6 +29,7 @@ when the tick is faster, the demand is held between MPC steps. Time is passed in
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from typing import Any
 
@@ -78,16 +79,30 @@ def build_mission_mpc(
     """The mission controller's RDO-MPC: :func:`mission_controller_set` with guidance.yaml's
     ``mission_mpc`` options on the controller itself — the drives' lag ``drive_lag_s``
     (``thrusters.time_constant_s``) in the prediction when ``model_actuator_lag``, and
-    model-based increments when ``model_increments``. The lockstep guidance harness
-    (``usv-sim mission|loiter``) builds the same."""
+    model-based increments when ``model_increments``, and ``mission_mpc``'s rate limits in
+    place of ``limits``' (Table 2's) where it sets them (:func:`mission_mpc_limits`). The
+    lockstep guidance harness (``usv-sim mission|loiter``) builds the same."""
     mm = gcfg.mission_mpc
     return build_mpc_family(
-        "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, limits,
+        "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, mission_mpc_limits(limits, gcfg),
         actuator_lag_s=drive_lag_s if mm.model_actuator_lag else 0.0,
         model_increments=mm.model_increments,
         increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
         tracking_options_min_speed_m_s=mm.tracking_options_min_speed_m_s,
     )
+
+
+def mission_mpc_limits(limits: InputLimits, gcfg: GuidanceConfig) -> InputLimits:
+    """``limits`` with the rate limits of guidance.yaml's ``mission_mpc`` where it sets them
+    (``tau_u_rate_N_s``, ``tau_r_rate_Nm_s``; null keeps ``limits``' own, Table 2's): the rates
+    the mission controller's MPC plans with. The box, and everything guidance plans from the
+    limits (turn radii, accelerations), stay as given."""
+    mm = gcfg.mission_mpc
+    return dataclasses.replace(
+        limits,
+        tau_u_rate_N_s=limits.tau_u_rate_N_s if mm.tau_u_rate_N_s is None else mm.tau_u_rate_N_s,
+        tau_r_rate_Nm_s=(limits.tau_r_rate_Nm_s if mm.tau_r_rate_Nm_s is None
+                         else mm.tau_r_rate_Nm_s))
 
 
 def mission_input_limits(cfg: ExplorerConfig, alloc: Allocator | None = None) -> InputLimits:

@@ -244,3 +244,7 @@ mission_mpc:
   # LOITER in the default sea needs the waves' increments at once (seeds 1–10 from rest, with
   # both options at every speed: median p95 6.76 m, against 2.92 m without them).
   tracking_options_min_speed_m_s: 1.0
+  # The MPC's rate limits (null: Table 2's, config/explorer.yaml limits, which the lockstep
+  # scenarios keep).
+  tau_u_rate_N_s: null
+  tau_r_rate_Nm_s: null

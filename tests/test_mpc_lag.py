@@ -22,7 +22,12 @@ from autopilot.control.params import build_mpc_family, load_controller_config, m
 from autopilot.control.rdo_mpc import CompositeSettings
 from autopilot.guidance.config import load_guidance_config
 from autopilot.messages import VesselState, WrenchDemand
-from autopilot.mission_mpc import build_mission_mpc, mission_controller_set, mission_input_limits
+from autopilot.mission_mpc import (
+    build_mission_mpc,
+    mission_controller_set,
+    mission_input_limits,
+    mission_mpc_limits,
+)
 from autopilot.trajectory import Trajectory
 from autopilot.vessel import HullParams, eta_dot, nu_dot_decoupled
 
@@ -204,7 +209,11 @@ def test_composite_settings_reject_a_bad_speed_threshold(bad):
 
 @pytest.mark.parametrize(("key", "value"), [("tracking_options_min_speed_m_s", -1.0),
                                             ("increment_residual_time_constant_s", 0.0),
-                                            ("model_increments", "yes")])
+                                            ("model_increments", "yes"),
+                                            ("tau_r_rate_Nm_s", 0.0), ("tau_r_rate_Nm_s", -5e3),
+                                            ("tau_r_rate_Nm_s", "fast"),
+                                            ("tau_r_rate_Nm_s", float("inf")),
+                                            ("tau_u_rate_N_s", -1.0), ("tau_u_rate_N_s", 2e6)])
 def test_guidance_config_rejects_bad_mission_mpc_options(tmp_path, key, value):
     """An out-of-range or mistyped option is an error that names the key."""
     from autopilot.config import ConfigError
@@ -216,6 +225,36 @@ def test_guidance_config_rejects_bad_mission_mpc_options(tmp_path, key, value):
     p.write_text(yaml.safe_dump(d))
     with pytest.raises(ConfigError, match=key):
         load_guidance_config(p)
+
+
+def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only(hull, cfg):
+    """``mission_mpc.tau_u_rate_N_s`` / ``tau_r_rate_Nm_s``: set, the mission controller's MPC
+    plans with them (its per-period move bound is rate × T_s); null, with Table 2's. The box
+    and the limits guidance plans from are not touched, and the lockstep scenarios' limits
+    (``mission_input_limits``) stay Table 2's."""
+    gcfg = load_guidance_config()
+    lim = mission_input_limits(cfg)
+    assert (lim.tau_u_rate_N_s, lim.tau_r_rate_Nm_s) == (cfg.limits.tau_u_rate_N_s,
+                                                         cfg.limits.tau_r_rate_Nm_s)
+    null = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
+        update={"tau_u_rate_N_s": None, "tau_r_rate_Nm_s": None})})
+    assert mission_mpc_limits(lim, null) == lim
+    ctrl = build_mission_mpc(load_controller_config(), null, hull, lim, 0.3)
+    ts = ctrl.period_s
+    assert ctrl._du.tolist() == pytest.approx([lim.tau_u_rate_N_s * ts,
+                                               lim.tau_r_rate_Nm_s * ts])
+    both = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
+        update={"tau_u_rate_N_s": 7000.0, "tau_r_rate_Nm_s": 9000.0})})
+    new = mission_mpc_limits(lim, both)
+    assert (new.tau_u_rate_N_s, new.tau_r_rate_Nm_s) == (7000.0, 9000.0)
+    assert (new.tau_u_min_N, new.tau_u_max_N, new.tau_r_max_Nm) == (
+        lim.tau_u_min_N, lim.tau_u_max_N, lim.tau_r_max_Nm)
+    ctrl = build_mission_mpc(load_controller_config(), both, hull, lim, 0.3)
+    assert ctrl._du.tolist() == pytest.approx([7000.0 * ts, 9000.0 * ts])
+    one = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
+        update={"tau_u_rate_N_s": None, "tau_r_rate_Nm_s": 9000.0})})
+    new = mission_mpc_limits(lim, one)
+    assert (new.tau_u_rate_N_s, new.tau_r_rate_Nm_s) == (lim.tau_u_rate_N_s, 9000.0)
 
 
 def test_solve_names_the_increment_it_needs(hull):

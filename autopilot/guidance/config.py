@@ -188,6 +188,10 @@ class MissionMpcParams(_S):
     increment_residual_time_constant_s: float = _f(0.01, 100.0)
     # both options only while the reference moves at least this fast
     tracking_options_min_speed_m_s: float = _f(0.0, 10.0)
+    # the MPC's rate limits on τ_u (N/s) and τ_r (N·m/s); null: Table 2's (config/explorer.yaml
+    # limits), as the lockstep scenarios keep
+    tau_u_rate_N_s: float | None = Field(gt=0.0, le=1e6, allow_inf_nan=False)
+    tau_r_rate_Nm_s: float | None = Field(gt=0.0, le=1e7, allow_inf_nan=False)
 
 
 class GuidanceConfig(_S):
