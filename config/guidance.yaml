@@ -245,6 +245,13 @@ mission_mpc:
   # both options at every speed: median p95 6.76 m, against 2.92 m without them).
   tracking_options_min_speed_m_s: 1.0
   # The MPC's rate limits (null: Table 2's, config/explorer.yaml limits, which the lockstep
-  # scenarios keep).
+  # scenarios keep). τ_r: what the drives deliver, not Table 2's 5 kN·m/s. The allocation
+  # makes yaw moment by differential thrust first (rudders only beyond it), so τ_r can change
+  # at 2 drives × thrusters.thrust_rate_limit_N_s (4000 N/s) × B_d / 2 (0.85 m) = 6.8 kN·m/s
+  # (less, 4–6 kN·m/s, where the rudders take over above ≈ 9 kN·m). Measured at 3 m/s in the
+  # default sea (scripts/tracking_study.py --controllers rdo-mpc --cruise 3 --seeds 1-30,
+  # docs/guidance.md, "The yaw moment's rate"): median RMS 7.87 m with 9 of 30 lost at
+  # 5 kN·m/s, 6.10 m with 2 lost at 6.8, 4.81 m with none lost at 10 (beyond the drives).
+  # τ_u: Table 2's 3 kN/s (the drives would give 8 kN/s; not measured).
   tau_u_rate_N_s: null
-  tau_r_rate_Nm_s: null
+  tau_r_rate_Nm_s: 6800.0
