@@ -79,12 +79,15 @@ def build_mission_mpc(
     """The mission controller's RDO-MPC: :func:`mission_controller_set` with guidance.yaml's
     ``mission_mpc`` options on the controller itself — the drives' lag ``drive_lag_s``
     (``thrusters.time_constant_s``) in the prediction when ``model_actuator_lag``, and
-    model-based increments when ``model_increments``, and ``mission_mpc``'s rate limits in
-    place of ``limits``' (Table 2's) where it sets them (:func:`mission_mpc_limits`). The
-    lockstep guidance harness (``usv-sim mission|loiter``) builds the same."""
+    model-based increments when ``model_increments``, and while tracking (u_d ≥
+    ``tracking_options_min_speed_m_s``) ``mission_mpc``'s rate limits in place of ``limits``'
+    (Table 2's) where it sets them (:func:`mission_mpc_limits`). The lockstep guidance harness
+    (``usv-sim mission|loiter``) builds the same."""
     mm = gcfg.mission_mpc
+    track = mission_mpc_limits(limits, gcfg)
     return build_mpc_family(
-        "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, mission_mpc_limits(limits, gcfg),
+        "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, limits,
+        tracking_rate_limits=(track.tau_u_rate_N_s, track.tau_r_rate_Nm_s),
         actuator_lag_s=drive_lag_s if mm.model_actuator_lag else 0.0,
         model_increments=mm.model_increments,
         increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
@@ -95,8 +98,9 @@ def build_mission_mpc(
 def mission_mpc_limits(limits: InputLimits, gcfg: GuidanceConfig) -> InputLimits:
     """``limits`` with the rate limits of guidance.yaml's ``mission_mpc`` where it sets them
     (``tau_u_rate_N_s``, ``tau_r_rate_Nm_s``; null keeps ``limits``' own, Table 2's): the rates
-    the mission controller's MPC plans with. The box, and everything guidance plans from the
-    limits (turn radii, accelerations), stay as given."""
+    the mission controller's MPC plans with while tracking. The box, the rates while holding a
+    point, and everything guidance plans from the limits (turn radii, accelerations) stay as
+    given."""
     mm = gcfg.mission_mpc
     return dataclasses.replace(
         limits,

@@ -229,9 +229,9 @@ def test_guidance_config_rejects_bad_mission_mpc_options(tmp_path, key, value):
 
 def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only(hull, cfg):
     """``mission_mpc.tau_u_rate_N_s`` / ``tau_r_rate_Nm_s``: set, the mission controller's MPC
-    plans with them (its per-period move bound is rate × T_s); null, with Table 2's. The box
-    and the limits guidance plans from are not touched, and the lockstep scenarios' limits
-    (``mission_input_limits``) stay Table 2's."""
+    plans with them while tracking (its per-period move bound is rate × T_s); null, with
+    Table 2's. Holding a point, the box and the limits guidance plans from are not touched,
+    and the lockstep scenarios' limits (``mission_input_limits``) stay Table 2's."""
     gcfg = load_guidance_config()
     lim = mission_input_limits(cfg)
     assert (lim.tau_u_rate_N_s, lim.tau_r_rate_Nm_s) == (cfg.limits.tau_u_rate_N_s,
@@ -241,8 +241,9 @@ def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only
     assert mission_mpc_limits(lim, null) == lim
     ctrl = build_mission_mpc(load_controller_config(), null, hull, lim, 0.3)
     ts = ctrl.period_s
-    assert ctrl._du.tolist() == pytest.approx([lim.tau_u_rate_N_s * ts,
-                                               lim.tau_r_rate_Nm_s * ts])
+    table2 = [lim.tau_u_rate_N_s * ts, lim.tau_r_rate_Nm_s * ts]
+    assert ctrl._du_track.tolist() == pytest.approx(table2)
+    assert ctrl._du_hold.tolist() == pytest.approx(table2)
     both = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": 7000.0, "tau_r_rate_Nm_s": 9000.0})})
     new = mission_mpc_limits(lim, both)
@@ -250,11 +251,49 @@ def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only
     assert (new.tau_u_min_N, new.tau_u_max_N, new.tau_r_max_Nm) == (
         lim.tau_u_min_N, lim.tau_u_max_N, lim.tau_r_max_Nm)
     ctrl = build_mission_mpc(load_controller_config(), both, hull, lim, 0.3)
-    assert ctrl._du.tolist() == pytest.approx([7000.0 * ts, 9000.0 * ts])
+    assert ctrl._du_track.tolist() == pytest.approx([7000.0 * ts, 9000.0 * ts])
+    assert ctrl._du_hold.tolist() == pytest.approx(table2)  # holding a point: Table 2's
     one = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": None, "tau_r_rate_Nm_s": 9000.0})})
     new = mission_mpc_limits(lim, one)
     assert (new.tau_u_rate_N_s, new.tau_r_rate_Nm_s) == (lim.tau_u_rate_N_s, 9000.0)
+
+
+def test_the_drives_yaw_rate_only_while_tracking(hull, cfg):
+    """The mission MPC plans with ``mission_mpc.tau_r_rate_Nm_s`` (the drives' 6.8 kN·m/s)
+    only while the reference moves at ≥ ``tracking_options_min_speed_m_s``: holding a point it
+    demands exactly what it demands with Table 2's rates (LOITER measured slightly worse with
+    the faster rate, docs/guidance.md); at 3 m/s it moves τ_r by more than Table 2's 500 N·m
+    per period and never by more than 680."""
+    gcfg = load_guidance_config()
+    mm = gcfg.mission_mpc
+    assert mm.tau_r_rate_Nm_s == 6800.0 and mm.tau_u_rate_N_s is None
+    t2 = gcfg.model_copy(update={"mission_mpc": mm.model_copy(
+        update={"tau_r_rate_Nm_s": None})})
+    lim = mission_input_limits(cfg)
+    lag = cfg.thrusters.time_constant_s
+    ts = 0.1
+    for speed in (0.0, 3.0):
+        a, _fa = _demands(build_mission_mpc(load_controller_config(), gcfg, hull, lim, lag),
+                          speed)
+        b, _fb = _demands(build_mission_mpc(load_controller_config(), t2, hull, lim, lag),
+                          speed)
+        da, db = np.abs(np.diff(a[:, 1])).max(), np.abs(np.diff(b[:, 1])).max()
+        assert db <= lim.tau_r_rate_Nm_s * ts + 1e-6
+        if speed == 0.0:
+            np.testing.assert_allclose(a, b, rtol=0, atol=1e-6)
+        else:
+            assert lim.tau_r_rate_Nm_s * ts + 1.0 < da <= 6800.0 * ts + 1e-6, (da, db)
+
+
+def test_composite_settings_reject_bad_tracking_rates():
+    for bad in ((0.0, 6800.0), (3000.0, -1.0), (3000.0, math.inf), (3000.0,), "fast",
+                (True, 6800.0)):
+        with pytest.raises(ValueError, match="tracking_rate_limits must be None or two"):
+            CompositeSettings(compensation=False, reconstruction="none", u_safe=(0.0, 0.0),
+                              comp_rate_fraction=0.0, comp_max_fraction=0.0, rate_aware=False,
+                              project_total=False, residual_filter_time_constant_s=0.0,
+                              tracking_rate_limits=bad)
 
 
 def test_solve_names_the_increment_it_needs(hull):

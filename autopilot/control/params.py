@@ -214,6 +214,7 @@ def build_mpc_family(
     model_increments: bool = False,
     increment_residual_time_constant_s: float = 2.0,
     tracking_options_min_speed_m_s: float = 0.0,
+    tracking_rate_limits: tuple[float, float] | None = None,
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
     the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
@@ -222,7 +223,8 @@ def build_mpc_family(
     ``actuator_lag_s`` (the drives' lag inside the prediction, :func:`~autopilot.control.mpc.
     lag_augment`) and ``model_increments`` (ΔX_k from the model's step, :class:`~autopilot.
     control.rdo_mpc.CompositeSettings`) are the mission controller's options
-    (config/guidance.yaml ``mission_mpc``); the lockstep scenarios' sets leave them off."""
+    (config/guidance.yaml ``mission_mpc``), like ``tracking_rate_limits`` (the rates the MPC
+    plans with while tracking); the lockstep scenarios' sets leave them off."""
     if name not in MPC_FAMILY:
         raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
     c = cset.composite
@@ -256,6 +258,7 @@ def build_mpc_family(
         model_increments=model_increments,
         increment_residual_time_constant_s=increment_residual_time_constant_s,
         tracking_options_min_speed_m_s=tracking_options_min_speed_m_s,
+        tracking_rate_limits=tracking_rate_limits,
     )
     ms = dataclasses.replace(mpc_settings(cset.mpc, rho_zeta), actuator_lag_s=actuator_lag_s)
     return RdoMpcController(name, hull, limits, ms, comp, obs)

@@ -83,8 +83,20 @@ class CompositeSettings:
     # the reference's speed u_d is at least this; below it the paper's differenced increments
     # and the instant-input prediction. 0 = always.
     tracking_options_min_speed_m_s: float = 0.0
+    # The rate limits (τ_u N/s, τ_r N·m/s) the MPC plans with while tracking (the same speed
+    # rule), in place of the limits' own (ours, option; the mission controller's
+    # ``mission_mpc.tau_*_rate``: the drives' rate instead of Table 2's). None = the limits'.
+    tracking_rate_limits: tuple[float, float] | None = None
 
     def __post_init__(self) -> None:
+        if self.tracking_rate_limits is not None:
+            r = self.tracking_rate_limits
+            if not (isinstance(r, tuple) and len(r) == 2
+                    and all(isinstance(v, float | int) and not isinstance(v, bool)
+                            and math.isfinite(v) and v > 0.0 for v in r)):
+                raise ValueError(
+                    "tracking_rate_limits must be None or two finite rates > 0 "
+                    f"(τ_u N/s, τ_r N·m/s), got {r!r}")
         if not (math.isfinite(self.tracking_options_min_speed_m_s)
                 and self.tracking_options_min_speed_m_s >= 0.0):
             raise ValueError(
@@ -153,6 +165,10 @@ class RdoMpcController:
         self._u_min = np.array([limits.tau_u_min_N, -limits.tau_r_max_Nm])
         self._u_max = np.array([limits.tau_u_max_N, limits.tau_r_max_Nm])
         self._du = np.array([limits.tau_u_rate_N_s * ts, limits.tau_r_rate_Nm_s * ts])
+        # per-period rate bounds: the limits' (holding a point) and while tracking
+        self._du_hold = self._du.copy()
+        self._du_track = (self._du.copy() if composite.tracking_rate_limits is None
+                          else np.asarray(composite.tracking_rate_limits, dtype=float) * ts)
         self._mpc: IncrementalMpc | PrestabilisedMpc
         if mpc.prestabilise:
             self._mpc = PrestabilisedMpc(hull, mpc, self._du)
@@ -295,6 +311,8 @@ class RdoMpcController:
             self._tau_a_mpc = new_mpc
         # the tracking options hold while the reference moves fast enough (CompositeSettings)
         tracking = float(window[3, 0]) >= self.cs.tracking_options_min_speed_m_s
+        # this period's rate bounds (compensation step, reconstruction, projection)
+        self._du = self._du_track if tracking else self._du_hold
         if self.cs.model_increments:
             # the model's step from this sample under the last period's input, plus the
             # low-passed residual of the measured increment against the model's step (the
