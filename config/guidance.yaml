@@ -244,7 +244,8 @@ mission_mpc:
   # LOITER in the default sea needs the waves' increments at once (seeds 1–10 from rest, with
   # both options at every speed: median p95 6.76 m, against 2.92 m without them).
   tracking_options_min_speed_m_s: 1.0
-  # The MPC's rate limits (null: Table 2's, config/explorer.yaml limits, which the lockstep
+  # The MPC's rate limits while tracking (u_d ≥ tracking_options_min_speed_m_s; holding a
+  # point, and with null here, Table 2's, config/explorer.yaml limits, which the lockstep
   # scenarios keep). τ_r: what the drives deliver, not Table 2's 5 kN·m/s. The allocation
   # makes yaw moment by differential thrust first (rudders only beyond it), so τ_r can change
   # at 2 drives × thrusters.thrust_rate_limit_N_s (4000 N/s) × B_d / 2 (0.85 m) = 6.8 kN·m/s
@@ -252,6 +253,8 @@ mission_mpc:
   # default sea (scripts/tracking_study.py --controllers rdo-mpc --cruise 3 --seeds 1-30,
   # docs/guidance.md, "The yaw moment's rate"): median RMS 7.87 m with 9 of 30 lost at
   # 5 kN·m/s, 6.10 m with 2 lost at 6.8, 4.81 m with none lost at 10 (beyond the drives).
+  # In station keeping too it was slightly worse (LOITER from rest in the default sea, seeds
+  # 1–10: median p95 3.04 m, 4 within 3 m, against 2.92 m, 6), so there it keeps Table 2's.
   # τ_u: Table 2's 3 kN/s (the drives would give 8 kN/s; not measured).
   tau_u_rate_N_s: null
   tau_r_rate_Nm_s: 6800.0
