@@ -155,8 +155,9 @@ station_keeping:
   # Return to the point (pendulum law): a boat more than start_distance_m behind its point
   # along the hold axis (pushed off, or overrun while braking into LOITER) gets a reference
   # that sails up the axis to the point at most speed_m_s, within the planned acceleration and
-  # deceleration, instead of a still point that far off: the MPC linearised about a reference
-  # at rest closes a large offset slowly (on the truth in calm water, 15 m at about d / 16 s;
+  # deceleration, instead of a still point that far off: the MPC, whose surge-error weight
+  # (mission_mpc.q_u_error) holds it back from a reference at rest, closes a large offset
+  # slowly (on the truth in calm water, 15 m at about d / 16 s;
   # in the default sea, seed 7 entered from AUTO at 2 m/s sat 8–20 m off for two minutes).
   # docs/guidance.md, "LOITER: the return to the point". speed_m_s stays below the mission
   # MPC's tracking_options_min_speed_m_s, so the station keeper's MPC is the same.

@@ -909,8 +909,9 @@ class Guidance:
         the hold axis (ψ_h = (ch, shh)) is given a reference that sails up the axis to P, at
         most ``speed_m_s`` and within the planned acceleration and deceleration
         (:func:`~autopilot.guidance.plan.accel_limits`), instead of a still point that far
-        away: the MPC linearised about a reference at rest closed 15 m at about d / 16 s
-        (docs/guidance.md, "LOITER: the return to the point"). It starts where the boat is
+        away: the mission MPC weighs the surge error u − u_d (``mission_mpc.q_u_error``)
+        against the position error, and towards a reference at rest it closed 15 m at about
+        d / 16 s (docs/guidance.md, "LOITER: the return to the point"). It starts where the boat is
         along the axis, at its speed over ground along it (≥ 0), and ends at P.
         Returns (s, v) over ``times`` (s ≤ 0 relative to P along the axis, v ≥ 0 towards P),
         or ``None`` while the reference is held at P."""
@@ -951,7 +952,9 @@ class Guidance:
     def _station_window(self, t_s: float, times: np.ndarray, x_m: np.ndarray, y_m: np.ndarray,
                         psi: np.ndarray, rate: np.ndarray, u_m_s: np.ndarray, phase: str,
                         nav: VesselState, events: list) -> GuidanceOutput:
-        """Like :meth:`_still_window`, with the reference moving over (x_m, y_m) at u_m_s."""
+        """A reference over (x_m, y_m) at surge speed u_m_s (no sway), turning along
+        ``psi``/``rate``: a pivot turn, station keeping, or its return to the point (the
+        reference's own speed then shows as the status' ``reference_speed_m_s``)."""
         step = self.cfg.reference.step_s
         arrays = {
             "x_m": np.asarray(x_m, dtype=float), "y_m": np.asarray(y_m, dtype=float),
@@ -991,17 +994,8 @@ class Guidance:
         """A reference that stays at (x_m, y_m) turning along ``psi``/``rate`` (a pivot turn
         or station keeping), and the output that carries it."""
         k = times.size
-        arrays = {
-            "x_m": np.full(k, x_m), "y_m": np.full(k, y_m), "psi_rad": psi,
-            "u_m_s": np.zeros(k), "v_m_s": np.zeros(k), "r_rad_s": rate,
-            "u_dot_m_s2": np.zeros(k),
-            "r_dot_rad_s2": _rate_of(rate, self.cfg.reference.step_s),
-        }
-        self._last_ref = (x_m, y_m, float(psi[0]), 0.0, 0.0)
-        self._crab = 0.0
-        ref = Trajectory(t_s + times, arrays, f"guidance-{phase}")
-        self._last_window = ref
-        return GuidanceOutput(ref, self._status(t_s, nav, phase), tuple(events))
+        return self._station_window(t_s, times, np.full(k, float(x_m)), np.full(k, float(y_m)),
+                                    psi, rate, np.zeros(k), phase, nav, events)
 
     def _status(self, t_s: float, nav: VesselState, phase: str) -> GuidanceStatus:
         plan = self._plan
