@@ -145,11 +145,13 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # heading PID below (autopilot/waypoint_nav.py), the simple fallback. usv-autopilot
     # --controller overrides it. Default los-pid: on the navigation filter's estimate in the
     # default sea (the 6-waypoint demo, `scripts/tracking_study.py`, docs/guidance.md
-    # "Measured"), guidance + RDO-MPC matches it at 2 m/s (median RMS / max cross-track 3.57 /
-    # 11.2 m over seeds 1-10, against 3.59 / 9.16 m over seeds 1-5) but loses its heading in
-    # following waves at 3 and 4 m/s (9 of 30 seeds at 3 m/s; the LOS + PID at most 16 / 30 m
-    # off on seeds 1-5). In calm water it holds its plan at 1.1 m at 3 m/s. It becomes the
-    # default when it holds every speed in the sea.
+    # "Measured"), guidance + RDO-MPC lost its heading in following waves at 3 and 4 m/s
+    # (9 of 30 seeds at 3 m/s) until it planned with the drives' yaw-moment rate
+    # (guidance.yaml mission_mpc.tau_r_rate_Nm_s): now median RMS / max cross-track 2.65 / 9.23,
+    # 5.26 / 15.1 and 7.83 / 22.0 m at 2, 3, 4 m/s, none lost (seeds 1-10, 1-30, 1-10), against
+    # the LOS + PID's 3.59 / 9.16, 4.84 / 12.3 and 9.95 / 28.5 m (seeds 1-5, measured earlier).
+    # In calm water it holds its plan at 1.1 m at 3 m/s. It becomes the default when it beats
+    # the LOS + PID on the same seeds at every speed.
     controller: los-pid
     # m/s; the hull is directionally unstable and the growth rate rises with speed
     # (docs/vessel.md): at 3 m/s the PID below settles into a ±80° heading limit cycle under
