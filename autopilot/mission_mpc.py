@@ -29,7 +29,6 @@ when the tick is faster, the demand is held between MPC steps. Time is passed in
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from typing import Any
 
@@ -81,13 +80,12 @@ def build_mission_mpc(
     (``thrusters.time_constant_s``) in the prediction when ``model_actuator_lag``, and
     model-based increments when ``model_increments``, and while tracking (u_d ≥
     ``tracking_options_min_speed_m_s``) ``mission_mpc``'s rate limits in place of ``limits``'
-    (Table 2's) where it sets them (:func:`mission_mpc_limits`). The lockstep guidance harness
+    (Table 2's) where it sets them (:func:`mission_tracking_rates`). The lockstep guidance harness
     (``usv-sim mission|loiter``) builds the same."""
     mm = gcfg.mission_mpc
-    track = mission_mpc_limits(limits, gcfg)
     return build_mpc_family(
         "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, limits,
-        tracking_rate_limits=(track.tau_u_rate_N_s, track.tau_r_rate_Nm_s),
+        tracking_rate_limits=mission_tracking_rates(limits, gcfg),
         actuator_lag_s=drive_lag_s if mm.model_actuator_lag else 0.0,
         model_increments=mm.model_increments,
         increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
@@ -95,18 +93,14 @@ def build_mission_mpc(
     )
 
 
-def mission_mpc_limits(limits: InputLimits, gcfg: GuidanceConfig) -> InputLimits:
-    """``limits`` with the rate limits of guidance.yaml's ``mission_mpc`` where it sets them
-    (``tau_u_rate_N_s``, ``tau_r_rate_Nm_s``; null keeps ``limits``' own, Table 2's): the rates
-    the mission controller's MPC plans with while tracking. The box, the rates while holding a
-    point, and everything guidance plans from the limits (turn radii, accelerations) stay as
-    given."""
+def mission_tracking_rates(limits: InputLimits, gcfg: GuidanceConfig) -> tuple[float, float]:
+    """(τ_u N/s, τ_r N·m/s): the rates the mission controller's MPC plans with while tracking,
+    guidance.yaml's ``mission_mpc.tau_u_rate_N_s`` / ``tau_r_rate_Nm_s`` where set, else
+    ``limits``' own (Table 2's). The box, the rates while holding a point, and everything
+    guidance plans from the limits stay ``limits``'."""
     mm = gcfg.mission_mpc
-    return dataclasses.replace(
-        limits,
-        tau_u_rate_N_s=limits.tau_u_rate_N_s if mm.tau_u_rate_N_s is None else mm.tau_u_rate_N_s,
-        tau_r_rate_Nm_s=(limits.tau_r_rate_Nm_s if mm.tau_r_rate_Nm_s is None
-                         else mm.tau_r_rate_Nm_s))
+    return (limits.tau_u_rate_N_s if mm.tau_u_rate_N_s is None else mm.tau_u_rate_N_s,
+            limits.tau_r_rate_Nm_s if mm.tau_r_rate_Nm_s is None else mm.tau_r_rate_Nm_s)
 
 
 def mission_input_limits(cfg: ExplorerConfig, alloc: Allocator | None = None) -> InputLimits:

@@ -26,7 +26,7 @@ from autopilot.mission_mpc import (
     build_mission_mpc,
     mission_controller_set,
     mission_input_limits,
-    mission_mpc_limits,
+    mission_tracking_rates,
 )
 from autopilot.trajectory import Trajectory
 from autopilot.vessel import HullParams, eta_dot, nu_dot_decoupled
@@ -238,7 +238,7 @@ def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only
                                                          cfg.limits.tau_r_rate_Nm_s)
     null = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": None, "tau_r_rate_Nm_s": None})})
-    assert mission_mpc_limits(lim, null) == lim
+    assert mission_tracking_rates(lim, null) == (lim.tau_u_rate_N_s, lim.tau_r_rate_Nm_s)
     ctrl = build_mission_mpc(load_controller_config(), null, hull, lim, 0.3)
     ts = ctrl.period_s
     table2 = [lim.tau_u_rate_N_s * ts, lim.tau_r_rate_Nm_s * ts]
@@ -246,17 +246,16 @@ def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only
     assert ctrl._du_hold.tolist() == pytest.approx(table2)
     both = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": 7000.0, "tau_r_rate_Nm_s": 9000.0})})
-    new = mission_mpc_limits(lim, both)
-    assert (new.tau_u_rate_N_s, new.tau_r_rate_Nm_s) == (7000.0, 9000.0)
-    assert (new.tau_u_min_N, new.tau_u_max_N, new.tau_r_max_Nm) == (
-        lim.tau_u_min_N, lim.tau_u_max_N, lim.tau_r_max_Nm)
+    assert mission_tracking_rates(lim, both) == (7000.0, 9000.0)
     ctrl = build_mission_mpc(load_controller_config(), both, hull, lim, 0.3)
+    # the box is the limits' own
+    assert ctrl._u_min.tolist() == [lim.tau_u_min_N, -lim.tau_r_max_Nm]
+    assert ctrl._u_max.tolist() == [lim.tau_u_max_N, lim.tau_r_max_Nm]
     assert ctrl._du_track.tolist() == pytest.approx([7000.0 * ts, 9000.0 * ts])
     assert ctrl._du_hold.tolist() == pytest.approx(table2)  # holding a point: Table 2's
     one = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": None, "tau_r_rate_Nm_s": 9000.0})})
-    new = mission_mpc_limits(lim, one)
-    assert (new.tau_u_rate_N_s, new.tau_r_rate_Nm_s) == (lim.tau_u_rate_N_s, 9000.0)
+    assert mission_tracking_rates(lim, one) == (lim.tau_u_rate_N_s, 9000.0)
 
 
 def test_the_drives_yaw_rate_only_while_tracking(hull, cfg):
