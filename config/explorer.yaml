@@ -144,14 +144,14 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # config/controller.yaml), autopilot/mission_mpc.py; "los-pid" = the LOS guidance + speed/
     # heading PID below (autopilot/waypoint_nav.py), the simple fallback. usv-autopilot
     # --controller overrides it. Default los-pid: on the navigation filter's estimate in the
-    # default sea (the 6-waypoint demo, `scripts/tracking_study.py`, docs/guidance.md
-    # "Measured"), guidance + RDO-MPC lost its heading in following waves at 3 and 4 m/s
-    # (9 of 30 seeds at 3 m/s) until it planned with the drives' yaw-moment rate
-    # (guidance.yaml mission_mpc.tau_r_rate_Nm_s): now median RMS / max cross-track 2.65 / 9.23,
-    # 5.26 / 15.1 and 7.83 / 22.0 m at 2, 3, 4 m/s, none lost (seeds 1-10, 1-30, 1-10), against
-    # the LOS + PID's 3.59 / 9.16, 4.84 / 12.3 and 9.95 / 28.5 m (seeds 1-5, measured earlier).
-    # In calm water it holds its plan at 1.1 m at 3 m/s. It becomes the default when it beats
-    # the LOS + PID on the same seeds at every speed.
+    # default sea (the 6-waypoint demo, seeds 1-10, `scripts/tracking_study.py`, docs/guidance.md
+    # "Measured", "Against the LOS + PID"), guidance + RDO-MPC, planning with the drives'
+    # yaw-moment rate (guidance.yaml mission_mpc.tau_r_rate_Nm_s), gives median RMS / max
+    # cross-track 2.65 / 9.23, 5.44 / 16.7 and 7.83 / 22.0 m at 2, 3, 4 m/s against the
+    # LOS + PID's 4.17 / 9.35, 5.48 / 15.2 and 9.30 / 25.6 m on the same seeds: better at 2 and
+    # 4 m/s, level at 3 m/s (smaller RMS on 5 of 10 seeds, larger max on 8 of 10, worst max
+    # 38.2 against 17.0 m). It becomes the default when it beats the LOS + PID on the same
+    # seeds at every speed. In calm water it holds its plan at 1.1 m at 3 m/s.
     controller: los-pid
     # m/s; the hull is directionally unstable and the growth rate rises with speed
     # (docs/vessel.md): at 3 m/s the PID below settles into a ±80° heading limit cycle under
