@@ -265,6 +265,7 @@ def test_filter_bench_replays_the_recorded_stream(cfg):
     assert last.kinetic and last.state.t_s == pytest.approx(2.9)
 
 
+@pytest.mark.slow
 def test_gnss_bias_bound_is_a_consistent_kalman_filter():
     """scripts/gnss_bias_bound.py (docs/estimation.md: the navigation filter's position error
     against the best any filter can do with this receiver). Its Monte Carlo must agree with its
@@ -294,6 +295,7 @@ def test_gnss_bias_bound_is_a_consistent_kalman_filter():
     assert math.sqrt(post[0, 0]) < per_axis < math.hypot(1.0, 1.5)
 
 
+@pytest.mark.slow
 def test_gnss_bias_bound_for_a_perfect_hold():
     """The station-keeping bound of scripts/gnss_bias_bound.py (docs/guidance.md, LOITER): a
     perfect hold of the estimate moves, in truth, by e(t) − e(t₀). Over a hold of a few fixes

@@ -59,6 +59,7 @@ def test_a_short_study_gives_what_usv_demo_gives(tmp_path):
     assert run["p95_estimate_distance_after_60s_m"] is None
 
 
+@pytest.mark.slow
 def test_an_under_way_entry_flies_the_mission_first():
     """autoU: 60 s of the mission in AUTO at U m/s, then LOITER under way at the stopping point
     (seed 1 at 2 m/s: 1.85 m/s at the switch, the point 7.1 m ahead)."""
@@ -69,6 +70,7 @@ def test_an_under_way_entry_flies_the_mission_first():
     assert r["speed_at_switch_m_s"] > 1.5 and r["hold_point_ahead_m"] > 3.0, r
 
 
+@pytest.mark.slow
 def test_the_printed_table_counts_seeds(tmp_path, capsys):
     """The printed line gives "on K/N" with N the number of seeds, for both columns."""
     assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "70", "--jobs", "1"]) == 0

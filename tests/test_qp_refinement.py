@@ -9,6 +9,7 @@ from dataclasses import replace
 
 import numpy as np
 import osqp
+import pytest
 import scipy.sparse as sp
 
 from autopilot.control.mpc import IncrementalMpc, refine_active_set
@@ -117,6 +118,7 @@ def test_mpc_reports_exact_or_retried_and_meets_the_bounds(cfg):
     assert np.all(np.abs(sol.delta_u) <= du)
 
 
+@pytest.mark.slow
 def test_refined_move_matches_a_tight_solve_on_random_mpc_states(cfg):
     """300 random MPC states (seed 11). Where the hard constraints can be met (the tight solve
     needs no slack) the refined first move equals OSQP's polished eps-1e-9 answer within
