@@ -154,9 +154,10 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # seeds at every speed. In calm water it holds its plan at 1.1 m at 3 m/s.
     controller: los-pid
     # m/s; the hull is directionally unstable and the growth rate rises with speed
-    # (docs/vessel.md): at 3 m/s the PID below settles into a ±80° heading limit cycle under
-    # Table 2's yaw limits, at 2 m/s it holds a 200 m leg within 5–9 m (mean 2–3 m) in the default sea
-    # (docs/mavlink.md, scripts/bench_waypoint_nav.py).
+    # (docs/vessel.md): at 3 m/s in calm water the PID below settles into a heading limit cycle
+    # (swings of 60-130° on a 200 m square, seed 1); at 2 m/s it holds a 200 m leg within
+    # 3.4-4.2 m (mean 1.0-1.2 m) in the default sea (docs/mavlink.md,
+    # scripts/bench_waypoint_nav.py; measured at commit 3904527).
     cruise_speed_m_s: 2.0
     max_speed_m_s: 6.0     # m/s; upper bound DO_CHANGE_SPEED may set (Fn ≈ 0.62)
     acceptance_radius_m: 5.0   # m; about half a hull length, used when an item gives 0

@@ -26,5 +26,6 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     """Run the tests marked ``slow`` first (a stable sort: the order within each group stays
     the collection's). Under pytest-xdist (the README's ``-n auto``) a worker that is still in a
     90-second end-to-end test when the quick ones run out leaves the other cores idle; started
-    first, the slow tests overlap with the quick ones."""
+    first, and handed out a few at a time (pyproject.toml's ``--maxschedchunk``), the slow
+    tests spread over the workers and overlap with the quick ones."""
     items.sort(key=lambda item: item.get_closest_marker("slow") is None)
