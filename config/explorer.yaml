@@ -150,8 +150,9 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # cross-track 2.65 / 9.23, 5.44 / 16.7 and 7.83 / 22.0 m at 2, 3, 4 m/s against the
     # LOS + PID's 4.17 / 9.35, 5.48 / 15.2 and 9.30 / 25.6 m on the same seeds: better at 2 and
     # 4 m/s, level at 3 m/s (smaller RMS on 5 of 10 seeds, larger max on 8 of 10, worst max
-    # 38.2 against 17.0 m). It becomes the default when it beats the LOS + PID on the same
-    # seeds at every speed. In calm water it holds its plan at 1.1 m at 3 m/s.
+    # 38.2 against 17.0 m). In calm water it is level at 2 m/s and far ahead at 3 and 4 m/s
+    # (1.99 / 8.61 against 4.97 / 13.2 m, 5.39 / 19.4 against 10.7 / 28.5 m). It becomes the
+    # default when it beats the LOS + PID in the sea on the same seeds at every speed.
     controller: los-pid
     # m/s; the hull is directionally unstable and the growth rate rises with speed
     # (docs/vessel.md): at 3 m/s in calm water the PID below settles into a heading limit cycle
