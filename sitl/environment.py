@@ -525,6 +525,57 @@ def force_statistics(cfg: EnvironmentConfig, vessel: VesselConfig, *, seed: int 
     return rows
 
 
+def wave_yaw_moment_demand(cfg: EnvironmentConfig, vessel: VesselConfig, *, speed_m_s: float,
+                           heading_rel_waves_deg: float, rate_limit_Nm_s: float,
+                           seed: int = 1, duration_s: float = 900.0, dt_s: float = 0.05) -> dict:
+    """The first-order wave yaw moment N_w(t) on a hull held on a straight course at
+    ``speed_m_s`` (``heading_rel_waves_deg``: 180 = head seas, 0 = following, as in
+    :func:`force_statistics`), against a yaw-moment rate ``rate_limit_Nm_s`` (N·m/s).
+
+    To hold the course exactly a controller must give τ_r = −N_w, so wherever |dN_w/dt| exceeds
+    the drives' rate no controller can — a bound from the sea and the drives alone. The hull's
+    motion shifts the waves to the encounter frequency ω_e = ω − k U cos β (β: propagation
+    relative to the bow): in quartering seas at a few m/s the energy of the peak moves down
+    towards the hull's own yaw dynamics (docs/guidance.md, "Why 3 m/s in the sea is hard").
+
+    Returns the RMS of N_w (N·m), the RMS and 95th percentile of |dN_w/dt| (N·m/s, central
+    differences), the share of time |dN_w/dt| > ``rate_limit_Nm_s``, the spectral peak's
+    encounter frequency (Hz) and the share of N_w's variance below 0.25 Hz.
+    """
+    for name, v, lo in (("speed_m_s", speed_m_s, 0.0), ("rate_limit_Nm_s", rate_limit_Nm_s, None),
+                        ("duration_s", duration_s, None), ("dt_s", dt_s, None)):
+        ok = isinstance(v, int | float) and math.isfinite(v) and (v >= lo if lo is not None
+                                                                   else v > 0.0)
+        if not ok:
+            raise ValueError(f"{name} = {v!r}: must be a finite number "
+                             + (">= 0" if lo is not None else "> 0"))
+    if not (isinstance(heading_rel_waves_deg, int | float)
+            and math.isfinite(heading_rel_waves_deg)):
+        raise ValueError(f"heading_rel_waves_deg = {heading_rel_waves_deg!r}: must be finite")
+    n = round(duration_s / dt_s)
+    if n < 64:
+        raise ValueError(f"duration_s / dt_s = {duration_s}/{dt_s}: need at least 64 samples")
+    psi = math.radians(cfg.waves.direction_deg) + math.radians(180.0 - heading_rel_waves_deg)
+    env = Environment(cfg, vessel, seed=seed, step_s=dt_s,
+                      toggles=EnvironmentToggles(current=False, wind=False))
+    t = np.arange(n) * dt_s
+    cx, cy = math.cos(psi) * speed_m_s, math.sin(psi) * speed_m_s
+    yaw = np.array([env.wave_forces(float(tk), cx * tk, cy * tk, psi)[2] for tk in t])
+    rate = np.abs(np.gradient(yaw, dt_s)[1:-1])
+    spec = np.abs(np.fft.rfft(yaw - yaw.mean())) ** 2
+    freq = np.fft.rfftfreq(n, dt_s)
+    total = float(spec.sum())
+    return {
+        "speed_m_s": float(speed_m_s), "heading_rel_waves_deg": float(heading_rel_waves_deg),
+        "yaw_rms_Nm": float(np.sqrt(np.mean(yaw**2))),
+        "rate_rms_Nm_s": float(np.sqrt(np.mean(rate**2))),
+        "rate_p95_Nm_s": float(np.percentile(rate, 95.0)),
+        "share_above_rate_limit": float(np.mean(rate > rate_limit_Nm_s)),
+        "peak_encounter_hz": float(freq[int(np.argmax(spec))]) if total > 0.0 else 0.0,
+        "share_below_0_25_hz": float(spec[freq < 0.25].sum() / total) if total > 0.0 else 0.0,
+    }
+
+
 if __name__ == "__main__":  # python -m sitl.environment [SPEED_M_S]: the table of docs/vessel.md
     import sys
 
@@ -541,3 +592,17 @@ if __name__ == "__main__":  # python -m sitl.environment [SPEED_M_S]: the table 
             _m = _row["mean"][3 * _i:3 * _i + 3]
             print(f"   {_name:15s} " + "  ".join(f"{a:8.1f} ({b:8.1f})" for a, b in zip(_r, _m,
                                                                                     strict=True)))
+    # The wave yaw moment against the drives' yaw-moment rate by differential thrust,
+    # 2 drives x thrust_rate_limit_N_s x B_d / 2 (config/guidance.yaml mission_mpc.tau_r_rate_Nm_s)
+    _th = _cfg.thrusters
+    _rate = 2.0 * _th.thrust_rate_limit_N_s * 0.5 * _th.spacing_m
+    print(f"wave yaw moment at {_u} m/s against the drives' {_rate / 1e3:.1f} kN·m/s "
+          "(900 s): RMS kN·m | |dN/dt| RMS, p95 kN·m/s | time above the rate | peak Hz | "
+          "variance below 0.25 Hz")
+    for _rel in (180.0, 135.0, 90.0, 45.0, 30.0, 0.0):
+        _d = wave_yaw_moment_demand(_cfg.environment, _cfg.vessel, speed_m_s=_u,
+                                    heading_rel_waves_deg=_rel, rate_limit_Nm_s=_rate)
+        print(f"   μ = {_rel:3.0f}°: {_d['yaw_rms_Nm'] / 1e3:5.2f} | "
+              f"{_d['rate_rms_Nm_s'] / 1e3:5.2f}, "
+              f"{_d['rate_p95_Nm_s'] / 1e3:5.2f} | {100 * _d['share_above_rate_limit']:3.0f} % | "
+              f"{_d['peak_encounter_hz']:.3f} | {100 * _d['share_below_0_25_hz']:3.0f} %")

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -388,3 +389,49 @@ def test_no_waves_toggles_reach_the_can_plant_and_keep_current_and_wind(cfg):
         assert io.node.plant.environment.waves_on
     finally:
         io.close()
+
+
+# --------------------------------------------------------------------------- yaw-moment demand
+def _one_wave_cfg(raw_cfg):
+    """One wave component near ω = 2 rad/s, nothing else."""
+    return _cfg_with(raw_cfg, waves={"n_components": 1, "omega_min_rad_s": 2.0,
+                                     "omega_max_rad_s": 2.001})
+
+
+@pytest.mark.parametrize(("speed", "rel"), [(0.0, 45.0), (3.0, 45.0), (3.0, 135.0), (2.0, 30.0)])
+def test_wave_yaw_moment_demand_is_the_single_waves_sinusoid_at_its_encounter_frequency(
+        raw_cfg, speed, rel):
+    from sitl.environment import wave_yaw_moment_demand
+
+    cfg = _one_wave_cfg(raw_cfg)
+    env = _env(cfg)
+    w = float(env.wave_omega_rad_s[0])
+    k = w * w / cfg.environment.gravity_m_s2
+    w_e = abs(w - k * speed * math.cos(math.radians(rel)))  # β = rel: propagation off the bow
+    probe = wave_yaw_moment_demand(cfg.environment, cfg.vessel, speed_m_s=speed,
+                                   heading_rel_waves_deg=rel, rate_limit_Nm_s=1.0,
+                                   duration_s=600.0, dt_s=0.02)
+    amp_rate = math.sqrt(2.0) * probe["rate_rms_Nm_s"]
+    half = wave_yaw_moment_demand(cfg.environment, cfg.vessel, speed_m_s=speed,
+                                  heading_rel_waves_deg=rel, rate_limit_Nm_s=0.5 * amp_rate,
+                                  duration_s=600.0, dt_s=0.02)
+    assert probe["yaw_rms_Nm"] > 100.0
+    assert probe["peak_encounter_hz"] == pytest.approx(w_e / (2 * math.pi), abs=2.0 / 600.0)
+    # a sinusoid: its rate's RMS is ω_e times its own; |rate| > half its amplitude 2/3 of the time
+    assert probe["rate_rms_Nm_s"] == pytest.approx(w_e * probe["yaw_rms_Nm"], rel=0.01)
+    assert half["share_above_rate_limit"] == pytest.approx(2.0 / 3.0, abs=0.02)
+    below = 1.0 if w_e / (2 * math.pi) < 0.25 else 0.0  # a single line, bar leakage
+    assert probe["share_below_0_25_hz"] == pytest.approx(below, abs=0.01)
+
+
+def test_wave_yaw_moment_demand_rejects_bad_arguments(cfg):
+    from sitl.environment import wave_yaw_moment_demand
+
+    ok = {"speed_m_s": 3.0, "heading_rel_waves_deg": 45.0, "rate_limit_Nm_s": 6800.0}
+    for key, bad, phrase in (("speed_m_s", -1.0, "speed_m_s = -1.0: must be a finite number >= 0"),
+                             ("rate_limit_Nm_s", 0.0, "rate_limit_Nm_s = 0.0: must be a finite"),
+                             ("heading_rel_waves_deg", math.nan, "heading_rel_waves_deg"),
+                             ("duration_s", 1.0, "at least 64 samples"),
+                             ("dt_s", math.inf, "dt_s = inf")):
+        with pytest.raises(ValueError, match=re.escape(phrase)):
+            wave_yaw_moment_demand(cfg.environment, cfg.vessel, **{**ok, key: bad})
