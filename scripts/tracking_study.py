@@ -2,18 +2,18 @@
 (docs/guidance.md, "Measured (issue 10)").
 
     .venv/bin/python scripts/tracking_study.py [--seeds 1-10] [--controllers rdo-mpc,los-pid]
-        [--cruise 2,3,4] [--calm] [--nav filter|truth] [--jobs J] [--json FILE]
+        [--cruise 2,3,4] [--calm | --no-waves] [--nav filter|truth] [--jobs J] [--json FILE]
 
-Each run is `usv-demo --inprocess --controller C --cruise U --seed S` (the demonstration
-mission, the default sea or ``--calm``): the gateway-free lockstep twin of the main job, on the
-plant's clock, the controller on the navigation filter's estimate (``--nav truth``: on the
-plant's true state, a diagnostic). It prints, per controller and cruise speed, the RMS
-cross-track error from the legs per seed, the median RMS and median max, the worst max, the
-worst turn overshoot, the seeds whose RMS exceeds 15 m (the heading lost at least once), the
-median RMS to the plan guidance made (rdo-mpc only), the median mission time, and — at 3 m/s for
-the RDO-MPC — the issue's target (RMS ≤ 1.5 m and max ≤ 5 m), met on how many seeds. The runs
-are deterministic; --jobs J > 1 runs them on a Dask LocalCluster of J workers on 127.0.0.1 (the
-`study` extra), as `usv-sim study` does; --jobs 1 in this process.
+Each run is `usv-demo --inprocess --controller C --cruise U --seed S` (the demonstration mission
+in the default sea, ``--calm``, or ``--no-waves``: its current and wind alone): the gateway-free
+lockstep twin of the main job, on the plant's clock, the controller on the navigation filter's
+estimate (``--nav truth``: on the plant's true state, a diagnostic). It prints, per controller
+and cruise speed, the RMS cross-track error from the legs per seed, the median RMS and median
+max, the worst max, the worst turn overshoot, the seeds whose RMS exceeds 15 m (the heading lost
+at least once), the median RMS to the plan guidance made (rdo-mpc only), the median mission
+time, and — at 3 m/s for the RDO-MPC — the issue's target (RMS ≤ 1.5 m and max ≤ 5 m), met on
+how many seeds. The runs are deterministic; --jobs J > 1 runs them on a Dask LocalCluster of J
+workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1 in this process.
 """
 
 from __future__ import annotations
@@ -47,15 +47,17 @@ def parse_speeds(text: str) -> list[float]:
     return speeds
 
 
-def one_run(job: tuple[str, float, int, bool, str]) -> dict:
+def one_run(job: tuple) -> dict:
     """One mission on the product path; the summary of `usv-demo --inprocess --json`.
-    ``job`` is (controller, cruise_m_s, seed, calm, nav)."""
+    ``job`` is (controller, cruise_m_s, seed, calm, nav[, no_waves])."""
     from sitl.usv_demo import run_inprocess
 
-    controller, cruise, seed, calm, nav = job
+    controller, cruise, seed, calm, nav = job[:5]
+    no_waves = bool(job[5]) if len(job) > 5 else False
     with tempfile.TemporaryDirectory(prefix="tracking-study-") as d:
         summary, ok = run_inprocess(Path(d) / "run", controller=controller, cruise_m_s=cruise,
-                                    seed=seed, calm=calm, nav=nav, log=lambda _m: None)
+                                    seed=seed, calm=calm, no_waves=no_waves, nav=nav,
+                                    log=lambda _m: None)
     return {"controller_asked": controller, "cruise_m_s": cruise, "seed": seed,
             "completed": bool(ok), **{k: summary.get(k) for k in KEYS}}
 
@@ -98,7 +100,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controllers", default="rdo-mpc,los-pid",
                     help=f"comma-separated, of {', '.join(CONTROLLERS)} (default both)")
     ap.add_argument("--cruise", default="2,3,4", help="cruise speeds in m/s (default 2,3,4)")
-    ap.add_argument("--calm", action="store_true", help="no current, wind or waves")
+    sea = ap.add_mutually_exclusive_group()
+    sea.add_argument("--calm", action="store_true", help="no current, wind or waves")
+    sea.add_argument("--no-waves", action="store_true",
+                     help="the default current and wind without the waves")
     ap.add_argument("--nav", choices=("filter", "truth"), default="filter",
                     help="the controller on the filter's estimate (the product) or the truth")
     ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
@@ -117,7 +122,8 @@ def main(argv: list[str] | None = None) -> int:
     except ValueError as exc:
         print(f"tracking_study: {exc}", file=sys.stderr)
         return 2
-    jobs = [(c, u, s, a.calm, a.nav) for c in controllers for u in speeds for s in seeds]
+    jobs = [(c, u, s, a.calm, a.nav, a.no_waves)
+            for c in controllers for u in speeds for s in seeds]
     runs = _run_jobs(jobs, a.jobs, "tracking study", fn=one_run)
     table = summarise(runs, controllers, speeds)
     for row in table:
@@ -133,7 +139,8 @@ def main(argv: list[str] | None = None) -> int:
                      f"{row['target_met']}/{len(row['rms_m'])}")
         print(line)
     if a.json:
-        write_json(a.json, {"calm": a.calm, "nav": a.nav, "runs": runs, "summary": table})
+        write_json(a.json, {"calm": a.calm, "no_waves": a.no_waves, "nav": a.nav, "runs": runs,
+                            "summary": table})
     return 0
 
 

@@ -46,3 +46,25 @@ def test_summary_counts_lost_seeds_and_the_target_only_for_the_rdo_mpc_at_3_m_s(
     assert rows[("rdo-mpc", 2.0)]["target_met"] is None  # the target is the 3 m/s one
     assert rows[("los-pid", 3.0)]["target_met"] is None
     assert rows[("los-pid", 3.0)]["median_rms_to_plan_m"] is None  # the LOS + PID has no plan
+
+
+def test_no_waves_reaches_the_run_and_excludes_calm(monkeypatch, capsys):
+    import sitl.usv_demo
+    from scripts.tracking_study import one_run
+
+    seen = {}
+
+    def fake(run_dir, **kw):
+        seen.update(kw)
+        return {"rms_cross_track_m": 1.0}, True
+
+    monkeypatch.setattr(sitl.usv_demo, "run_inprocess", fake)
+    r = one_run(("rdo-mpc", 3.0, 7, False, "filter", True))
+    assert seen["no_waves"] is True and seen["calm"] is False and seen["seed"] == 7
+    assert r["rms_cross_track_m"] == 1.0 and r["completed"] is True
+    one_run(("los-pid", 2.0, 1, True, "truth"))  # the 5-tuple of earlier callers: waves as set
+    assert seen["no_waves"] is False and seen["calm"] is True and seen["nav"] == "truth"
+    with pytest.raises(SystemExit) as exc:
+        main(["--calm", "--no-waves"])
+    assert exc.value.code == 2
+    assert "not allowed with argument" in capsys.readouterr().err
