@@ -565,6 +565,8 @@ def wave_yaw_moment_demand(cfg: EnvironmentConfig, vessel: VesselConfig, *, spee
     spec = np.abs(np.fft.rfft(yaw - yaw.mean())) ** 2
     freq = np.fft.rfftfreq(n, dt_s)
     total = float(spec.sum())
+    if float(np.sqrt(np.mean(yaw**2))) < 1e-6:  # head, beam, following: sin 2β = 0, no moment
+        total = 0.0
     return {
         "speed_m_s": float(speed_m_s), "heading_rel_waves_deg": float(heading_rel_waves_deg),
         "yaw_rms_Nm": float(np.sqrt(np.mean(yaw**2))),

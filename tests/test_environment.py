@@ -435,3 +435,13 @@ def test_wave_yaw_moment_demand_rejects_bad_arguments(cfg):
                              ("dt_s", math.inf, "dt_s = inf")):
         with pytest.raises(ValueError, match=re.escape(phrase)):
             wave_yaw_moment_demand(cfg.environment, cfg.vessel, **{**ok, key: bad})
+
+
+def test_wave_yaw_moment_demand_in_head_seas_has_no_moment_and_no_peak(cfg):
+    from sitl.environment import wave_yaw_moment_demand
+
+    d = wave_yaw_moment_demand(cfg.environment, cfg.vessel, speed_m_s=3.0,
+                               heading_rel_waves_deg=180.0, rate_limit_Nm_s=6800.0,
+                               duration_s=60.0)
+    assert d["yaw_rms_Nm"] < 1e-6 and d["share_above_rate_limit"] == 0.0
+    assert d["peak_encounter_hz"] == 0.0 and d["share_below_0_25_hz"] == 0.0
