@@ -11,9 +11,12 @@ estimate (``--nav truth``: on the plant's true state, a diagnostic). It prints, 
 and cruise speed, the RMS cross-track error from the legs per seed, the median RMS and median
 max, the worst max, the worst turn overshoot, the seeds whose RMS exceeds 15 m (the heading lost
 at least once), the median RMS to the plan guidance made (rdo-mpc only), the median mission
-time, and — at 3 m/s for the RDO-MPC — the issue's target (RMS ≤ 1.5 m and max ≤ 5 m), met on
-how many seeds. The runs are deterministic; --jobs J > 1 runs them on a Dask LocalCluster of J
-workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1 in this process.
+time, the median RMS and max path error (the distance from the path around the boat,
+``usv-demo``'s ``path_error``: the legs' cross-track has a floor of R sin(turn) at each waypoint
+switch), and — at 3 m/s for the RDO-MPC — the issue's target (RMS ≤ 1.5 m and max ≤ 5 m), met on
+how many seeds, by either measure. The runs are deterministic; --jobs J > 1 runs them on a Dask
+LocalCluster of J workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1 in
+this process.
 """
 
 from __future__ import annotations
@@ -32,6 +35,7 @@ TARGET_RMS_M, TARGET_MAX_M, TARGET_CRUISE_M_S = 1.5, 5.0, 3.0  # issue 10, the R
 LOST_RMS_M = 15.0  # an RMS above this means the heading was lost at least once
 CONTROLLERS = ("rdo-mpc", "los-pid")
 KEYS = ("waypoints_total", "waypoints_reached", "rms_cross_track_m", "max_cross_track_m",
+        "rms_path_error_m", "max_path_error_m",
         "rms_cross_track_to_plan_m", "max_cross_track_to_plan_m", "worst_turn_overshoot_m",
         "sim_time_s", "controller")
 
@@ -76,20 +80,29 @@ def summarise(runs: list[dict], controllers: list[str], speeds: list[float]) -> 
                     if r.get("rms_cross_track_to_plan_m") is not None]
             over = [r["worst_turn_overshoot_m"] for r in rows
                     if r.get("worst_turn_overshoot_m") is not None]
+            prms = [r["rms_path_error_m"] for r in rows if r.get("rms_path_error_m") is not None]
+            pmax = [r["max_path_error_m"] for r in rows if r.get("max_path_error_m") is not None]
+            paths = len(prms) == len(rows) and len(pmax) == len(rows)
             row = {
                 "controller": c, "cruise_m_s": u, "seeds": [r["seed"] for r in rows],
                 "rms_m": rms, "max_m": mx,
                 "median_rms_m": statistics.median(rms), "median_max_m": statistics.median(mx),
+                "path_rms_m": prms if paths else None, "path_max_m": pmax if paths else None,
+                "median_path_rms_m": statistics.median(prms) if paths else None,
+                "median_path_max_m": statistics.median(pmax) if paths else None,
                 "worst_max_m": max(mx), "lost": sum(v > LOST_RMS_M for v in rms),
                 "worst_turn_overshoot_m": max(over) if over else None,
                 "median_rms_to_plan_m": statistics.median(plan) if plan else None,
                 "median_sim_time_s": statistics.median(r["sim_time_s"] for r in rows),
                 "completed": sum(r["completed"] for r in rows),
-                "target_met": None,
+                "target_met": None, "target_met_path": None,
             }
             if c == "rdo-mpc" and u == TARGET_CRUISE_M_S:
                 row["target_met"] = sum(a <= TARGET_RMS_M and b <= TARGET_MAX_M
                                         for a, b in zip(rms, mx, strict=True))
+                if paths:
+                    row["target_met_path"] = sum(a <= TARGET_RMS_M and b <= TARGET_MAX_M
+                                                 for a, b in zip(prms, pmax, strict=True))
             out.append(row)
     return out
 
@@ -134,9 +147,14 @@ def main(argv: list[str] | None = None) -> int:
                 f"overshoot {_fmt(row['worst_turn_overshoot_m'])} m, to plan "
                 f"{_fmt(row['median_rms_to_plan_m'])} m, time {row['median_sim_time_s']:.0f} s, "
                 f"completed {row['completed']}/{len(row['rms_m'])}")
+        if row["median_path_rms_m"] is not None:
+            line += (f"; path error median {row['median_path_rms_m']:.2f} / max "
+                     f"{row['median_path_max_m']:.2f} m, worst max {max(row['path_max_m']):.2f} m")
         if row["target_met"] is not None:
             line += (f"; target (RMS <= {TARGET_RMS_M:g} m, max <= {TARGET_MAX_M:g} m) met on "
-                     f"{row['target_met']}/{len(row['rms_m'])}")
+                     f"{row['target_met']}/{len(row['rms_m'])} from the legs")
+            if row["target_met_path"] is not None:
+                line += f", {row['target_met_path']}/{len(row['rms_m'])} from the path"
         print(line)
     if a.json:
         write_json(a.json, {"calm": a.calm, "no_waves": a.no_waves, "nav": a.nav, "runs": runs,

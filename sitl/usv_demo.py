@@ -23,9 +23,12 @@ fresh ``runs/demo-YYYYmmdd-HHMMSS`` by default):
 * ``arrivals.csv``: per waypoint, the simulated time it was reached;
 * ``summary.json``: ``waypoints_total``, ``waypoints_reached``, ``rms_cross_track_m``,
   ``max_cross_track_m``, ``worst_turn_overshoot_m``, ``sim_time_s``, ``controller``,
-  ``cruise_m_s`` (``--json FILE`` writes the same; cross-track is the true position's distance
-  from the mission leg being flown, overshoot the largest excursion to the outside of a turn
-  while the boat joins the next leg);
+  ``cruise_m_s``, ``rms_path_error_m``, ``max_path_error_m`` (``--json FILE`` writes the same;
+  cross-track is the true position's signed distance from the line of the mission leg being
+  flown, which starts when the previous waypoint is reached, still before its corner; the path
+  error is its distance from the nearest point of the path around it, the leg being flown or
+  the legs either side, without that switch: :func:`path_error`; overshoot the largest
+  excursion to the outside of a turn while the boat joins the next leg);
 * ``flight.tlog`` (the autopilot's MAVLink log), ``autopilot.log`` and ``sitl.log`` (candump
   logs of the bus from either end), ``truth.csv``, and each process's stderr.
 
@@ -541,6 +544,38 @@ def cross_track(rows: list[dict[str, float]], legs: list[tuple[tuple[float, floa
     return out
 
 
+def _segment_distance(n: float, e: float, a: tuple[float, float], b: tuple[float, float]) -> float:
+    dn, de = b[0] - a[0], b[1] - a[1]
+    length2 = dn * dn + de * de
+    t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, ((n - a[0]) * dn + (e - a[1]) * de)
+                                                / length2))
+    return math.hypot(n - a[0] - t * dn, e - a[1] - t * de)
+
+
+def path_error(rows: list[dict[str, float]], legs: list[tuple[tuple[float, float],
+               tuple[float, float]]], leg_start_s: list[float]) -> list[tuple[float, float]]:
+    """(t, m) of every truth row: its distance from the mission path where the boat is, the
+    nearest point of the active leg *segment* or of the legs before and after it.
+
+    :func:`cross_track` measures from the active leg's line, and that leg becomes active when
+    the previous waypoint is reached: within its acceptance radius R, still before the corner.
+    At that instant the boat, on the path, is R sin(turn) from the new leg's line (6.9 m for
+    the demonstration's 8 m radius and 60° turns), a floor under its max that is the switch,
+    not the boat. Here the boat on the path is 0 m from it wherever it is; an overshoot past a
+    corner is its distance from the corner or the next leg, and a boat far off is measured
+    only against the legs around the one it flies (not against a leg elsewhere it happens to
+    cross)."""
+    out = []
+    for r in rows:
+        i = max((k for k, t in enumerate(leg_start_s) if r["t_s"] >= t), default=None)
+        if i is None or i >= len(legs):
+            continue
+        n, e = r["x_m"], r["y_m"]
+        out.append((r["t_s"], min(_segment_distance(n, e, *legs[k])
+                                  for k in range(max(0, i - 1), min(len(legs), i + 2)))))
+    return out
+
+
 def turn_overshoots(rows: list[dict[str, float]], legs: list[tuple[tuple[float, float],
                     tuple[float, float]]], leg_start_s: list[float]) -> list[float]:
     """Per turn (waypoint i between leg i−1 and leg i), the largest excursion (m) of the true
@@ -578,13 +613,17 @@ def write_report(run_dir: Path, reached: dict[int, float], t_auto_s: float,
     last = max(reached.values(), default=t_auto_s)
     rows_flown = [r for r in rows if t_auto_s <= r["t_s"] <= last]
     xt = cross_track(rows_flown, legs, starts)
+    pe = path_error(rows_flown, legs, starts)
     overs = turn_overshoots(rows_flown, legs, starts)
     rms = math.sqrt(sum(e * e for _, e in xt) / len(xt)) if xt else float("nan")
+    rms_path = math.sqrt(sum(e * e for _, e in pe) / len(pe)) if pe else float("nan")
     summary = {
         "waypoints_total": len(mission_ne_m),
         "waypoints_reached": sum(1 for k in reached if 1 <= k <= len(mission_ne_m)),
         "rms_cross_track_m": round(rms, 3),
         "max_cross_track_m": round(max((abs(e) for _, e in xt), default=float("nan")), 3),
+        "rms_path_error_m": round(rms_path, 3),
+        "max_path_error_m": round(max((e for _, e in pe), default=float("nan")), 3),
         "worst_turn_overshoot_m": round(max(overs, default=0.0), 3),
         "turn_overshoots_m": [round(o, 3) for o in overs],
         "arrival_times_s": {str(k): round(reached[k] - t_auto_s, 2) for k in sorted(reached)},

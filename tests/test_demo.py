@@ -27,6 +27,32 @@ def test_usv_demo_cross_track_is_signed_per_active_leg():
     assert [e for _, e in out] == pytest.approx([3.0, -2.0, -4.0], abs=1e-9)
 
 
+def test_path_error_has_no_floor_at_the_waypoint_switch_and_sees_overshoots_and_far_legs():
+    from sitl.usv_demo import cross_track, path_error
+
+    # north 100 m, then a 60° turn to starboard; the waypoint is reached 8 m before the corner
+    c = math.radians(60.0)
+    legs = [((0.0, 0.0), (100.0, 0.0)), ((100.0, 0.0), (100.0 + 100 * math.cos(c),
+                                                        100 * math.sin(c)))]
+    on_path = [{"t_s": float(k), "x_m": float(k), "y_m": 0.0} for k in range(93)]
+    on_path += [{"t_s": 100.0 + k, "x_m": 100.0 + k * math.cos(c), "y_m": k * math.sin(c)}
+                for k in range(0, 100, 5)]
+    starts = [0.0, 92.0]  # at x = 92 m: within 8 m of the corner
+    xt = cross_track(on_path, legs, starts)
+    assert max(abs(e) for _, e in xt) == pytest.approx(8.0 * math.sin(c), abs=1e-9)  # 6.93 m
+    assert max(e for _, e in path_error(on_path, legs, starts)) == pytest.approx(0.0, abs=1e-9)
+    # 2 m past the corner, then 3 m to the outside (port) of the new leg half-way along it
+    off = [{"t_s": 93.0, "x_m": 102.0, "y_m": 0.0},
+           {"t_s": 120.0, "x_m": 100.0 + 50 * math.cos(c) - 3 * math.sin(c),
+            "y_m": 50 * math.sin(c) + 3 * math.cos(c)}]
+    assert [e for _, e in path_error(off, legs, starts)] == pytest.approx(
+        [2.0 * math.sin(c), 3.0], abs=1e-9)  # the nearest point of the new leg; then 3 m
+    # a boat on leg 0 next to a leg three legs on is measured against legs 0 and 1 only
+    far = [*legs, ((200.0, 100.0), (200.0, 200.0)), ((50.0, 10.0), (50.0, 60.0))]
+    got = path_error([{"t_s": 1.0, "x_m": 50.0, "y_m": 10.5}], far, [0.0, 92.0, 200.0, 300.0])
+    assert got == [(1.0, pytest.approx(10.5))]
+
+
 def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
     from sitl.usv_demo import MISSION_NE_M
 

@@ -25,9 +25,11 @@ def test_bad_arguments_exit_2_with_the_reason(argv, phrase, capsys):
     assert phrase in capsys.readouterr().err
 
 
-def _run(c, u, seed, rms, mx, plan=None, t=300.0, done=True):
+def _run(c, u, seed, rms, mx, plan=None, t=300.0, done=True, path=None):
+    prms, pmax = path if path is not None else (None, None)
     return {"controller_asked": c, "cruise_m_s": u, "seed": seed, "completed": done,
             "rms_cross_track_m": rms, "max_cross_track_m": mx, "rms_cross_track_to_plan_m": plan,
+            "rms_path_error_m": prms, "max_path_error_m": pmax,
             "worst_turn_overshoot_m": mx / 2, "sim_time_s": t}
 
 
@@ -68,3 +70,16 @@ def test_no_waves_reaches_the_run_and_excludes_calm(monkeypatch, capsys):
         main(["--calm", "--no-waves"])
     assert exc.value.code == 2
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_the_target_is_counted_on_the_path_error_too_when_every_run_has_it():
+    runs = [_run("rdo-mpc", 3.0, 1, 1.6, 7.0, path=(1.3, 4.8)),  # the legs' switch floor only
+            _run("rdo-mpc", 3.0, 2, 1.4, 6.9, path=(1.2, 5.3)),
+            _run("rdo-mpc", 3.0, 3, 1.2, 6.8, path=(1.6, 4.0)),
+            _run("rdo-mpc", 3.0, 4, 1.7, 6.5, path=(1.4, 4.9))]
+    (r,) = summarise(runs, ["rdo-mpc"], [3.0])
+    assert r["target_met"] == 0 and r["target_met_path"] == 2  # seeds 1 and 4
+    assert r["median_path_rms_m"] == 1.35 and r["median_path_max_m"] == 4.85
+    # a run without the path figures (a summary from before they existed): none counted
+    (r,) = summarise([*runs, _run("rdo-mpc", 3.0, 5, 1.0, 3.0)], ["rdo-mpc"], [3.0])
+    assert r["target_met_path"] is None and r["median_path_rms_m"] is None
