@@ -298,6 +298,7 @@ def test_the_autopilot_in_process_sails_an_uploaded_mission_on_the_virtual_bus(t
     assert summary["waypoints_reached"] == 3
     t = [summary["arrival_times_s"][str(k)] for k in (1, 2, 3)]
     assert t == sorted(t) and t[0] > 0.0
+    assert 0.0 < summary["rms_path_error_m"] <= summary["max_path_error_m"], summary
     for f in ("path.png", "arrivals.csv", "summary.json", "flight.tlog", "autopilot.log",
               "truth.csv"):
         assert (tmp_path / "run" / f).stat().st_size > 0, f
