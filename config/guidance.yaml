@@ -49,10 +49,13 @@ path:
   # R (1 - cos(turn/2)) for a fillet of radius R (ArduPilot Rover's old WP_OVERSHOOT played this
   # part); a smaller radius and the slower corner speed it needs, or a stop where even the
   # smallest radius cuts more. For narrow waters: the planned path then stays within this of
-  # the lines the operator drew (the boat's own tracking error comes on top). Off by default:
-  # measured on usv-demo's mission (60-degree corners, default sea, seeds 1-10, rdo-mpc) it
-  # made the tracking no better - 3 m/s: median RMS cross-track 7.39 m with 3 m, 6.52 m with
-  # 4 m, against 6.12 m without; 2 m/s: 3.61 / 3.39 against 3.58 m (docs/guidance.md).
+  # the lines the operator drew (the boat's own tracking error comes on top). Off by default.
+  # Measured on usv-demo's mission (60-degree corners, seeds 1-10, rdo-mpc, 3 m/s, distance
+  # from the path, docs/guidance.md "Why 3 m/s in the sea is hard"): with 3 m, calm water
+  # 1.22 / 3.48 m median RMS / max (the issue's 3 m/s target met on 7 of 10 seeds, against
+  # 1.69 / 6.08 m and 1 of 10 without), the mission 313 s against 206 s; in the default sea
+  # 4.01 / 12.1 against 5.23 / 15.1 m, but seed 1 lost its heading (max 75 m), so not the
+  # default.
   max_corner_offset_m: null
 
 reference:
