@@ -5,10 +5,10 @@
 # constraints, so the install is reproducible). Safe to run again. To change a dependency: edit pyproject.toml, run `bash scripts/lock.sh`, commit both.
 #
 # The install itself is uv's (the dev extra's uv, at the lock's version, which pip installs
-# first): the same packages at the same versions as pip installs from the lock, in about 15 s
-# against pip's 2 minutes on a 2-core machine (measured 2026-12-16; `pip freeze` of the two
-# venvs identical). If uv cannot be installed, pip does it all, as before. SETUP_INSTALLER=pip
-# forces pip.
+# first): the same packages at the same versions as pip installs from the lock (`pip freeze`
+# of the two venvs identical), in about 30 s against pip's 2 minutes on a 2-core machine with
+# cold caches (measured 2026-12-16). If uv cannot be installed, pip does it all, as before.
+# SETUP_INSTALLER=pip forces pip.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
