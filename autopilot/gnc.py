@@ -13,7 +13,7 @@ import numpy as np
 
 from drivers.angles import wrap_2pi, wrap_pi
 
-__all__ = ["rot_z", "sat", "stopping_point_ned_m", "wrap_2pi", "wrap_pi"]
+__all__ = ["rot_z", "sat", "segment_distance_m", "stopping_point_ned_m", "wrap_2pi", "wrap_pi"]
 
 
 def rot_z(psi_rad: float) -> np.ndarray:
@@ -25,6 +25,16 @@ def rot_z(psi_rad: float) -> np.ndarray:
 def sat(x: float, lo: float, hi: float) -> float:
     """Clamp ``x`` to [lo, hi] (``lo <= hi``; NaN passes through)."""
     return lo if x < lo else hi if x > hi else x
+
+
+def segment_distance_m(x_m: float, y_m: float, a: tuple[float, float],
+                       b: tuple[float, float]) -> float:
+    """Distance (m) from the point (x, y) to the segment a–b (same frame; a == b: to a)."""
+    ax, ay = a
+    dx, dy = b[0] - ax, b[1] - ay
+    den = dx * dx + dy * dy
+    t = 0.0 if den < 1e-9 else sat(((x_m - ax) * dx + (y_m - ay) * dy) / den, 0.0, 1.0)
+    return math.hypot(x_m - ax - t * dx, y_m - ay - t * dy)
 
 
 def stopping_point_ned_m(x_m: float, y_m: float, psi_rad: float, u_m_s: float, v_m_s: float,

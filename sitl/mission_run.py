@@ -37,7 +37,7 @@ from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import TrackingController
 from autopilot.control.params import load_controller_config
-from autopilot.gnc import stopping_point_ned_m
+from autopilot.gnc import segment_distance_m, stopping_point_ned_m
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest
 from autopilot.guidance.config import GuidanceConfig
 from autopilot.messages import AppliedWrench, VesselState, WrenchDemand
@@ -73,15 +73,6 @@ class MissionLog:
     plans: list[np.ndarray] = field(default_factory=list)  # (n, 2) planned paths
     step_ms: list[float] = field(default_factory=list)
     hold_ned_m: tuple[float, float] = (0.0, 0.0)  # LOITER: the held point in truth
-
-
-def _leg_distance(x: float, y: float, a: tuple[float, float], b: tuple[float, float]) -> float:
-    ax, ay = a
-    bx, by = b
-    dx, dy = bx - ax, by - ay
-    den = dx * dx + dy * dy
-    t = 0.0 if den < 1e-9 else max(0.0, min(1.0, ((x - ax) * dx + (y - ay) * dy) / den))
-    return math.hypot(x - ax - t * dx, y - ay - t * dy)
 
 
 def mission_metrics(log: MissionLog, total: int) -> dict:
@@ -231,7 +222,7 @@ def run_mission(
         if tgt is not None and tgt.origin_lat_deg is not None:
             a = origin.to_ned(tgt.origin_lat_deg, tgt.origin_lon_deg)
             b = origin.to_ned(tgt.lat_deg, tgt.lon_deg)
-            log.leg_dev_m.append(_leg_distance(state.x_m, state.y_m, a, b))
+            log.leg_dev_m.append(segment_distance_m(state.x_m, state.y_m, a, b))
         else:
             log.leg_dev_m.append(0.0)
         log.kappa_ref.append(kap)

@@ -67,6 +67,7 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from autopilot.config import load_config
+from autopilot.gnc import segment_distance_m
 from autopilot.vehicle.geo import GeoOrigin
 from drivers.can_bus import BusConfigError, parse_bus_spec
 from sitl.environment import EnvironmentToggles
@@ -526,6 +527,13 @@ def _truth(path: Path) -> list[dict[str, float]]:
         return [{k: float(v) for k, v in r.items()} for r in csv.DictReader(f)]
 
 
+def _active_leg(t_s: float, leg_start_s: list[float], n_legs: int) -> int | None:
+    """The leg active at ``t_s`` (the last one started by then), or None before the first or
+    after the last leg."""
+    i = max((k for k, t in enumerate(leg_start_s) if t_s >= t), default=None)
+    return i if i is not None and i < n_legs else None
+
+
 def cross_track(rows: list[dict[str, float]], legs: list[tuple[tuple[float, float],
                 tuple[float, float]]], leg_start_s: list[float]) -> list[tuple[float, float]]:
     """(t, signed cross-track m) of every truth row on the leg active at its time.
@@ -535,21 +543,13 @@ def cross_track(rows: list[dict[str, float]], legs: list[tuple[tuple[float, floa
     """
     out = []
     for r in rows:
-        i = max((k for k, t in enumerate(leg_start_s) if r["t_s"] >= t), default=None)
-        if i is None or i >= len(legs):
+        i = _active_leg(r["t_s"], leg_start_s, len(legs))
+        if i is None:
             continue
         (n0, e0), (n1, e1) = legs[i]
         a = math.atan2(e1 - e0, n1 - n0)
         out.append((r["t_s"], -(r["x_m"] - n0) * math.sin(a) + (r["y_m"] - e0) * math.cos(a)))
     return out
-
-
-def _segment_distance(n: float, e: float, a: tuple[float, float], b: tuple[float, float]) -> float:
-    dn, de = b[0] - a[0], b[1] - a[1]
-    length2 = dn * dn + de * de
-    t = 0.0 if length2 == 0.0 else min(1.0, max(0.0, ((n - a[0]) * dn + (e - a[1]) * de)
-                                                / length2))
-    return math.hypot(n - a[0] - t * dn, e - a[1] - t * de)
 
 
 def path_error(rows: list[dict[str, float]], legs: list[tuple[tuple[float, float],
@@ -567,11 +567,11 @@ def path_error(rows: list[dict[str, float]], legs: list[tuple[tuple[float, float
     cross)."""
     out = []
     for r in rows:
-        i = max((k for k, t in enumerate(leg_start_s) if r["t_s"] >= t), default=None)
-        if i is None or i >= len(legs):
+        i = _active_leg(r["t_s"], leg_start_s, len(legs))
+        if i is None:
             continue
         n, e = r["x_m"], r["y_m"]
-        out.append((r["t_s"], min(_segment_distance(n, e, *legs[k])
+        out.append((r["t_s"], min(segment_distance_m(n, e, *legs[k])
                                   for k in range(max(0, i - 1), min(len(legs), i + 2)))))
     return out
 

@@ -187,3 +187,13 @@ def test_no_waves_reaches_the_plant_in_process_and_as_a_process(tmp_path):
     assert "--no-waves" in cmd and "--calm" not in cmd
     assert "--no-waves" not in SitlSystem(tmp_path / "d").sitl_command([])
     assert build_parser().parse_args(cmd[cmd.index("run"):]).no_waves
+
+
+def test_segment_distance_is_to_the_nearest_point_of_the_segment_not_its_line():
+    from autopilot.gnc import segment_distance_m
+
+    a, b = (0.0, 0.0), (10.0, 0.0)
+    assert segment_distance_m(5.0, 3.0, a, b) == pytest.approx(3.0)  # abeam: to the line
+    assert segment_distance_m(13.0, 4.0, a, b) == pytest.approx(5.0)  # beyond b: to b
+    assert segment_distance_m(-3.0, -4.0, a, b) == pytest.approx(5.0)  # before a: to a
+    assert segment_distance_m(3.0, 4.0, a, a) == pytest.approx(5.0)  # a degenerate leg: to a
