@@ -51,13 +51,12 @@ def parse_speeds(text: str) -> list[float]:
     return speeds
 
 
-def one_run(job: tuple) -> dict:
+def one_run(job: tuple[str, float, int, bool, str, bool]) -> dict:
     """One mission on the product path; the summary of `usv-demo --inprocess --json`.
-    ``job`` is (controller, cruise_m_s, seed, calm, nav[, no_waves])."""
+    ``job`` is (controller, cruise_m_s, seed, calm, nav, no_waves)."""
     from sitl.usv_demo import run_inprocess
 
-    controller, cruise, seed, calm, nav = job[:5]
-    no_waves = bool(job[5]) if len(job) > 5 else False
+    controller, cruise, seed, calm, nav, no_waves = job
     with tempfile.TemporaryDirectory(prefix="tracking-study-") as d:
         summary, ok = run_inprocess(Path(d) / "run", controller=controller, cruise_m_s=cruise,
                                     seed=seed, calm=calm, no_waves=no_waves, nav=nav,

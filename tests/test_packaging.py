@@ -224,3 +224,20 @@ def test_a_missing_extra_is_exit_3_naming_it(argv, blocked, monkeypatch, capsys,
     extra, install = ("study", "sim,study") if blocked == "casadi" else ("sim", "sim")
     err = capsys.readouterr().err
     assert f"of the '{extra}' extra" in err and f"explorer-usv[{install}]" in err
+
+
+def test_setup_rejects_an_unknown_installer_before_it_touches_anything(tmp_path) -> None:
+    """scripts/setup.sh's SETUP_INSTALLER is uv (default) or pip; anything else exits 1 naming
+    both, before a venv is made (run on a copy, so nothing in the checkout is touched)."""
+    import os
+    import subprocess
+
+    root = Path(__file__).resolve().parent.parent
+    (tmp_path / "scripts").mkdir()
+    (tmp_path / "scripts" / "setup.sh").write_text((root / "scripts" / "setup.sh").read_text())
+    (tmp_path / "requirements.lock").write_text((root / "requirements.lock").read_text())
+    p = subprocess.run(["bash", str(tmp_path / "scripts" / "setup.sh")], capture_output=True,
+                       text=True, timeout=60, env={**os.environ, "SETUP_INSTALLER": "conda"})
+    assert p.returncode == 1, p
+    assert "SETUP_INSTALLER=conda: must be uv or pip" in p.stderr
+    assert not (tmp_path / ".venv").exists()

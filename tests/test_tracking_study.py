@@ -64,7 +64,7 @@ def test_no_waves_reaches_the_run_and_excludes_calm(monkeypatch, capsys):
     r = one_run(("rdo-mpc", 3.0, 7, False, "filter", True))
     assert seen["no_waves"] is True and seen["calm"] is False and seen["seed"] == 7
     assert r["rms_cross_track_m"] == 1.0 and r["completed"] is True
-    one_run(("los-pid", 2.0, 1, True, "truth"))  # the 5-tuple of earlier callers: waves as set
+    one_run(("los-pid", 2.0, 1, True, "truth", False))
     assert seen["no_waves"] is False and seen["calm"] is True and seen["nav"] == "truth"
     with pytest.raises(SystemExit) as exc:
         main(["--calm", "--no-waves"])
