@@ -432,7 +432,8 @@ def test_wave_yaw_moment_demand_rejects_bad_arguments(cfg):
                              ("rate_limit_Nm_s", 0.0, "rate_limit_Nm_s = 0.0: must be a finite"),
                              ("heading_rel_waves_deg", math.nan, "heading_rel_waves_deg"),
                              ("duration_s", 1.0, "at least 64 samples"),
-                             ("dt_s", math.inf, "dt_s = inf")):
+                             ("dt_s", math.inf, "dt_s = inf"),
+                             ("seed", -1, "seed must be an integer >= 0, got -1")):
         with pytest.raises(ValueError, match=re.escape(phrase)):
             wave_yaw_moment_demand(cfg.environment, cfg.vessel, **{**ok, key: bad})
 
