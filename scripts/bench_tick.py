@@ -1,45 +1,103 @@
-"""Cost of one control tick: ``Autopilot.step`` (vehicle + LOS/PID + allocation, the plant's
-ground truth as the estimate) in lockstep on the plant in the default sea, GUIDED to a point
-360 m away, 2000 ticks at 20 Hz. Wall-clock figures: noisy on a shared machine.
+"""Cost of one control tick, per mission controller: ``Autopilot.step`` (vehicle + mission
+controller + allocation, the plant's ground truth as the estimate) in lockstep on the plant in
+the default sea, GUIDED to a point 360 m away, 2000 ticks at the autopilot's 10 Hz. The
+controllers run in one process, one after the other, on the same plant seed; the report gives
+each one's median and p99 and the ratio of the medians (wall-clock figures are noisy on a
+shared machine: compare the ratio, and run it where nothing else runs). What an integrator
+needs from it: the tick's share of its period on the boat's computer.
 
-    .venv/bin/python scripts/bench_tick.py
+    .venv/bin/python scripts/bench_tick.py [--controllers rdo-mpc,los-pid] [--ticks 2000]
 """
+from __future__ import annotations
+
+import argparse
+import math
 import statistics
+import sys
 import tempfile
 import time
 from pathlib import Path
 
 from autopilot.autopilot import Autopilot
 from autopilot.config import load_config
+from autopilot.mission_mpc import MISSION_CONTROLLERS, make_mission_controller
 from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vehicle.mission_glue import MissionGlue, make_mission_protocol
 from autopilot.vehicle.modes import Mode
 from autopilot.vehicle.vehicle import Vehicle
-from autopilot.waypoint_nav import WaypointNav
 from sitl.inprocess import TruthPassthrough
 from sitl.plant import Plant
 
-cfg = load_config()
-d = tempfile.mkdtemp()
-holder = []
-h = cfg.vehicle.home
-glue = MissionGlue(make_mission_protocol(Path(d), cfg.vehicle),
-                   GeoOrigin(h.latitude_deg, h.longitude_deg), lambda: holder[0].speed_m_s)
-v = Vehicle(cfg, mission=glue)
-holder.append(v)
-ap = Autopilot(cfg, vehicle=v, estimator=TruthPassthrough(), controller=WaypointNav(cfg),
-               period_s=0.05)
-plant = Plant(cfg, env_enabled=True, seed=1)
-out = ap.step(0.0, [plant.state])
-v.arm(force=True)
-v.set_mode(Mode.GUIDED)
-v._guided_goto(*v.origin.to_geodetic(300.0, 200.0))
-ts = []
-for _ in range(2000):
-    plant.step(out.command, 0.05)
-    t0 = time.perf_counter()
-    out = ap.step(plant.t_s, [plant.state])
-    ts.append(time.perf_counter() - t0)
-ts.sort()
-print(f"Autopilot.step: median {statistics.median(ts) * 1e3:.3f} ms, "
-      f"p99 {ts[int(0.99 * len(ts))] * 1e3:.3f} ms over {len(ts)} ticks")
+PERIOD_S = 0.1  # usv-autopilot's default tick (autopilot.main.DEFAULT_RATE_HZ)
+
+
+TARGET_NED_M = (300.0, 200.0)
+
+
+def tick_times_s(name: str, ticks: int, seed: int = 1) -> tuple[list[float], float]:
+    """Wall-clock seconds of each of ``ticks`` calls of ``Autopilot.step`` with mission
+    controller ``name``, GUIDED to ``TARGET_NED_M`` from home in the default sea, and how many
+    metres the boat made good toward that point (so a controller that sat idle shows)."""
+    cfg = load_config()
+    holder: list[Vehicle] = []
+    h = cfg.vehicle.home
+    origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
+    with tempfile.TemporaryDirectory(prefix="bench-tick-") as d:
+        glue = MissionGlue(make_mission_protocol(Path(d), cfg.vehicle), origin,
+                           lambda: holder[0].speed_m_s)
+        v = Vehicle(cfg, mission=glue)
+        holder.append(v)
+        ap = Autopilot(cfg, vehicle=v, estimator=TruthPassthrough(),
+                       controller=make_mission_controller(name, cfg, glue.sequencer, origin),
+                       period_s=PERIOD_S)
+        plant = Plant(cfg, env_enabled=True, seed=seed)
+        out = ap.step(0.0, [plant.state])
+        v.arm(force=True)
+        v.set_mode(Mode.GUIDED)
+        v._guided_goto(*v.origin.to_geodetic(*TARGET_NED_M))
+        d0 = math.hypot(TARGET_NED_M[0] - plant.state.x_m, TARGET_NED_M[1] - plant.state.y_m)
+        ts = []
+        for _ in range(ticks):
+            plant.step(out.command, PERIOD_S)
+            t0 = time.perf_counter()
+            out = ap.step(plant.t_s, [plant.state])
+            ts.append(time.perf_counter() - t0)
+        d1 = math.hypot(TARGET_NED_M[0] - plant.state.x_m, TARGET_NED_M[1] - plant.state.y_m)
+    return ts, d0 - d1
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controllers", default=",".join(MISSION_CONTROLLERS),
+                    help=f"comma-separated, of {', '.join(MISSION_CONTROLLERS)} (default: all)")
+    ap.add_argument("--ticks", type=int, default=2000, help="ticks per controller (>= 100)")
+    a = ap.parse_args(argv)
+    names = [n.strip() for n in a.controllers.split(",") if n.strip()]
+    bad = [n for n in names if n not in MISSION_CONTROLLERS]
+    if not names or bad:
+        print(f"bench_tick: --controllers {a.controllers!r}: give one or more of "
+              f"{', '.join(MISSION_CONTROLLERS)}", file=sys.stderr)
+        return 2
+    if a.ticks < 100:
+        print(f"bench_tick: --ticks must be >= 100 (a p99 needs them), got {a.ticks}",
+              file=sys.stderr)
+        return 2
+    medians = {}
+    for n in names:
+        ts, made_good = tick_times_s(n, a.ticks)
+        ts.sort()
+        medians[n] = statistics.median(ts)
+        p99 = ts[min(len(ts) - 1, int(0.99 * len(ts)))]
+        print(f"{n:>8}: Autopilot.step median {medians[n] * 1e3:.3f} ms, p99 {p99 * 1e3:.3f} ms, "
+              f"max {ts[-1] * 1e3:.3f} ms over {len(ts)} ticks "
+              f"(median {100 * medians[n] / PERIOD_S:.1f} % of the {PERIOD_S * 1e3:g} ms period; "
+              f"the boat made good {made_good:.0f} m toward its point)")
+    if len(names) > 1:
+        base = names[-1]
+        for n in names[:-1]:
+            print(f"median ratio {n} / {base}: {medians[n] / medians[base]:.1f}x")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
