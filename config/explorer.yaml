@@ -143,17 +143,19 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # Mission controller: "rdo-mpc" = guidance (config/guidance.yaml) + the RDO-MPC ("ours" in
     # config/controller.yaml), autopilot/mission_mpc.py; "los-pid" = the LOS guidance + speed/
     # heading PID below (autopilot/waypoint_nav.py), the simple fallback. usv-autopilot
-    # --controller overrides it. Default los-pid: on the navigation filter's estimate in the
-    # default sea (the 6-waypoint demo, seeds 1-10, `scripts/tracking_study.py`, docs/guidance.md
-    # "Measured", "Against the LOS + PID"), guidance + RDO-MPC, planning with the drives'
-    # yaw-moment rate (guidance.yaml mission_mpc.tau_r_rate_Nm_s), gives median RMS / max
-    # cross-track 2.65 / 9.23, 5.44 / 16.7 and 7.83 / 22.0 m at 2, 3, 4 m/s against the
-    # LOS + PID's 4.17 / 9.35, 5.48 / 15.2 and 9.30 / 25.6 m on the same seeds: better at 2 and
-    # 4 m/s, level at 3 m/s (smaller RMS on 5 of 10 seeds, larger max on 8 of 10, worst max
-    # 38.2 against 17.0 m). In calm water it is level at 2 m/s and far ahead at 3 and 4 m/s
-    # (1.99 / 8.61 against 4.97 / 13.2 m, 5.39 / 19.4 against 10.7 / 28.5 m). It becomes the
-    # default when it beats the LOS + PID in the sea on the same seeds at every speed.
-    controller: los-pid
+    # --controller overrides it. Default rdo-mpc (issue 10: the RDO-MPC sails the uploaded
+    # mission, the LOS + PID the selectable fallback). Measured on the navigation filter's
+    # estimate in the default sea (the 6-waypoint demo, seeds 1-10, scripts/tracking_study.py and
+    # loiter_study.py, docs/guidance.md "The default mission controller"): at this file's
+    # 2 m/s cruise median RMS / max distance from the path 2.38 / 6.60 m against the LOS + PID's
+    # 4.07 / 9.31 (RMS smaller on 9 of 10 seeds); at 4 m/s 7.01 / 19.6 against 9.37 / 26.6 m;
+    # at 3 m/s level (5.23 / 15.1 against 5.47 / 15.2 m) with a worse worst seed (42.6 against
+    # 16.2 m: one turn lost in following waves); LOITER p95 2-3 m against the LOS + PID's
+    # hysteresis loiter at 13-15 m. Until 2026-12-16 the default was los-pid, by the rule "the
+    # RDO-MPC must beat it at every speed"; the 3 m/s tie kept the product's own speed and its
+    # station keeping on the weaker controller, so the rule now weighs the default cruise and
+    # station keeping. Cruising at 3 m/s in a following sea, los-pid has the smaller worst case.
+    controller: rdo-mpc
     # m/s; the hull is directionally unstable and the growth rate rises with speed
     # (docs/vessel.md): at 3 m/s in calm water the PID below settles into a heading limit cycle
     # (swings of 60-130° on a 200 m square, seed 1); at 2 m/s it holds a 200 m leg within

@@ -34,8 +34,8 @@ fresh ``runs/demo-YYYYmmdd-HHMMSS`` by default):
 
 Everything runs on the plant's clock, ``--speedup`` times faster than real time. Exit status 0:
 the mission was flown to its end and every process stopped cleanly. ``--controller`` chooses
-the autopilot's mission controller (default the config's: the LOS + PID; ``rdo-mpc`` is
-guidance + the RDO-MPC).
+the autopilot's mission controller (default the config's: ``rdo-mpc``, guidance + the RDO-MPC;
+``los-pid`` is the LOS + PID fallback).
 
 ``--inprocess`` runs the same autopilot (its ``VehicleRunner`` and tick, CAN codecs, navigation
 filter, mission protocol) against the plant on a virtual CAN bus in this one process, in
@@ -696,7 +696,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "ground station listens (1024-65535, default 14550, QGC's)")
     p.add_argument("--controller", choices=CONTROLLERS, default=None,
                    help="the autopilot's mission controller (default the config's "
-                        "vehicle.navigation.controller: los-pid)")
+                        "vehicle.navigation.controller: rdo-mpc)")
     p.add_argument("--cruise", type=float, default=None, metavar="U",
                    help="cruise speed in m/s, set by the station with MAV_CMD_DO_CHANGE_SPEED "
                         "(default the config's)")

@@ -157,24 +157,31 @@ def _truth(path: Path) -> list[dict[str, float]]:
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize(("bus", "speedup", "target_ned", "hold_s", "slack"), [
-    pytest.param(None, SPEEDUP, (28.0, 28.0), HOLD_S, 1.0, id="gateway"),
+@pytest.mark.parametrize(("bus", "speedup", "target_ned", "hold_s", "slack", "controller"), [
+    pytest.param(None, SPEEDUP, (28.0, 28.0), HOLD_S, 1.0, None, id="gateway"),
     # In the CI's qemu guest (scripts/vcan_qemu.sh: software emulation, measured 20-40x slower
     # than this machine) the plant runs at a quarter of real time, the point is nearer and
-    # the hold shorter, and the wall-clock deadlines are eight times longer.
-    pytest.param("socketcan:vcan0", 0.25, (10.0, 10.0), 15.0, 8.0, id="socketcan-vcan0"),
+    # the hold shorter, and the wall-clock deadlines are eight times longer. The autopilot
+    # flies the LOS + PID fallback there: with the default RDO-MPC (a tick 7.8x as costly,
+    # scripts/bench_tick.py) the guest gave no result in its 900 s, against 310 s (2026-12-16).
+    # What runs on vcan0 is the bus; the controllers are the same code on either bus.
+    pytest.param("socketcan:vcan0", 0.25, (10.0, 10.0), 15.0, 8.0, "los-pid",
+                 id="socketcan-vcan0"),
 ])
 def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path, bus, speedup,
-                                                                  target_ned, hold_s, slack):
+                                                                  target_ned, hold_s, slack,
+                                                                  controller):
     """usv-sitl and usv-autopilot as separate processes on the gateway, or on SocketCAN vcan0
     where the kernel has it (default sea, seed 3, a 10 Hz control tick; sitl.launch.SitlSystem
     starts them). A ground station arms, switches to GUIDED and sends a position 40 m away
     (14 m on vcan) with SET_POSITION_TARGET_GLOBAL_INT. The autopilot, on its navigation
-    filter's estimate, gets within the acceptance radius (5 m) and then keeps station for 40 s
-    (15 s) of simulated time. The LOS + PID loiter coasts while within the loiter radius
-    (10 m) and drives back once the current and wind have pushed it out, turning round beyond
-    it: both its estimate and the plant's true position stay within twice the loiter radius
-    of the point, and on average within the loiter radius."""
+    filter's estimate and with the default mission controller (guidance + the RDO-MPC, whose
+    station keeping holds the point; in the qemu guest the LOS + PID fallback, which coasts
+    within the loiter radius and drives back beyond it), gets within the acceptance radius
+    (5 m) and then keeps station for 40 s (15 s) of simulated time: both its estimate and the
+    plant's true position stay within twice the loiter radius (10 m) of the point, and on
+    average within it. The bounds are the fallback's, loose for the RDO-MPC: what this test
+    shows is the two processes closing the loop over the bus, not how well the boat holds."""
     if bus is not None:
         ok, why = socketcan_available(bus.partition(":")[2])
         if not ok:
@@ -184,7 +191,8 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path, bus,
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
     lat, lon = origin.to_geodetic(*target_ned)
     system = SitlSystem(tmp_path, speedup=speedup, seed=3, rate_hz=10.0, bus=bus,
-                        start_timeout_s=120.0 * slack)
+                        start_timeout_s=120.0 * slack,
+                        autopilot_args=("--controller", controller) if controller else ())
     gcs = None
     t0 = time.monotonic()
     phases = {}
@@ -257,6 +265,8 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path, bus,
     assert codes.autopilot == 0 and "stopped cleanly" in ap_err, ap_err[-3000:]
     assert codes.sitl == 0 and "stopped cleanly" in sitl_err, sitl_err[-3000:]
     assert "on the sim clock" in ap_err
+    flown = {"los-pid": "waypoint-los-pid", None: cfg.vehicle.navigation.controller}[controller]
+    assert f"controller {flown}" in ap_err, ap_err[:2000]  # the one the test meant to fly
     # The truth agrees: the boat really is on station (the estimate is within a few metres).
     rows = _truth(tmp_path / "truth.csv")
     t_arr = system.clock_start_s() + arrived_ms * 1e-3  # boot time counts from the clock start

@@ -92,7 +92,7 @@ def test_controller_selection_and_bad_names(cfg):
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
     assert set(MISSION_CONTROLLERS) == {"rdo-mpc", "los-pid"}
-    assert cfg.vehicle.navigation.controller == "los-pid"  # the default (config/explorer.yaml)
+    assert cfg.vehicle.navigation.controller == "rdo-mpc"  # the default (config/explorer.yaml)
     assert isinstance(make_mission_controller("rdo-mpc", cfg, None, origin),
                       MpcMissionController)
     assert isinstance(make_mission_controller("los-pid", cfg, None, origin), WaypointNav)
@@ -104,10 +104,10 @@ def test_usv_autopilot_takes_the_controller_option(tmp_path):
     from autopilot.main import VehicleRunner, build_parser
 
     args = build_parser().parse_args(["--mavlink", "udpin:127.0.0.1:0", "--state-dir",
-                                      str(tmp_path), "--controller", "rdo-mpc"])
+                                      str(tmp_path), "--controller", "los-pid"])
     r = VehicleRunner(args, log=lambda s: None)
     try:
-        assert r.autopilot.controller.name == "rdo-mpc"  # not the config's los-pid
+        assert r.autopilot.controller.name == "waypoint-los-pid"  # not the config's rdo-mpc
     finally:
         r.close()
     with pytest.raises(SystemExit):
