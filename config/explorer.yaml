@@ -150,8 +150,8 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # 2 m/s cruise median RMS / max distance from the path 2.38 / 6.60 m against the LOS + PID's
     # 4.07 / 9.31 (RMS smaller on 9 of 10 seeds); at 4 m/s 7.01 / 19.6 against 9.37 / 26.6 m;
     # at 3 m/s level (5.23 / 15.1 against 5.47 / 15.2 m) with a worse worst seed (42.6 against
-    # 16.2 m: one turn lost in following waves); LOITER p95 2-3 m against the LOS + PID's
-    # hysteresis loiter at 13-15 m. Until 2026-12-16 the default was los-pid, by the rule "the
+    # 16.2 m: one turn lost in following waves); LOITER median p95 2.75-2.92 m against the LOS +
+    # PID's hysteresis loiter at 13-14 m. Until 2026-12-16 the default was los-pid, by the rule "the
     # RDO-MPC must beat it at every speed"; the 3 m/s tie kept the product's own speed and its
     # station keeping on the weaker controller, so the rule now weighs the default cruise and
     # station keeping. Cruising at 3 m/s in a following sea, los-pid has the smaller worst case.
