@@ -27,6 +27,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,8 @@ from pydantic import BaseModel
 
 from autopilot.autopilot import Autopilot, Estimator, MissionController, TickOutput
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, ExplorerConfig, load_config
+from autopilot.control.mpc_kernels import KernelCacheReport
+from autopilot.control.mpc_kernels import cache_report as kernel_cache_report
 from autopilot.flight_log import FlightLogError, FlightLogWriter, record_from_tick_output
 from autopilot.gnc import sat
 from autopilot.hardware import NoEstimate, NoHardware, VehicleIO
@@ -195,14 +198,22 @@ class VehicleRunner:
         )
         vehicle_box.append(self.vehicle)
         self.param_table.on_change.append(self._config_changed)
+        build_note = None
+        if controller is None:
+            name = getattr(args, "controller", None) or v.navigation.controller
+            before, t_build = kernel_cache_report(), time.monotonic()
+            controller = make_mission_controller(name, self.cfg, self.mission.sequencer,
+                                                 _origin(self.cfg))
+            if name == "rdo-mpc":
+                build_note = kernel_build_note(time.monotonic() - t_build, before,
+                                               kernel_cache_report())
         self.autopilot = Autopilot(
             self.cfg, vehicle=self.vehicle,
             estimator=estimator if estimator is not None else NoEstimate(),
-            controller=controller if controller is not None else make_mission_controller(
-                getattr(args, "controller", None) or v.navigation.controller, self.cfg,
-                self.mission.sequencer, _origin(self.cfg)),
-            period_s=self.period_s,
+            controller=controller, period_s=self.period_s,
         )
+        if build_note:
+            self.log(f"usv-autopilot: {build_note}")
         for n in notices:
             self.log(f"usv-autopilot: {n}")
             self.vehicle.notify(4, n)  # MAV_SEVERITY_WARNING
@@ -351,6 +362,26 @@ class VehicleRunner:
                         self.flight_log.close()
                 finally:
                     self.links.close()
+
+
+def kernel_build_note(build_s: float, before: KernelCacheReport,
+                      after: KernelCacheReport) -> str:
+    """The start-up line on the RDO-MPC's compiled kernels: built in ``build_s``, and whether
+    they were compiled now or loaded from numba's cache (the counts between ``before`` and
+    ``after``). A first start compiles for tens of seconds (minutes on a slow computer), with
+    the drives held at zero by their watchdog meanwhile; a cache folder that does not persist
+    makes every start do so."""
+    compiled = after.compiled - before.compiled
+    loaded = after.loaded - before.loaded
+    where = f" in {after.cache_dir}" if after.cache_dir else ""
+    head = f"mission controller rdo-mpc built in {build_s:.1f} s"
+    if compiled:
+        return (f"{head}: {compiled} kernel(s) compiled now, {loaded} loaded from numba's cache; "
+                f"kept{where} for the next start (if that folder does not persist, every start "
+                "compiles: set NUMBA_CACHE_DIR, docs/deployment.md)")
+    if loaded:
+        return f"{head}: its {loaded} kernel(s) loaded from numba's cache{where}"
+    return f"{head}: its kernels were already compiled in this process"
 
 
 def _origin(cfg: ExplorerConfig):

@@ -32,4 +32,9 @@ else
   .venv/bin/python -m pip install --quiet --upgrade pip==24.3.1
   .venv/bin/python -m pip install --quiet -c requirements.lock -e '.[dev,study]'
 fi
+# The RDO-MPC's numba kernels, compiled once into their cache beside the code (20 s on an idle
+# 2-core machine, up to a minute under load), so that no autopilot start (the main job's, a test's) has to: a start
+# that compiles is that much late for its clock (docs/deployment.md, "The first start
+# compiles"). Loading them when they are already cached takes a few seconds.
+.venv/bin/python -m autopilot.control.warm_kernels
 echo "setup: ready (.venv)"

@@ -363,3 +363,43 @@ def test_the_rdo_mpc_on_the_estimate_tracks_its_plan_at_3_m_s_in_calm_water(tmp_
     assert summary["rms_cross_track_to_plan_m"] <= 2.0, summary
     assert summary["max_cross_track_to_plan_m"] <= 5.0, summary
     assert summary["sim_time_s"] <= 160.0, summary
+
+
+def test_the_autopilot_says_whether_the_rdo_mpc_kernels_were_compiled_or_loaded(tmp_path):
+    """A first start compiles the RDO-MPC's numba kernels for tens of seconds; the start-up log
+    says so, and where the cache is, so an integrator can tell a slow boot from a hang."""
+    from autopilot.control.mpc_kernels import KernelCacheReport, cache_report
+    from autopilot.main import VehicleRunner, build_parser, kernel_build_note
+
+    def lines(extra):
+        out: list[str] = []
+        args = build_parser().parse_args(["--mavlink", "udpin:127.0.0.1:0", "--state-dir",
+                                          str(tmp_path / str(len(extra))), *extra])
+        VehicleRunner(args, log=out.append).close()
+        return [s for s in out if "mission controller rdo-mpc built in" in s]
+
+    assert len(lines([])) == 1  # the default, rdo-mpc
+    assert lines(["--controller", "los-pid"]) == []
+    r = cache_report()  # the kernels the builds above ran: compiled here or loaded from disk
+    assert r.compiled + r.loaded >= 5 and r.cache_dir, r
+
+    a = KernelCacheReport(0, 0, "/c")
+    assert "7 kernel(s) compiled now, 0 loaded" in kernel_build_note(
+        41.0, a, KernelCacheReport(7, 0, "/c"))
+    assert "NUMBA_CACHE_DIR" in kernel_build_note(41.0, a, KernelCacheReport(7, 0, "/c"))
+    note = kernel_build_note(2.5, KernelCacheReport(1, 2, "/c"), KernelCacheReport(1, 7, "/c"))
+    assert note.endswith("built in 2.5 s: its 5 kernel(s) loaded from numba's cache in /c")
+    assert "already compiled in this process" in kernel_build_note(0.1, a, a)
+
+
+def test_warm_kernels_builds_the_rdo_mpc_and_rejects_a_bad_config(tmp_path, capsys):
+    """``python -m autopilot.control.warm_kernels`` (scripts/setup.sh runs it) builds the
+    controller, so its kernels end up compiled or loaded, and says which; a config it cannot
+    read exits 2 naming the file."""
+    from autopilot.control import warm_kernels
+
+    assert warm_kernels.main([]) == 0
+    assert "warm_kernels: mission controller rdo-mpc built in" in capsys.readouterr().err
+    bad = tmp_path / "nope.yaml"
+    assert warm_kernels.main(["--config", str(bad)]) == 2
+    assert str(bad) in capsys.readouterr().err

@@ -9,13 +9,44 @@ Differences are floating-point reordering only: A^i by plain recursion instead o
 blocked powers, and a hand-written LU with partial pivoting instead of LAPACK's dgesv.
 
 ``cache=True`` keeps the compiled code beside this file (``__pycache__``; NUMBA_CACHE_DIR
-elsewhere), so only the first process after a change compiles (a few seconds).
+elsewhere, or numba's user-wide cache when this folder is not writable), so only the first
+process after a change compiles: 20 s on the idle 2-core development machine (52-57 s under
+load), 0.6 s to load them later (docs/deployment.md); ``scripts/setup.sh`` compiles them once
+(``python -m autopilot.control.warm_kernels``). :func:`cache_report` says which it was.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numba import njit
+from numba.core.dispatcher import Dispatcher
+
+
+@dataclass(frozen=True)
+class KernelCacheReport:
+    """What this process did with the kernels it has run so far: ``compiled`` (kernel,
+    signature) pairs compiled here, ``loaded`` from numba's on-disk cache, and the folder
+    ``cache_dir`` numba keeps them in ("" when numba does not say)."""
+
+    compiled: int
+    loaded: int
+    cache_dir: str
+
+
+def cache_report() -> KernelCacheReport:
+    """Count the cache hits and misses of this module's kernels (numba's dispatcher stats)."""
+    compiled = loaded = 0
+    cache_dir = ""
+    for f in list(globals().values()):
+        if not isinstance(f, Dispatcher):
+            continue
+        loaded += sum(f.stats.cache_hits.values())
+        compiled += sum(f.stats.cache_misses.values())
+        # numba keeps the folder on its cache object (not public API; empty if it moves)
+        cache_dir = cache_dir or str(getattr(getattr(f, "_cache", None), "_cache_path", "") or "")
+    return KernelCacheReport(compiled, loaded, cache_dir)
 
 
 @njit(cache=True)
