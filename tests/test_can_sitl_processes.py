@@ -162,8 +162,9 @@ def _truth(path: Path) -> list[dict[str, float]]:
     # In the CI's qemu guest (scripts/vcan_qemu.sh: software emulation, measured 20-40x slower
     # than this machine) the plant runs at a quarter of real time, the point is nearer and
     # the hold shorter, and the wall-clock deadlines are eight times longer. The autopilot
-    # flies the LOS + PID fallback there: with the default RDO-MPC (a tick 7.8x as costly,
-    # scripts/bench_tick.py) the guest gave no result in its 900 s, against 310 s (2026-12-16).
+    # flies the LOS + PID fallback there: with the default RDO-MPC the guest gave no result in
+    # its 900 s, against 310 s (2026-12-16); likely its numba kernels, compiled afresh at each
+    # boot (20 s on this machine, idle; docs/deployment.md "The first start compiles").
     # What runs on vcan0 is the bus; the controllers are the same code on either bus.
     pytest.param("socketcan:vcan0", 0.25, (10.0, 10.0), 15.0, 8.0, "los-pid",
                  id="socketcan-vcan0"),
