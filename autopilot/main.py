@@ -183,7 +183,7 @@ class VehicleRunner:
         for p in protocol.store.problems:
             notices.append(p)
         vehicle_box: list[Vehicle] = []
-        self.mission = MissionGlue(protocol, _origin(self.cfg),
+        self.mission = MissionGlue(protocol, home_origin(self.cfg),
                                    lambda: vehicle_box[0].speed_m_s)
         self.params = ParamProtocol(
             self.param_table.registry, self.param_table.get, self.param_table.apply,
@@ -203,7 +203,7 @@ class VehicleRunner:
             name = getattr(args, "controller", None) or v.navigation.controller
             before, t_build = kernel_cache_report(), time.monotonic()
             controller = make_mission_controller(name, self.cfg, self.mission.sequencer,
-                                                 _origin(self.cfg))
+                                                 home_origin(self.cfg))
             if name == "rdo-mpc":
                 build_note = kernel_build_note(time.monotonic() - t_build, before,
                                                kernel_cache_report())
@@ -384,7 +384,8 @@ def kernel_build_note(build_s: float, before: KernelCacheReport,
     return f"{head}: its kernels were already compiled in this process"
 
 
-def _origin(cfg: ExplorerConfig):
+def home_origin(cfg: ExplorerConfig):
+    """The local NED frame's origin: the config's home (``vehicle.home``)."""
     from autopilot.vehicle.geo import GeoOrigin
 
     h = cfg.vehicle.home
@@ -400,7 +401,7 @@ def can_hardware(args: argparse.Namespace, cfg: ExplorerConfig) -> tuple[Vehicle
     can_cfg = with_bus_overrides(load_can_config(args.can), args.can, args.bus,
                                  args.gateway_port)
     io = CanIO(can_cfg, args.can, candump=args.candump)
-    return io, NavigationFilter(cfg, _origin(cfg))
+    return io, NavigationFilter(cfg, home_origin(cfg))
 
 
 def main(argv: list[str] | None = None) -> int:

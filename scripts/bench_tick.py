@@ -20,15 +20,15 @@ from pathlib import Path
 
 from autopilot.autopilot import Autopilot
 from autopilot.config import load_config
+from autopilot.main import DEFAULT_RATE_HZ, home_origin
 from autopilot.mission_mpc import MISSION_CONTROLLERS, make_mission_controller
-from autopilot.vehicle.geo import GeoOrigin
 from autopilot.vehicle.mission_glue import MissionGlue, make_mission_protocol
 from autopilot.vehicle.modes import Mode
 from autopilot.vehicle.vehicle import Vehicle
 from sitl.inprocess import TruthPassthrough
 from sitl.plant import Plant
 
-PERIOD_S = 0.1  # usv-autopilot's default tick (autopilot.main.DEFAULT_RATE_HZ)
+PERIOD_S = 1.0 / DEFAULT_RATE_HZ  # usv-autopilot's default tick
 
 
 TARGET_NED_M = (300.0, 200.0)
@@ -40,8 +40,7 @@ def tick_times_s(name: str, ticks: int, seed: int = 1) -> tuple[list[float], flo
     metres the boat made good toward that point (so a controller that sat idle shows)."""
     cfg = load_config()
     holder: list[Vehicle] = []
-    h = cfg.vehicle.home
-    origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
+    origin = home_origin(cfg)
     with tempfile.TemporaryDirectory(prefix="bench-tick-") as d:
         glue = MissionGlue(make_mission_protocol(Path(d), cfg.vehicle), origin,
                            lambda: holder[0].speed_m_s)

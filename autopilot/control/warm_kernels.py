@@ -16,9 +16,8 @@ from pathlib import Path
 def main(argv: list[str] | None = None) -> int:
     from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, load_config
     from autopilot.control.mpc_kernels import cache_report
-    from autopilot.main import kernel_build_note
+    from autopilot.main import home_origin, kernel_build_note
     from autopilot.mission_mpc import make_mission_controller
-    from autopilot.vehicle.geo import GeoOrigin
 
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--config", type=Path, default=DEFAULT_CONFIG_PATH,
@@ -30,9 +29,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"warm_kernels: {exc}", file=sys.stderr)
         return 2
     before, t0 = cache_report(), time.monotonic()
-    home = cfg.vehicle.home
-    make_mission_controller("rdo-mpc", cfg, None,
-                            GeoOrigin(home.latitude_deg, home.longitude_deg))
+    make_mission_controller("rdo-mpc", cfg, None, home_origin(cfg))
     print(f"warm_kernels: {kernel_build_note(time.monotonic() - t0, before, cache_report())}",
           file=sys.stderr)
     return 0
