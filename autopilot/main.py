@@ -44,6 +44,8 @@ from autopilot.hardware import NoEstimate, NoHardware, VehicleIO
 from autopilot.logs import add_logging_options, configure_logging, level_from_args
 from autopilot.messages import ActuatorCommand
 from autopilot.mission_mpc import MISSION_CONTROLLERS, make_mission_controller
+from autopilot.startup_beacon import SEVERITY_INFO, StartupBeacon
+from autopilot.vehicle import reports
 from autopilot.vehicle.interfaces import DriveHealth
 from autopilot.vehicle.mission_glue import MissionGlue, make_mission_protocol
 from autopilot.vehicle.param_table import ConfigParamSource, ParamTable, explorer_source
@@ -202,11 +204,24 @@ class VehicleRunner:
         if controller is None:
             name = getattr(args, "controller", None) or v.navigation.controller
             before, t_build = kernel_cache_report(), time.monotonic()
-            controller = make_mission_controller(name, self.cfg, self.mission.sequencer,
-                                                 home_origin(self.cfg))
+            # a first start without a kernel cache compiles for 20-60 s: keep the stations
+            # informed meanwhile (MAV_STATE_BOOT heartbeats, a STATUSTEXT), as ArduPilot does
+            beacon = StartupBeacon(self.links.send, lambda: reports.boot_heartbeat(self.vehicle),
+                                   self.vehicle.text, f"Initialising: building the {name}")
+            with beacon:
+                controller = make_mission_controller(name, self.cfg, self.mission.sequencer,
+                                                     home_origin(self.cfg))
             if name == "rdo-mpc":
                 build_note = kernel_build_note(time.monotonic() - t_build, before,
                                                kernel_cache_report())
+            if beacon.heartbeats_sent:
+                self.log(f"usv-autopilot: {beacon.heartbeats_sent} boot heartbeat(s) and "
+                         f"{beacon.texts_sent} STATUSTEXT(s) sent while the {name} was built")
+                # the station heard "Initialising": say when it is over, as "ArduPilot Ready"
+                self.vehicle.notify(SEVERITY_INFO, f"Ready: the {name} built in "
+                                                   f"{time.monotonic() - t_build:.0f} s")
+            if beacon.error is not None:
+                self.log_problem(f"usv-autopilot: the start-up beacon stopped: {beacon.error}")
         self.autopilot = Autopilot(
             self.cfg, vehicle=self.vehicle,
             estimator=estimator if estimator is not None else NoEstimate(),

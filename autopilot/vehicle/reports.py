@@ -89,6 +89,15 @@ def heartbeat(v: Vehicle) -> Message:
     )
 
 
+def boot_heartbeat(v: Vehicle) -> Message:
+    """The heartbeat while the autopilot is still preparing (autopilot/startup_beacon.py):
+    as :func:`heartbeat`, with system status MAV_STATE_BOOT."""
+    return _M.heartbeat_encode(
+        MAV.MAV_TYPE_SURFACE_BOAT, MAV.MAV_AUTOPILOT_ARDUPILOTMEGA, base_mode(v), int(v.mode),
+        MAV.MAV_STATE_BOOT,
+    )
+
+
 def autopilot_version(v: Vehicle) -> Message:
     return _M.autopilot_version_encode(
         SUPPORTED_CAPABILITIES, FLIGHT_SW_VERSION, 0, 0, 0, bytes(8), bytes(8), bytes(8),
