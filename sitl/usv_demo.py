@@ -99,10 +99,12 @@ class Station:
         self.last_boot_ms = 0  # the autopilot's time_boot_ms seen last (its sim-time clock)
 
     def wait_heartbeat(self, timeout_s: float) -> None:
-        """Until the autopilot's HEARTBEAT arrives (it answers once its clock runs)."""
+        """Until the autopilot's HEARTBEAT arrives (it answers once its clock runs), and not
+        one in MAV_STATE_BOOT (still preparing: autopilot/startup_beacon.py)."""
         end = time.monotonic() + timeout_s
         while time.monotonic() < end:
-            if self.recv(["HEARTBEAT"], timeout_s=0.5) is not None:
+            hb = self.recv(["HEARTBEAT"], timeout_s=0.5)
+            if hb is not None and hb.system_status != mavutil.mavlink.MAV_STATE_BOOT:
                 return
         raise RuntimeError(f"no HEARTBEAT from the autopilot within {timeout_s:g} s")
 
