@@ -7,12 +7,15 @@ AUTO (docs/guidance.md, "LOITER" and "LOITER entered under way").
 Each run is `usv-demo --inprocess --controller rdo-mpc --seed S --loiter-s 300` with, per entry,
 ``rest`` (nothing else), ``adriftT`` (``--loiter-after-s T``: T s adrift, disarmed, first) or
 ``autoU`` (``--cruise U --loiter-from-auto-s 60``: 60 s of the mission in AUTO at U m/s, then
-LOITER under way, held at the stopping point). It prints, per entry, the true p95 distance from
-the held point over the whole hold and after its first minute, per seed, with the median and
-how many seeds are within the issue's 3 m. ``--no-waves`` runs them in current and wind
-only (``usv-demo --no-waves``: the issue's setting for station keeping). The runs are
-deterministic (lockstep on the plant's clock); --jobs J > 1 runs them on a Dask LocalCluster of
-J workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1 in this process.
+LOITER under way, held at the stopping point) or ``guided`` (``--guided-to 28,28``: GUIDED
+from rest to the point 40 m north-east, as the gateway process test does, then held for the
+hold time from the arrival; also the max over the first 40 s). It prints, per entry, the true
+p95 distance from the held point over the whole hold and after its first minute, per seed,
+with the median and how many seeds are within the issue's 3 m. ``--no-waves`` runs them in
+current and wind only (``usv-demo --no-waves``: the issue's setting for station keeping).
+The runs are deterministic (lockstep on the plant's clock); --jobs J > 1 runs them on a Dask
+LocalCluster of J workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1
+in this process.
 """
 
 from __future__ import annotations
@@ -29,16 +32,18 @@ from pathlib import Path
 from sitl.control_cli import _run_jobs
 
 TARGET_M = 3.0  # issue 10: p95 within 3 m
-_ENTRY = re.compile(r"^(rest|adrift(\d+(?:\.\d+)?)|auto(\d+(?:\.\d+)?))$")
+_ENTRY = re.compile(r"^(rest|guided|adrift(\d+(?:\.\d+)?)|auto(\d+(?:\.\d+)?))$")
 AUTO_BEFORE_S = 60.0
+GUIDED_TARGET_NE_M = (28.0, 28.0)  # tests/test_can_sitl_processes.py's GUIDED point
 
 
 def parse_entry(text: str) -> tuple[str, float]:
-    """"rest" → ("rest", 0); "adrift10" → ("adrift", 10 s); "auto3" → ("auto", 3 m/s)."""
+    """"rest" → ("rest", 0); "adrift10" → ("adrift", 10 s); "auto3" → ("auto", 3 m/s);
+    "guided" → ("guided", 0)."""
     m = _ENTRY.match(text.strip())
     if m is None:
-        raise ValueError(f"entry {text!r}: expected rest, adriftT (T s adrift, e.g. adrift10) "
-                         "or autoU (under way from AUTO at U m/s, e.g. auto3)")
+        raise ValueError(f"entry {text!r}: expected rest, adriftT (T s adrift, e.g. adrift10), "
+                         "autoU (under way from AUTO at U m/s, e.g. auto3) or guided")
     if m.group(2) is not None:
         return "adrift", float(m.group(2))
     if m.group(3) is not None:
@@ -46,7 +51,7 @@ def parse_entry(text: str) -> tuple[str, float]:
         if not 0.0 < u <= 6.0:
             raise ValueError(f"entry {text!r}: the cruise speed must be in (0, 6] m/s")
         return "auto", u
-    return "rest", 0.0
+    return m.group(1), 0.0
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -77,13 +82,16 @@ def one_run(job: tuple[str, int, float, bool]) -> dict:
         kw["loiter_after_s"] = value
     elif kind == "auto":
         kw.update(cruise_m_s=value, loiter_from_auto_s=AUTO_BEFORE_S)
+    elif kind == "guided":
+        kw["guided_to_ne_m"] = GUIDED_TARGET_NE_M
     with tempfile.TemporaryDirectory(prefix="loiter-study-") as d:
         summary, _ok = run_inprocess(Path(d) / "run", controller="rdo-mpc", seed=seed,
                                      log=lambda _m: None, **kw)
     return {"entry": entry, "seed": seed, **{k: summary.get(k) for k in (
         "p95_distance_m", "p95_distance_after_60s_m", "max_distance_m", "speed_at_switch_m_s",
         "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m",
-        "p95_estimate_distance_after_60s_m", "waves")}}
+        "p95_estimate_distance_after_60s_m", "max_distance_first_40s_m", "arrival_s",
+        "waves")}}
 
 
 def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
@@ -101,6 +109,9 @@ def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
             "p95_after_60s_m": late,
             "median_p95_after_60s_m": statistics.median(late) if late else None,
             "within_target_after_60s": sum(v <= TARGET_M for v in late),
+            "median_max_first_40s_m": (statistics.median(first) if (first := [
+                r["max_distance_first_40s_m"] for r in rows
+                if r.get("max_distance_first_40s_m") is not None]) else None),
         })
     return out
 
@@ -123,7 +134,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seeds", default="1-10", help="a range like 1-10 or a list like 1,3,5")
     ap.add_argument("--entries", default="rest,adrift10,adrift60,auto2,auto3",
-                    help="comma-separated: rest, adriftT, autoU (default: all five)")
+                    help="comma-separated: rest, adriftT, autoU, guided (default: the five "
+                         "LOITER entries)")
     ap.add_argument("--loiter-s", type=float, default=300.0, help="hold time (default 300 s)")
     ap.add_argument("--no-waves", action="store_true",
                     help="current and wind only (the issue's setting for station keeping)")
@@ -134,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
         seeds = parse_seeds(a.seeds)
         entries = [e.strip() for e in a.entries.split(",") if e.strip()]
         if not entries:
-            raise ValueError("--entries: give at least one of rest, adriftT, autoU")
+            raise ValueError("--entries: give at least one of rest, adriftT, autoU, guided")
         for e in entries:
             parse_entry(e)
         if not (math.isfinite(a.loiter_s) and a.loiter_s > 0.0):
@@ -154,7 +166,9 @@ def main(argv: list[str] | None = None) -> int:
               f"<= {TARGET_M:g} m on {row['within_target']}/{len(row['p95_m'])}; "
               f"after 60 s {late} | median {_fmt(row['median_p95_after_60s_m'])} m, "
               f"<= {TARGET_M:g} m on {row['within_target_after_60s']}/"
-              f"{len(row['p95_after_60s_m'])}")
+              f"{len(row['p95_after_60s_m'])}"
+              + (f"; max in the first 40 s, median {row['median_max_first_40s_m']:.2f} m"
+                 if row["median_max_first_40s_m"] is not None else ""))
     if a.json:
         write_json(a.json, {"runs": runs, "summary": table})
     return 0

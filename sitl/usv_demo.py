@@ -249,6 +249,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   no_waves: bool = False,
                   sim_limit_s: float = 1500.0, mission_ne_m=None, loiter_s: float | None = None,
                   loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
+                  guided_to_ne_m: tuple[float, float] | None = None,
                   nav: str = "filter", log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
@@ -261,6 +262,13 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     ``cruise_m_s``) and LOITER begins under way: the vehicle holds its stopping point, and the
     distances are from where the boat, braking, was meant to stop (the true position at the
     switch plus the hold point's offset from the estimate there).
+
+    With ``guided_to_ne_m`` (north, east of home, m) and ``loiter_s`` there is no mission
+    either: the station arms, switches to GUIDED and sends the point with
+    SET_POSITION_TARGET_GLOBAL_INT, as a ground station's "go here" does. Once the estimate is
+    within the acceptance radius (the vehicle's arrival) the summary gives the true distance
+    from the point over the next ``loiter_s`` (p95, max, mean, the max over the first 40 s and
+    the p95 after the first 60 s); no arrival within ``sim_limit_s`` is a ``RuntimeError``.
 
     ``nav="truth"`` (a diagnostic, not the product): the navigation filter runs as always, but
     once its position is valid the controller is given the plant's true pose and velocity
@@ -293,6 +301,11 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         raise ValueError("calm and no_waves exclude each other (calm has no waves either)")
     if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
         raise ValueError("loiter_from_auto_s needs loiter_s and excludes loiter_after_s")
+    if guided_to_ne_m is not None:
+        guided_to_ne_m = check_guided_target(guided_to_ne_m)
+        if loiter_s is None or loiter_after_s > 0.0 or loiter_from_auto_s > 0.0:
+            raise ValueError("guided_to_ne_m needs loiter_s (the hold after arrival) and "
+                             "excludes loiter_after_s and loiter_from_auto_s")
     pts = tuple(mission_ne_m) if mission_ne_m is not None else MISSION_NE_M
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -351,6 +364,10 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     try:
         while io.now() is None:  # the plant's first System Time
             step()
+        if guided_to_ne_m is not None:
+            return _guided(run_dir, io, say, step, truth, name, seed, calm, loiter_s,
+                           guided_to_ne_m, origin, cfg.vehicle.navigation.acceptance_radius_m,
+                           sim_limit_s, log, nav_filter), True
         if loiter_s is not None and loiter_from_auto_s == 0.0:
             t_drift = io.node.t_s + loiter_after_s
             while io.node.t_s < t_drift - 1e-9:
@@ -466,6 +483,88 @@ class _LastEstimate:
         return getattr(self.inner, name)
 
 
+#: The largest GUIDED target offset from home usv-demo accepts (m, each of north and east)
+MAX_GUIDED_OFFSET_M = 5000.0
+
+
+def check_guided_target(ne_m, label: str = "GUIDED target") -> tuple[float, float]:
+    """A GUIDED target (north, east of home, m; a pair, or text like "28,28") as two finite
+    floats within ±:data:`MAX_GUIDED_OFFSET_M`, or ``ValueError`` saying what is allowed."""
+    parts = ne_m.split(",") if isinstance(ne_m, str) else ne_m
+    try:
+        n, e = (float(v) for v in parts)
+    except (TypeError, ValueError):
+        raise ValueError(f"{label} {ne_m!r}: give two numbers, metres north and east of "
+                         "home, like 28,28") from None
+    if not all(math.isfinite(v) and abs(v) <= MAX_GUIDED_OFFSET_M for v in (n, e)):
+        raise ValueError(f"{label} {ne_m!r}: north and east must be finite and within "
+                         f"±{MAX_GUIDED_OFFSET_M:g} m of home")
+    return n, e
+
+
+def _p95(v: list[float]) -> float | None:
+    """The 95th percentile of a sorted list (None, JSON null, when it is empty)."""
+    return round(v[min(len(v) - 1, round(0.95 * (len(v) - 1)))], 3) if v else None
+
+
+def _guided(run_dir, io, say, step, truth, name, seed, calm, hold_s, target, origin,
+            accept_m, limit_s, log, nav_filter) -> dict:
+    from pymavlink.dialects.v20 import ardupilotmega as mav2
+
+    _arm(io, say, step)
+    r = say(mav2.MAVLink_command_long_message(1, 1, 176, 0, 1, 15, 0, 0, 0, 0, 0))  # GUIDED
+    if not any(m.get_type() == "COMMAND_ACK" and m.result == 0 for m in r):
+        raise RuntimeError("GUIDED refused")
+    lat, lon = origin.to_geodetic(*target)
+    say(mav2.MAVLink_set_position_target_global_int_message(
+        0, 1, 1, 6, 0b110111111000, round(lat * 1e7), round(lon * 1e7), 0.0,
+        0, 0, 0, 0, 0, 0, 0, 0))  # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, position only
+    t0 = io.node.t_s
+    log(f"usv-demo: GUIDED at sim t = {t0:.1f} s ({name}) to {target[0]:g} m N, "
+        f"{target[1]:g} m E of home")
+    tn, te = target
+    while True:
+        step()
+        e_ = nav_filter.last.state if nav_filter.last is not None else None
+        if e_ is not None and math.hypot(e_.x_m - tn, e_.y_m - te) < accept_m:
+            break
+        if io.node.t_s - t0 > limit_s:
+            raise RuntimeError(f"GUIDED: the estimate never came within {accept_m:g} m of the "
+                               f"target in {limit_s:g} s of simulated time")
+    t_arr = io.node.t_s
+    s0 = io.node.plant.state
+    log(f"usv-demo: arrived at sim t = {t_arr:.1f} s, holding for {hold_s:g} s")
+    d: list[tuple[float, float]] = []
+    d_est: list[tuple[float, float]] = []
+    while io.node.t_s < t_arr + hold_s:
+        step()
+        s_ = io.node.plant.state
+        d.append((s_.t_s - t_arr, math.hypot(s_.x_m - tn, s_.y_m - te)))
+        e_ = nav_filter.last.state if nav_filter.last is not None else None
+        if e_ is not None:
+            d_est.append((s_.t_s - t_arr, math.hypot(e_.x_m - tn, e_.y_m - te)))
+    truth.close()
+    dist = sorted(x for _, x in d)
+    first = [x for t, x in d if t < 40.0]
+    summary = {"mode": "GUIDED", "controller": name, "target_ne_m": [tn, te],
+               "duration_s": hold_s, "arrival_s": round(t_arr - t0, 2),
+               "speed_at_arrival_m_s": round(math.hypot(s0.u_m_s, s0.v_m_s), 3),
+               "heading_at_arrival_deg": round(math.degrees(s0.psi_rad) % 360.0, 1),
+               "heading_at_end_deg": round(math.degrees(io.node.plant.state.psi_rad) % 360.0, 1),
+               "p95_distance_m": _p95(dist), "max_distance_m": round(dist[-1], 3),
+               "mean_distance_m": round(sum(dist) / len(dist), 3),
+               "max_distance_first_40s_m": round(max(first), 3) if first else None,
+               "p95_distance_after_60s_m": _p95(sorted(x for t, x in d if t >= 60.0)),
+               "p95_estimate_distance_m": _p95(sorted(x for _, x in d_est)),
+               "p95_estimate_distance_after_60s_m": _p95(sorted(x for t, x in d_est
+                                                                 if t >= 60.0)),
+               "sim_time_s": io.node.t_s,
+               "harness": "inprocess-lockstep", "seed": seed, "calm": calm,
+               "waves": io.node.plant.environment.waves_on}
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
+    return summary
+
+
 def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_filter,
             drift_before_s: float = 0.0, vehicle=None, from_auto_s: float = 0.0) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -504,8 +603,7 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
     dist = sorted(x for _, x in d)
     late = sorted(x for t, x in d if t >= 60.0)
 
-    def p95(v):  # None (JSON null) when there is nothing to take it of (a run under 60 s)
-        return round(v[min(len(v) - 1, round(0.95 * (len(v) - 1)))], 3) if v else None
+    p95 = _p95  # None (JSON null) when there is nothing to take it of (a run under 60 s)
 
     summary = {"mode": "LOITER", "controller": name, "duration_s": loiter_s,
                "drift_before_s": drift_before_s, "auto_before_s": from_auto_s,
@@ -716,6 +814,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--loiter-from-auto-s", type=float, default=0.0, metavar="S",
                    help="--loiter-s: fly the demonstration mission in AUTO for S simulated "
                         "seconds (at --cruise), then switch to LOITER under way")
+    p.add_argument("--guided-to", default=None, metavar="N,E",
+                   help="--loiter-s: no mission; GUIDED to the point N m north, E m east of "
+                        "home (SET_POSITION_TARGET_GLOBAL_INT), then the distance from it over "
+                        "the --loiter-s S after arrival (the gateway test's hold is 28,28)")
     p.add_argument("--nav", choices=NAV_SOURCES, default="filter",
                    help="--inprocess: what the controller navigates on: the navigation "
                         "filter's estimate (default, the product) or, as a diagnostic, the "
@@ -756,6 +858,14 @@ def _check(a: argparse.Namespace) -> str | None:
         return f"--loiter-from-auto-s must be in [0, 3600] s, got {a.loiter_from_auto_s}"
     if a.loiter_from_auto_s != 0.0 and (a.loiter_s is None or a.loiter_after_s != 0.0):
         return "--loiter-from-auto-s needs --loiter-s and excludes --loiter-after-s"
+    if a.guided_to is not None:
+        try:
+            check_guided_target(a.guided_to, "--guided-to")
+        except ValueError as exc:
+            return str(exc)
+        if a.loiter_s is None or a.loiter_after_s != 0.0 or a.loiter_from_auto_s != 0.0:
+            return ("--guided-to needs --loiter-s (the hold after arrival) and excludes "
+                    "--loiter-after-s and --loiter-from-auto-s")
     if a.calm and a.no_waves:
         return "--calm and --no-waves exclude each other (--calm has no waves either)"
     if a.nav != "filter" and not a.inprocess:
@@ -779,7 +889,10 @@ def main(argv: list[str] | None = None) -> int:
                                            seed=a.seed, calm=a.calm, no_waves=a.no_waves,
                                            sim_limit_s=a.sim_limit_s,
                                            loiter_s=a.loiter_s, loiter_after_s=a.loiter_after_s,
-                                           loiter_from_auto_s=a.loiter_from_auto_s, nav=a.nav)
+                                           loiter_from_auto_s=a.loiter_from_auto_s,
+                                           guided_to_ne_m=(None if a.guided_to is None else
+                                                           check_guided_target(a.guided_to)),
+                                           nav=a.nav)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)

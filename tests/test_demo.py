@@ -90,7 +90,17 @@ def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
      (["--bus", "socketcan:vcan0", "--inprocess"], "--bus and --inprocess exclude"),
      (["--seed", "-2"], "--seed must be >= 0"),
      (["--nav", "truth"], "--nav truth needs --inprocess"),
-     (["--inprocess", "--calm", "--no-waves"], "--calm and --no-waves exclude each other")],
+     (["--inprocess", "--calm", "--no-waves"], "--calm and --no-waves exclude each other"),
+     (["--inprocess", "--loiter-s", "60", "--guided-to", "28"],
+      "--guided-to '28': give two numbers, metres north and east of home"),
+     (["--inprocess", "--loiter-s", "60", "--guided-to", "a,b"], "give two numbers"),
+     (["--inprocess", "--loiter-s", "60", "--guided-to", "1,2,3"], "give two numbers"),
+     (["--inprocess", "--loiter-s", "60", "--guided-to", "28,nan"],
+      "north and east must be finite and within ±5000 m of home"),
+     (["--inprocess", "--loiter-s", "60", "--guided-to", "6000,0"], "within ±5000 m"),
+     (["--inprocess", "--guided-to", "28,28"], "--guided-to needs --loiter-s"),
+     (["--inprocess", "--loiter-s", "60", "--loiter-after-s", "5", "--guided-to", "28,28"],
+      "excludes --loiter-after-s and --loiter-from-auto-s")],
 )
 def test_usv_demo_bad_arguments_exit_2(args, phrase, capsys):
     from sitl.usv_demo import main as demo_main
@@ -126,6 +136,11 @@ def test_run_inprocess_refuses_a_bad_drift_time_before_it_starts(tmp_path, bad):
     ({"loiter_s": 60.0, "loiter_after_s": 5.0, "loiter_from_auto_s": 30.0},
      "excludes loiter_after_s"),
     ({"nav": "gps"}, r"nav must be one of \('filter', 'truth'\), got 'gps'"),
+    ({"loiter_s": 60.0, "guided_to_ne_m": (28.0,)}, "GUIDED target .* give two numbers"),
+    ({"loiter_s": 60.0, "guided_to_ne_m": (28.0, float("inf"))}, "must be finite and within"),
+    ({"guided_to_ne_m": (28.0, 28.0)}, "guided_to_ne_m needs loiter_s"),
+    ({"loiter_s": 60.0, "loiter_from_auto_s": 30.0, "guided_to_ne_m": (28.0, 28.0)},
+     "excludes loiter_after_s and loiter_from_auto_s"),
     ({"calm": True, "no_waves": True}, "calm and no_waves exclude each other")])
 def test_run_inprocess_refuses_a_bad_time_in_auto_before_it_starts(tmp_path, kw, phrase):
     """run_inprocess(loiter_from_auto_s=...) says what was wrong and what is allowed, before
@@ -197,3 +212,21 @@ def test_segment_distance_is_to_the_nearest_point_of_the_segment_not_its_line():
     assert segment_distance_m(13.0, 4.0, a, b) == pytest.approx(5.0)  # beyond b: to b
     assert segment_distance_m(-3.0, -4.0, a, b) == pytest.approx(5.0)  # before a: to a
     assert segment_distance_m(3.0, 4.0, a, a) == pytest.approx(5.0)  # a degenerate leg: to a
+
+
+def test_guided_goes_to_the_point_sent_and_holds_it(tmp_path):
+    """usv-demo --inprocess --guided-to 20,0 --loiter-s 75 in calm water: GUIDED from rest, the
+    point sent with SET_POSITION_TARGET_GLOBAL_INT, is reached (the estimate within the 5 m
+    acceptance radius) and then held. What is held is the point the boat navigates on: the
+    estimate stays within 2 m of it after the first minute (measured 1.33 m p95); the truth is
+    further by the receiver's slow drift (measured 3.76 m p95, within 6 m here)."""
+    from sitl.usv_demo import run_inprocess
+
+    s, ok = run_inprocess(tmp_path / "run", controller="rdo-mpc", calm=True, loiter_s=75.0,
+                          guided_to_ne_m=(20.0, 0.0), log=lambda _m: None)
+    assert ok and s["mode"] == "GUIDED" and s["target_ne_m"] == [20.0, 0.0]
+    assert 5.0 < s["arrival_s"] < 60.0  # 20 m from rest at the cruise speed, not at once
+    assert s["p95_estimate_distance_after_60s_m"] <= 2.0, s
+    assert s["p95_distance_after_60s_m"] <= 6.0, s
+    assert s["max_distance_first_40s_m"] <= 8.0, s
+    assert (tmp_path / "run" / "summary.json").exists()

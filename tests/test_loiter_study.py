@@ -13,8 +13,9 @@ def test_entries_and_seeds_parse_and_bad_ones_say_what_is_allowed():
     assert parse_entry("rest") == ("rest", 0.0)
     assert parse_entry("adrift10") == ("adrift", 10.0)
     assert parse_entry("auto2.5") == ("auto", 2.5)
+    assert parse_entry("guided") == ("guided", 0.0)
     assert parse_seeds("1-3") == [1, 2, 3] and parse_seeds("4,2") == [4, 2]
-    for bad in ("drift10", "auto", "auto9", "rest1"):
+    for bad in ("drift10", "auto", "auto9", "rest1", "guided2"):
         with pytest.raises(ValueError, match=r"entry|cruise speed"):
             parse_entry(bad)
     for bad in ("a-b", "", "-1,2"):
@@ -87,3 +88,22 @@ def test_no_waves_runs_in_current_and_wind_only():
     sea = one_run(("rest", 1, 5.0, False))
     assert calm["waves"] is False and sea["waves"] is True
     assert calm["p95_distance_m"] != sea["p95_distance_m"]
+
+
+def test_the_guided_entry_flies_guided_to_the_gateway_tests_point(monkeypatch):
+    """``guided`` runs usv-demo's GUIDED hold to GUIDED_TARGET_NE_M with the hold time."""
+    import sitl.usv_demo
+    from scripts.loiter_study import GUIDED_TARGET_NE_M, one_run
+
+    seen = {}
+
+    def fake(run_dir, **kw):
+        seen.update(kw)
+        return {"p95_distance_m": 1.0, "max_distance_first_40s_m": 2.0}, True
+
+    monkeypatch.setattr(sitl.usv_demo, "run_inprocess", fake)
+    run = one_run(("guided", 3, 120.0, False))
+    assert seen["guided_to_ne_m"] == GUIDED_TARGET_NE_M == (28.0, 28.0)
+    assert seen["loiter_s"] == 120.0 and seen["seed"] == 3
+    assert "loiter_from_auto_s" not in seen and "loiter_after_s" not in seen
+    assert run["max_distance_first_40s_m"] == 2.0
