@@ -250,7 +250,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   sim_limit_s: float = 1500.0, mission_ne_m=None, loiter_s: float | None = None,
                   loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
                   guided_to_ne_m: tuple[float, float] | None = None,
-                  nav: str = "filter", log=print) -> tuple[dict, bool]:
+                  nav: str = "filter", flight_log: Path | None = None,
+                  log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
     With ``loiter_s`` there is no mission: the station arms and switches to LOITER where the
@@ -269,6 +270,10 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     within the acceptance radius (the vehicle's arrival) the summary gives the true distance
     from the point over the next ``loiter_s`` (p95, max, mean, the max over the first 40 s and
     the p95 after the first 60 s); no arrival within ``sim_limit_s`` is a ``RuntimeError``.
+
+    ``flight_log``: the autopilot also writes its onboard flight log there (one row per tick:
+    estimate, reference, demand, allocation, QP, d̂; ``usv-autopilot --flight-log``, read back
+    by ``usv-sim plot-log``); it must not exist yet.
 
     ``nav="truth"`` (a diagnostic, not the product): the navigation filter runs as always, but
     once its position is valid the controller is given the plant's true pose and velocity
@@ -316,6 +321,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
             "--tlog", str(run_dir / "flight.tlog")]
     if controller is not None:
         argv += ["--controller", controller]
+    if flight_log is not None:
+        argv += ["--flight-log", str(flight_log)]
     args = ap_parser().parse_args(argv)
     io = InProcessCanPlant(cfg, seed=seed, env_enabled=not calm,
                            toggles=EnvironmentToggles(waves=False) if no_waves else None,
@@ -818,6 +825,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--loiter-s: no mission; GUIDED to the point N m north, E m east of "
                         "home (SET_POSITION_TARGET_GLOBAL_INT), then the distance from it over "
                         "the --loiter-s S after arrival (the gateway test's hold is 28,28)")
+    p.add_argument("--flight-log", type=Path, default=None, metavar="FILE",
+                   help="--inprocess: the autopilot's onboard flight log, one row per control "
+                        "tick (a new file; `usv-sim plot-log FILE` plots it)")
     p.add_argument("--nav", choices=NAV_SOURCES, default="filter",
                    help="--inprocess: what the controller navigates on: the navigation "
                         "filter's estimate (default, the product) or, as a diagnostic, the "
@@ -866,6 +876,12 @@ def _check(a: argparse.Namespace) -> str | None:
         if a.loiter_s is None or a.loiter_after_s != 0.0 or a.loiter_from_auto_s != 0.0:
             return ("--guided-to needs --loiter-s (the hold after arrival) and excludes "
                     "--loiter-after-s and --loiter-from-auto-s")
+    if a.flight_log is not None:
+        if not a.inprocess:
+            return ("--flight-log needs --inprocess (as processes, give usv-autopilot its own "
+                    "--flight-log)")
+        if a.flight_log.exists():
+            return f"--flight-log {a.flight_log}: the file exists; give a new one"
     if a.calm and a.no_waves:
         return "--calm and --no-waves exclude each other (--calm has no waves either)"
     if a.nav != "filter" and not a.inprocess:
@@ -892,7 +908,7 @@ def main(argv: list[str] | None = None) -> int:
                                            loiter_from_auto_s=a.loiter_from_auto_s,
                                            guided_to_ne_m=(None if a.guided_to is None else
                                                            check_guided_target(a.guided_to)),
-                                           nav=a.nav)
+                                           nav=a.nav, flight_log=a.flight_log)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import math
 
+import numpy as np
 import pytest
 
 from autopilot.vehicle.geo import GeoOrigin
@@ -100,7 +101,8 @@ def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
      (["--inprocess", "--loiter-s", "60", "--guided-to", "6000,0"], "within ±5000 m"),
      (["--inprocess", "--guided-to", "28,28"], "--guided-to needs --loiter-s"),
      (["--inprocess", "--loiter-s", "60", "--loiter-after-s", "5", "--guided-to", "28,28"],
-      "excludes --loiter-after-s and --loiter-from-auto-s")],
+      "excludes --loiter-after-s and --loiter-from-auto-s"),
+     (["--flight-log", "x.usvlog"], "--flight-log needs --inprocess")],
 )
 def test_usv_demo_bad_arguments_exit_2(args, phrase, capsys):
     from sitl.usv_demo import main as demo_main
@@ -230,3 +232,31 @@ def test_guided_goes_to_the_point_sent_and_holds_it(tmp_path):
     assert s["p95_distance_after_60s_m"] <= 6.0, s
     assert s["max_distance_first_40s_m"] <= 8.0, s
     assert (tmp_path / "run" / "summary.json").exists()
+
+
+def test_usv_demo_refuses_a_flight_log_that_exists(tmp_path, capsys):
+    from sitl.usv_demo import main as demo_main
+
+    old = tmp_path / "old.usvlog"
+    old.write_bytes(b"kept")
+    assert demo_main(["--inprocess", "--flight-log", str(old)]) == 2
+    assert "the file exists; give a new one" in capsys.readouterr().err
+    assert old.read_bytes() == b"kept"
+
+
+def test_usv_demo_inprocess_writes_the_autopilots_flight_log(tmp_path):
+    """--flight-log FILE: the lockstep run's autopilot writes its onboard flight log, which
+    reads back with a row per tick and the RDO-MPC's reference once it is holding."""
+    from autopilot.flight_log import read_flight_log
+    from sitl.usv_demo import run_inprocess
+
+    log_path = tmp_path / "run.usvlog"
+    s, _ok = run_inprocess(tmp_path / "run", controller="rdo-mpc", calm=True, loiter_s=5.0,
+                           flight_log=log_path, log=lambda _m: None)
+    log = read_flight_log(log_path)
+    t = log["t_s"]
+    assert len(log) >= 0.9 * s["sim_time_s"] / 0.1  # 10 Hz from the clock's start
+    assert (t[1:] > t[:-1]).all()
+    held = np.isfinite(log["x_ref_m"])
+    assert held[-40:].all()  # the LOITER reference over the last 4 s
+    assert (log["qp_status"][-40:] != "").all()
