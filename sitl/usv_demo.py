@@ -610,17 +610,15 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
     dist = sorted(x for _, x in d)
     late = sorted(x for t, x in d if t >= 60.0)
 
-    p95 = _p95  # None (JSON null) when there is nothing to take it of (a run under 60 s)
-
     summary = {"mode": "LOITER", "controller": name, "duration_s": loiter_s,
                "drift_before_s": drift_before_s, "auto_before_s": from_auto_s,
                "speed_at_switch_m_s": round(speed0, 3),
                "hold_point_ahead_m": round(math.hypot(*ahead), 3),
                "max_past_point_m": round(past, 3),
-               "p95_distance_m": p95(dist), "max_distance_m": round(dist[-1], 3),
-               "p95_distance_after_60s_m": p95(late),
-               "p95_estimate_distance_m": p95(sorted(x for _, x in d_est)),
-               "p95_estimate_distance_after_60s_m": p95(sorted(x for t, x in d_est if t >= 60.0)),
+               "p95_distance_m": _p95(dist), "max_distance_m": round(dist[-1], 3),
+               "p95_distance_after_60s_m": _p95(late),
+               "p95_estimate_distance_m": _p95(sorted(x for _, x in d_est)),
+               "p95_estimate_distance_after_60s_m": _p95(sorted(x for t, x in d_est if t >= 60.0)),
                "sim_time_s": io.node.t_s,
                "harness": "inprocess-lockstep", "seed": seed, "calm": calm,
                "waves": io.node.plant.environment.waves_on}

@@ -260,3 +260,30 @@ def test_usv_demo_inprocess_writes_the_autopilots_flight_log(tmp_path):
     held = np.isfinite(log["x_ref_m"])
     assert held[-40:].all()  # the LOITER reference over the last 4 s
     assert (log["qp_status"][-40:] != "").all()
+
+
+def test_the_demo_station_waits_past_boot_heartbeats(monkeypatch):
+    """usv-demo's station starts its upload on a heartbeat that is not MAV_STATE_BOOT: while
+    the autopilot is still preparing (autopilot/startup_beacon.py) it would not be served."""
+    from types import SimpleNamespace
+
+    from pymavlink import mavutil
+
+    from sitl.usv_demo import Station
+
+    st = Station(9)  # udpout to a port nobody serves: nothing is received but what is fed
+    boot, standby = mavutil.mavlink.MAV_STATE_BOOT, mavutil.mavlink.MAV_STATE_STANDBY
+    fed = [SimpleNamespace(system_status=boot)] * 3 + [SimpleNamespace(system_status=standby)]
+    taken = []
+
+    def recv(types, timeout_s=0.2):
+        taken.append(fed.pop(0) if fed else None)
+        return taken[-1]
+
+    monkeypatch.setattr(st, "recv", recv)
+    st.wait_heartbeat(5.0)
+    assert [m.system_status for m in taken] == [boot, boot, boot, standby]
+    fed[:] = [SimpleNamespace(system_status=boot)] * 1000
+    with pytest.raises(RuntimeError, match=r"no HEARTBEAT from the autopilot within 0\.5 s"):
+        st.wait_heartbeat(0.5)
+    st.m.close()
