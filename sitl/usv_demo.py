@@ -523,9 +523,13 @@ def _guided(run_dir, io, say, step, truth, name, seed, calm, hold_s, target, ori
     if not any(m.get_type() == "COMMAND_ACK" and m.result == 0 for m in r):
         raise RuntimeError("GUIDED refused")
     lat, lon = origin.to_geodetic(*target)
+    # position only: velocity, acceleration, yaw and yaw rate ignored
+    ignore = 0
+    for name in ("VX", "VY", "VZ", "AX", "AY", "AZ", "YAW", "YAW_RATE"):
+        ignore |= getattr(mav2, f"POSITION_TARGET_TYPEMASK_{name}_IGNORE")
     say(mav2.MAVLink_set_position_target_global_int_message(
-        0, 1, 1, 6, 0b110111111000, round(lat * 1e7), round(lon * 1e7), 0.0,
-        0, 0, 0, 0, 0, 0, 0, 0))  # MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, position only
+        0, 1, 1, mav2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT, ignore, round(lat * 1e7),
+        round(lon * 1e7), 0.0, 0, 0, 0, 0, 0, 0, 0, 0))
     t0 = io.node.t_s
     log(f"usv-demo: GUIDED at sim t = {t0:.1f} s ({name}) to {target[0]:g} m N, "
         f"{target[1]:g} m E of home")
