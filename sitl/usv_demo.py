@@ -514,6 +514,27 @@ def _p95(v: list[float]) -> float | None:
     return round(v[min(len(v) - 1, round(0.95 * (len(v) - 1)))], 3) if v else None
 
 
+def _sample_hold(io, step, nav_filter, hold_s: float, point_ne_m: tuple[float, float],
+                 est_point_ne_m: tuple[float, float] | None, on_step=None):
+    """Step the lockstep loop for ``hold_s`` simulated seconds from now; returns (the truth's,
+    the estimate's) lists of (s since the start, m from the point): the truth's distance from
+    ``point_ne_m``, the estimate's from ``est_point_ne_m`` (none when that is None).
+    ``on_step(state)`` sees the plant's true state after every step."""
+    t0 = io.node.t_s
+    (px, py), d, d_est = point_ne_m, [], []
+    while io.node.t_s < t0 + hold_s:
+        step()
+        s_ = io.node.plant.state
+        d.append((s_.t_s - t0, math.hypot(s_.x_m - px, s_.y_m - py)))
+        if on_step is not None:
+            on_step(s_)
+        e_ = nav_filter.last.state if nav_filter.last is not None else None
+        if est_point_ne_m is not None and e_ is not None:
+            d_est.append((s_.t_s - t0, math.hypot(e_.x_m - est_point_ne_m[0],
+                                                  e_.y_m - est_point_ne_m[1])))
+    return d, d_est
+
+
 def _guided(run_dir, io, say, step, truth, name, seed, calm, hold_s, target, origin,
             accept_m, limit_s, log, nav_filter) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
@@ -545,15 +566,7 @@ def _guided(run_dir, io, say, step, truth, name, seed, calm, hold_s, target, ori
     t_arr = io.node.t_s
     s0 = io.node.plant.state
     log(f"usv-demo: arrived at sim t = {t_arr:.1f} s, holding for {hold_s:g} s")
-    d: list[tuple[float, float]] = []
-    d_est: list[tuple[float, float]] = []
-    while io.node.t_s < t_arr + hold_s:
-        step()
-        s_ = io.node.plant.state
-        d.append((s_.t_s - t_arr, math.hypot(s_.x_m - tn, s_.y_m - te)))
-        e_ = nav_filter.last.state if nav_filter.last is not None else None
-        if e_ is not None:
-            d_est.append((s_.t_s - t_arr, math.hypot(e_.x_m - tn, e_.y_m - te)))
+    d, d_est = _sample_hold(io, step, nav_filter, hold_s, (tn, te), (tn, te))
     truth.close()
     dist = sorted(x for _, x in d)
     first = [x for t, x in d if t < 40.0]
@@ -596,20 +609,16 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
     speed0 = math.hypot(p0.u_m_s, p0.v_m_s)
     c0, s0 = math.cos(p0.psi_rad), math.sin(p0.psi_rad)
     chi = math.atan2(s0 * p0.u_m_s + c0 * p0.v_m_s, c0 * p0.u_m_s - s0 * p0.v_m_s)
-    past = 0.0  # how far the boat ran past the point along its course at the switch
+    past = [0.0]  # how far the boat ran past the point along its course at the switch
+
+    def run_past(s_) -> None:
+        past[0] = max(past[0], (s_.x_m - px) * math.cos(chi) + (s_.y_m - py) * math.sin(chi))
+
     log(f"usv-demo: LOITER at sim t = {t0:.1f} s ({name}), holding for {loiter_s:g} s")
-    d: list[tuple[float, float]] = []
-    # the estimate's distance from the point it was at (what control sees), with its time
-    d_est: list[tuple[float, float]] = []
-    while io.node.t_s < t0 + loiter_s:
-        step()
-        s_ = io.node.plant.state
-        d.append((s_.t_s - t0, math.hypot(s_.x_m - px, s_.y_m - py)))
-        past = max(past, (s_.x_m - px) * math.cos(chi) + (s_.y_m - py) * math.sin(chi))
-        e_ = nav_filter.last.state if nav_filter.last is not None else None
-        if e0 is not None and e_ is not None:
-            d_est.append((s_.t_s - t0,
-                          math.hypot(e_.x_m - e0.x_m - ahead[0], e_.y_m - e0.y_m - ahead[1])))
+    # and the estimate's distance from the point it was at (what control sees)
+    d, d_est = _sample_hold(io, step, nav_filter, loiter_s, (px, py),
+                            None if e0 is None else (e0.x_m + ahead[0], e0.y_m + ahead[1]),
+                            run_past)
     truth.close()
     dist = sorted(x for _, x in d)
     late = sorted(x for t, x in d if t >= 60.0)
@@ -618,7 +627,7 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
                "drift_before_s": drift_before_s, "auto_before_s": from_auto_s,
                "speed_at_switch_m_s": round(speed0, 3),
                "hold_point_ahead_m": round(math.hypot(*ahead), 3),
-               "max_past_point_m": round(past, 3),
+               "max_past_point_m": round(past[0], 3),
                "p95_distance_m": _p95(dist), "max_distance_m": round(dist[-1], 3),
                "p95_distance_after_60s_m": _p95(late),
                "p95_estimate_distance_m": _p95(sorted(x for _, x in d_est)),
