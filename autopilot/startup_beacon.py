@@ -28,6 +28,7 @@ Use::
 
 from __future__ import annotations
 
+import math
 import threading
 import time
 from collections.abc import Callable
@@ -52,8 +53,7 @@ class StartupBeacon:
                  clock: Callable[[], float] = time.monotonic) -> None:
         for name, value in (("quiet_s", quiet_s), ("heartbeat_period_s", heartbeat_period_s),
                             ("text_period_s", text_period_s)):
-            if not (isinstance(value, int | float) and value == value and value > 0.0
-                    and value != float("inf")):
+            if not (isinstance(value, int | float) and math.isfinite(value) and value > 0.0):
                 raise ValueError(f"StartupBeacon {name} must be a finite number of seconds "
                                  f"> 0, got {value!r}")
         if not message or not isinstance(message, str):

@@ -102,6 +102,8 @@ def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
         whole = [r["p95_distance_m"] for r in rows]
         late = [r["p95_distance_after_60s_m"] for r in rows
                 if r["p95_distance_after_60s_m"] is not None]
+        first = [r["max_distance_first_40s_m"] for r in rows
+                 if r.get("max_distance_first_40s_m") is not None]  # guided only
         out.append({
             "entry": e, "seeds": [r["seed"] for r in rows], "p95_m": whole,
             "median_p95_m": statistics.median(whole) if whole else None,
@@ -109,9 +111,7 @@ def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
             "p95_after_60s_m": late,
             "median_p95_after_60s_m": statistics.median(late) if late else None,
             "within_target_after_60s": sum(v <= TARGET_M for v in late),
-            "median_max_first_40s_m": (statistics.median(first) if (first := [
-                r["max_distance_first_40s_m"] for r in rows
-                if r.get("max_distance_first_40s_m") is not None]) else None),
+            "median_max_first_40s_m": statistics.median(first) if first else None,
         })
     return out
 

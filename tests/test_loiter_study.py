@@ -41,6 +41,12 @@ def test_summary_medians_and_the_3_m_count():
     (row,) = summarise(runs, ["rest"])
     assert row["median_p95_m"] == 3.0 and row["within_target"] == 2
     assert row["median_p95_after_60s_m"] == 2.0 and row["within_target_after_60s"] == 2
+    assert row["median_max_first_40s_m"] is None  # LOITER entries do not report it
+    guided = [{"entry": "guided", "seed": s, "p95_distance_m": 5.0,
+               "p95_distance_after_60s_m": 3.0, "max_distance_first_40s_m": v}
+              for s, v in ((1, 9.0), (2, 4.0), (3, 6.0))]
+    (row,) = summarise(guided, ["guided"])
+    assert row["median_max_first_40s_m"] == 6.0
 
 
 def test_a_short_study_gives_what_usv_demo_gives(tmp_path):
