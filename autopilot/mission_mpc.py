@@ -42,7 +42,7 @@ from autopilot.control.params import (
     build_mpc_family,
     load_controller_config,
 )
-from autopilot.control.rdo_mpc import RdoMpcController
+from autopilot.control.rdo_mpc import DisturbanceForecast, RdoMpcController
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest, LocalFrame, MissionView
 from autopilot.guidance.config import GuidanceConfig
 from autopilot.messages import VesselState, WrenchDemand
@@ -184,6 +184,9 @@ class MpcMissionController:
         self._ccfg = controller_cfg or load_controller_config()
         self._gcfg = guidance_cfg
         self._limits_key: tuple | None = None
+        # a diagnostic forecast of the disturbance (RdoMpcController.disturbance_forecast),
+        # handed to every MPC this controller builds; None in the product
+        self._forecast: DisturbanceForecast | None = None
         self.manual = WaypointNav(cfg)
         self.configure(cfg)
         self.last_reference = None
@@ -210,8 +213,24 @@ class MpcMissionController:
         self._reset_loop()
 
     def _new_mpc(self) -> RdoMpcController:
-        return build_mission_mpc(self._ccfg, self.guidance.cfg, self.hull, self.limits,
-                                 self.cfg.thrusters.time_constant_s)
+        mpc = build_mission_mpc(self._ccfg, self.guidance.cfg, self.hull, self.limits,
+                                self.cfg.thrusters.time_constant_s)
+        mpc.disturbance_forecast = self._forecast
+        return mpc
+
+    @property
+    def disturbance_forecast(self) -> DisturbanceForecast | None:
+        """The forecast every MPC of this controller is given (a diagnostic: the SITL's
+        wave-load oracle, ``usv-demo --inprocess --wave-preview``); ``None`` in the product."""
+        return self._forecast
+
+    @disturbance_forecast.setter
+    def disturbance_forecast(self, forecast: DisturbanceForecast | None) -> None:
+        if forecast is not None and not callable(forecast):
+            raise TypeError("disturbance_forecast must be callable (t_s, times_s) -> "
+                            f"(N, 3) array, or None; got {type(forecast).__name__}")
+        self._forecast = forecast
+        self.mpc.disturbance_forecast = forecast
 
     def _reset_loop(self) -> None:
         self._active = False

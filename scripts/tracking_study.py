@@ -2,12 +2,14 @@
 (docs/guidance.md, "Measured (issue 10)").
 
     .venv/bin/python scripts/tracking_study.py [--seeds 1-10] [--controllers rdo-mpc,los-pid]
-        [--cruise 2,3,4] [--calm | --no-waves] [--nav filter|truth] [--jobs J] [--json FILE]
+        [--cruise 2,3,4] [--calm | --no-waves] [--nav filter|truth] [--wave-preview]
+        [--jobs J] [--json FILE]
 
 Each run is `usv-demo --inprocess --controller C --cruise U --seed S` (the demonstration mission
 in the default sea, ``--calm``, or ``--no-waves``: its current and wind alone): the gateway-free
 lockstep twin of the main job, on the plant's clock, the controller on the navigation filter's
-estimate (``--nav truth``: on the plant's true state, a diagnostic). It prints, per controller
+estimate (``--nav truth``: on the plant's true state, a diagnostic; ``--wave-preview``: the
+RDO-MPC told the plant's true future wave loads, another). It prints, per controller
 and cruise speed, the RMS cross-track error from the legs per seed, the median RMS and median
 max, the worst max, the worst turn overshoot, the seeds whose RMS exceeds 15 m (the heading lost
 at least once), the median RMS to the plan guidance made (rdo-mpc only), the median mission
@@ -51,16 +53,16 @@ def parse_speeds(text: str) -> list[float]:
     return speeds
 
 
-def one_run(job: tuple[str, float, int, bool, str, bool]) -> dict:
+def one_run(job: tuple[str, float, int, bool, str, bool, bool]) -> dict:
     """One mission on the product path; the summary of `usv-demo --inprocess --json`.
-    ``job`` is (controller, cruise_m_s, seed, calm, nav, no_waves)."""
+    ``job`` is (controller, cruise_m_s, seed, calm, nav, no_waves, wave_preview)."""
     from sitl.usv_demo import run_inprocess
 
-    controller, cruise, seed, calm, nav, no_waves = job
+    controller, cruise, seed, calm, nav, no_waves, wave_preview = job
     with tempfile.TemporaryDirectory(prefix="tracking-study-") as d:
         summary, ok = run_inprocess(Path(d) / "run", controller=controller, cruise_m_s=cruise,
                                     seed=seed, calm=calm, no_waves=no_waves, nav=nav,
-                                    log=lambda _m: None)
+                                    wave_preview=wave_preview, log=lambda _m: None)
     return {"controller_asked": controller, "cruise_m_s": cruise, "seed": seed,
             "completed": bool(ok), **{k: summary.get(k) for k in KEYS}}
 
@@ -118,6 +120,9 @@ def main(argv: list[str] | None = None) -> int:
                      help="the default current and wind without the waves")
     ap.add_argument("--nav", choices=("filter", "truth"), default="filter",
                     help="the controller on the filter's estimate (the product) or the truth")
+    ap.add_argument("--wave-preview", action="store_true",
+                    help="a diagnostic: the RDO-MPC told the plant's true future wave loads "
+                         "(usv-demo --inprocess --wave-preview); rdo-mpc only")
     ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
     ap.add_argument("--json", default=None, help="write the runs and the summary here")
     a = ap.parse_args(argv)
@@ -131,10 +136,12 @@ def main(argv: list[str] | None = None) -> int:
                              f"{', '.join(CONTROLLERS)}")
         if a.jobs < 1:
             raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
+        if a.wave_preview and controllers != ["rdo-mpc"]:
+            raise ValueError("--wave-preview needs --controllers rdo-mpc (it is the MPC's)")
     except ValueError as exc:
         print(f"tracking_study: {exc}", file=sys.stderr)
         return 2
-    jobs = [(c, u, s, a.calm, a.nav, a.no_waves)
+    jobs = [(c, u, s, a.calm, a.nav, a.no_waves, a.wave_preview)
             for c in controllers for u in speeds for s in seeds]
     runs = _run_jobs(jobs, a.jobs, "tracking study", fn=one_run)
     table = summarise(runs, controllers, speeds)
@@ -156,7 +163,8 @@ def main(argv: list[str] | None = None) -> int:
                 line += f", {row['target_met_path']}/{len(row['rms_m'])} from the path"
         print(line)
     if a.json:
-        write_json(a.json, {"calm": a.calm, "no_waves": a.no_waves, "nav": a.nav, "runs": runs,
+        write_json(a.json, {"calm": a.calm, "no_waves": a.no_waves, "nav": a.nav,
+                            "wave_preview": a.wave_preview, "runs": runs,
                             "summary": table})
     return 0
 

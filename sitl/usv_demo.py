@@ -4,7 +4,7 @@
 
     usv-demo [--controller {rdo-mpc,los-pid}] [--cruise U] [--speedup K] [--report DIR]
              [--json FILE] [--seed N] [--calm | --no-waves] [--timeout-s S]
-             [--inprocess [--nav truth]]
+             [--inprocess [--nav truth] [--wave-preview] [--flight-log FILE]]
     usv-demo --serve [--serve-port PORT] [--controller ...] [--speedup K] [--seed N]
                      [--calm | --no-waves]
     usv-demo --bus socketcan:vcan0 [...]     # on SocketCAN instead of a local gateway
@@ -41,7 +41,9 @@ the autopilot's mission controller (default the config's: ``rdo-mpc``, guidance 
 filter, mission protocol) against the plant on a virtual CAN bus in this one process, in
 lockstep on the plant's clock (deterministic, as fast as the CPU allows, no ``--speedup``): the
 mission is uploaded and started through the vehicle's own MAVLink handler. The report is the
-same (the tlog and the autopilot's side of the bus as candump).
+same (the tlog and the autopilot's side of the bus as candump). Two diagnostics exist only
+there, because they read the plant: ``--nav truth`` (the controller on the true state) and
+``--wave-preview`` (the MPC told the plant's true future wave loads, ``sitl/wave_forecast.py``).
 
 ``--serve`` brings the same system up without the demonstration client, the autopilot sending to
 a ground station at udp 127.0.0.1:14550 (QGroundControl, MAVProxy, MAVSDK connect there; another
@@ -251,7 +253,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
                   guided_to_ne_m: tuple[float, float] | None = None,
                   nav: str = "filter", flight_log: Path | None = None,
-                  log=print) -> tuple[dict, bool]:
+                  wave_preview: bool = False, log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
     With ``loiter_s`` there is no mission: the station arms and switches to LOITER where the
@@ -280,6 +282,11 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     instead of the estimate — the same system with perfect navigation, to tell what the
     estimate costs.
 
+    ``wave_preview=True`` (a diagnostic, the mission only, the RDO-MPC only): while tracking,
+    the MPC is told the plant's true wave loads over its horizon
+    (:class:`sitl.wave_forecast.WaveLoadForecast`), what a perfect wave predictor would give
+    it; the summary records ``wave_preview``.
+
     Returns (summary, completed). The mission is ``mission_ne_m`` (default the demonstration's)
     metres north/east of home; the report (``path.png``, ``arrivals.csv``, ``summary.json``,
     ``flight.tlog``, ``autopilot.log`` candump, ``truth.csv``) is written into ``run_dir``.
@@ -306,6 +313,11 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         raise ValueError("calm and no_waves exclude each other (calm has no waves either)")
     if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
         raise ValueError("loiter_from_auto_s needs loiter_s and excludes loiter_after_s")
+    if not isinstance(wave_preview, bool):
+        raise ValueError(f"wave_preview must be True or False, got {wave_preview!r}")
+    if wave_preview and (loiter_s is not None or guided_to_ne_m is not None):
+        raise ValueError("wave_preview is for the mission: it excludes loiter_s and "
+                         "guided_to_ne_m")
     if guided_to_ne_m is not None:
         guided_to_ne_m = check_guided_target(guided_to_ne_m)
         if loiter_s is None or loiter_after_s > 0.0 or loiter_from_auto_s > 0.0:
@@ -337,6 +349,13 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     truth = TruthCsv(run_dir / "truth.csv", origin)
     ap = runner.autopilot
     name = ap.controller.name
+    if wave_preview:
+        from sitl.wave_forecast import WaveLoadForecast
+
+        if not hasattr(ap.controller, "disturbance_forecast"):
+            raise ValueError(f"wave_preview needs the rdo-mpc controller, not {name!r}")
+        ap.controller.disturbance_forecast = WaveLoadForecast(io.node.plant,
+                                                              ap.controller.hull)
     reached: dict[int, float] = {}
     t_auto = 0.0
     completed = False
@@ -440,6 +459,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     summary["calm"] = calm
     summary["waves"] = io.node.plant.environment.waves_on
     summary["nav"] = nav
+    summary["wave_preview"] = wave_preview
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (run_dir / "autopilot-stderr.log").write_text("\n".join(lines) + "\n")
     return summary, completed
@@ -843,6 +863,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--inprocess: what the controller navigates on: the navigation "
                         "filter's estimate (default, the product) or, as a diagnostic, the "
                         "plant's true state")
+    p.add_argument("--wave-preview", action="store_true",
+                   help="--inprocess, the mission, rdo-mpc: a diagnostic: while tracking, the "
+                        "MPC is told the plant's true wave loads over its horizon (what a "
+                        "perfect wave predictor would give it)")
     return p
 
 
@@ -897,6 +921,13 @@ def _check(a: argparse.Namespace) -> str | None:
         return "--calm and --no-waves exclude each other (--calm has no waves either)"
     if a.nav != "filter" and not a.inprocess:
         return "--nav truth needs --inprocess (the processes navigate on the filter only)"
+    if a.wave_preview:
+        if not a.inprocess:
+            return "--wave-preview needs --inprocess (it reads the plant, which a process cannot)"
+        if a.loiter_s is not None or a.guided_to is not None:
+            return "--wave-preview is for the mission: it excludes --loiter-s and --guided-to"
+        if a.controller not in (None, "rdo-mpc"):
+            return f"--wave-preview needs --controller rdo-mpc, not {a.controller}"
     if not (math.isfinite(a.sim_limit_s) and a.sim_limit_s > 0):
         return f"--sim-limit-s must be a positive number of seconds, got {a.sim_limit_s}"
     if a.report is not None and a.report.exists() and any(a.report.iterdir()):
@@ -919,7 +950,8 @@ def main(argv: list[str] | None = None) -> int:
                                            loiter_from_auto_s=a.loiter_from_auto_s,
                                            guided_to_ne_m=(None if a.guided_to is None else
                                                            check_guided_target(a.guided_to)),
-                                           nav=a.nav, flight_log=a.flight_log)
+                                           nav=a.nav, flight_log=a.flight_log,
+                                           wave_preview=a.wave_preview)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)

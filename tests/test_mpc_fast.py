@@ -95,7 +95,7 @@ def test_fast_condensation_matches_the_reference_on_random_ltv_models(cfg, which
 @pytest.mark.parametrize("about", ["reference", "state"])
 def test_fast_step_model_matches_the_reference(cfg, about):
     """The compiled linearisation (A, B, Δc) against step_model on random states and reference
-    windows, with and without a current and a disturbance trend."""
+    windows, with and without a current."""
     hull = HullParams.from_config(cfg.vessel)
     s = dataclasses.replace(_settings("ours"), linearize_about=about)
     mpc = IncrementalMpc(hull, s, DU)
@@ -106,9 +106,8 @@ def test_fast_step_model_matches_the_reference(cfg, about):
                          rng.uniform(0.0, 6.0, (1, s.horizon_np + 5)),
                          rng.normal(scale=0.3, size=(4, s.horizon_np + 5))])
         current = tuple(rng.normal(scale=0.5, size=2)) if trial % 2 else None
-        trend = rng.normal(scale=1e-3, size=(s.horizon_np, 6)) if trial % 3 == 0 else None
-        ref = step_model(hull, s, x, win, trend, current)
-        new = mpc._step_model_fast(x, win, trend, current)
+        ref = step_model(hull, s, x, win, None, current)
+        new = mpc._step_model_fast(x, win, current)
         np.testing.assert_array_equal(new[0], ref[0])
         for name, n_, r_ in zip(("A", "B", "Δc"), new[1:], ref[1:], strict=True):
             _close(n_, r_, f"{name} ({about}, trial {trial})")

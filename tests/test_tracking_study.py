@@ -61,15 +61,23 @@ def test_no_waves_reaches_the_run_and_excludes_calm(monkeypatch, capsys):
         return {"rms_cross_track_m": 1.0}, True
 
     monkeypatch.setattr(sitl.usv_demo, "run_inprocess", fake)
-    r = one_run(("rdo-mpc", 3.0, 7, False, "filter", True))
+    r = one_run(("rdo-mpc", 3.0, 7, False, "filter", True, False))
     assert seen["no_waves"] is True and seen["calm"] is False and seen["seed"] == 7
+    assert seen["wave_preview"] is False
     assert r["rms_cross_track_m"] == 1.0 and r["completed"] is True
-    one_run(("los-pid", 2.0, 1, True, "truth", False))
+    one_run(("los-pid", 2.0, 1, True, "truth", False, False))
     assert seen["no_waves"] is False and seen["calm"] is True and seen["nav"] == "truth"
+    one_run(("rdo-mpc", 3.0, 2, False, "filter", False, True))
+    assert seen["wave_preview"] is True
     with pytest.raises(SystemExit) as exc:
         main(["--calm", "--no-waves"])
     assert exc.value.code == 2
     assert "not allowed with argument" in capsys.readouterr().err
+
+
+def test_wave_preview_is_the_rdo_mpcs_only(capsys):
+    assert main(["--wave-preview", "--controllers", "rdo-mpc,los-pid", "--seeds", "1"]) == 2
+    assert "--wave-preview needs --controllers rdo-mpc" in capsys.readouterr().err
 
 
 def test_the_target_is_counted_on_the_path_error_too_when_every_run_has_it():

@@ -306,7 +306,10 @@ def step_model(
     Checks ``ref_window`` is (8, ≥ N_p + 1) and keeps its first N_p + 1 columns; linearises
     about the reference or the measured state (``s.linearize_about``); returns
     (window, A = I + T_s A_c, B = T_s B_c, Δc (N_p, 6): the known change per step of the
-    reference-driven drift, plus the optional disturbance trend).
+    reference-driven drift, plus the optional disturbance trend T_s ``d_accel_rate``, for a
+    prediction that propagates Δc through A, as :class:`~autopilot.control.mpc_closed_loop.
+    PrestabilisedMpc` does; :class:`IncrementalMpc` does not, and adds the trend itself with
+    :func:`trend_increments`).
     """
     npred = s.horizon_np
     if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < npred + 1:
@@ -329,6 +332,23 @@ def step_model(
     if d_accel_rate is not None:
         dc = dc + ts * d_accel_rate
     return ref_window, np.eye(6) + ts * ac, ts * bc, dc
+
+
+def trend_increments(a: np.ndarray, c: np.ndarray) -> np.ndarray:
+    """A disturbance trend as Δc rows that the prediction's ``cumsum(Δc)`` carries exactly.
+
+    :class:`IncrementalMpc`'s prediction adds Σ_{j<i} Δc_j to the free ΔX_i without
+    propagating Δc through A (right for the reference drift, which acts on the rows it
+    changes). A change ``c_j`` of
+    the disturbance's acceleration (rows u, v, r, times T_s) must go through A to move
+    x_e, y_e and ψ_e: ΔX_i gains s_i = A s_{i−1} + c_{i−1}, s_0 = 0. Returns the rows whose
+    running sum is s_1 … s_{N_p}, so ``cumsum`` of them is exactly that response.
+    """
+    c = np.asarray(c, dtype=float)
+    s = np.zeros((c.shape[0] + 1, c.shape[1]))
+    for i in range(c.shape[0]):
+        s[i + 1] = a @ s[i] + c[i]
+    return np.diff(s, axis=0)
 
 
 def lag_coefficients(period_s: float, lag_s: float) -> tuple[float, float]:
@@ -687,11 +707,10 @@ class IncrementalMpc:
         self,
         x: np.ndarray,
         ref_window: np.ndarray,
-        d_accel_rate: np.ndarray | None,
         current_ned: tuple[float, float] | None,
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """:func:`step_model` with the Jacobians and Δc in one compiled kernel
-        (mpc_kernels.linearise); the same checks and return values."""
+        """:func:`step_model` (without a disturbance trend) with the Jacobians and Δc in one
+        compiled kernel (mpc_kernels.linearise); the same checks and return values."""
         s = self.s
         npred = self._np
         if ref_window.ndim != 2 or ref_window.shape[0] != 8 or ref_window.shape[1] < npred + 1:
@@ -715,8 +734,6 @@ class IncrementalMpc:
             self._hull_coef, x_lin, float(x[2]), ref_c, cur, current_ned is not None, cb,
             float(s.period_s), a, b, dc,
         )
-        if d_accel_rate is not None:
-            dc = dc + s.period_s * d_accel_rate
         return ref_window, a, b, dc
 
     def _condense_reference(
@@ -879,7 +896,7 @@ class IncrementalMpc:
         ref_window : (8, N_p + 1) reference samples at t_k … t_{k+N_p} (Trajectory.sample_many).
         bounds : magnitude and per-step rate bounds for this solve.
         d_accel_rate : optional (N_p, 6) change per step of a disturbance acceleration along
-            the horizon (an observer's predicted trend), added to Δc.
+            the horizon (a forecast's trend), propagated through A (:func:`trend_increments`).
         current_ned : optional water current (north, east) m/s; then x[3:5] and dx[3:5] are
             velocities relative to the water (the current-aware model).
         lag_active : with ``settings.actuator_lag_s`` > 0, False predicts this step as if the
@@ -890,11 +907,15 @@ class IncrementalMpc:
         s = self.s
         refine, refine_s = "off", 0.0
         if self.fast:
-            ref_window, a, b, dc = self._step_model_fast(x, ref_window, d_accel_rate, current_ned)
+            ref_window, a, b, dc = self._step_model_fast(x, ref_window, current_ned)
         else:
-            ref_window, a, b, dc = step_model(
-                self.hull, s, x, ref_window, d_accel_rate, current_ned
-            )
+            ref_window, a, b, dc = step_model(self.hull, s, x, ref_window, None, current_ned)
+        if d_accel_rate is not None:
+            trend = np.asarray(d_accel_rate, dtype=float)
+            if trend.shape != dc.shape or not np.isfinite(trend).all():
+                raise ValueError(f"d_accel_rate must be a finite {dc.shape} array (N_p, 6), "
+                                 f"got shape {trend.shape}")
+            dc = dc + trend_increments(a, s.period_s * trend)
         self.last_model = (a, b)
         if s.actuator_lag_s > 0.0:
             a, b, dc = lag_augment(a, b, dc, s.period_s, s.actuator_lag_s if lag_active else 0.0)

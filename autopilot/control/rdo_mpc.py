@@ -26,6 +26,13 @@ Per step k (Steps 1–4 of Section 3.3):
 4. The QP gives U_mpc; U_total = U_mpc + U_comp. Ours projects U_total onto the physical
    magnitude and rate limits (the compensation yields first), so the thrusters never see an
    infeasible demand; as printed, U_total is passed on unchanged and violations are counted.
+
+A disturbance forecast (:class:`DisturbanceForecast`, ``RdoMpcController.disturbance_forecast``,
+``None`` in the product) can tell the MPC how the disturbance acceleration will change over
+its horizon; the incremental model otherwise holds it at today's value. It acts only while
+tracking (as the tracking options). The SITL's wave-load oracle (``sitl/wave_forecast.py``,
+``usv-demo --inprocess --wave-preview``) is the one user: a diagnostic that gives the MPC the
+plant's true future wave loads, to measure what knowing the waves in advance is worth.
 """
 
 from __future__ import annotations
@@ -33,6 +40,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import Protocol
 
 import numpy as np
 
@@ -53,6 +61,39 @@ from autopilot.gnc import wrap_pi
 from autopilot.messages import VesselState, WrenchDemand
 from autopilot.trajectory import ReferencePoint, Trajectory
 from autopilot.vessel import HullParams, nu_dot_decoupled
+
+
+class DisturbanceForecast(Protocol):
+    """The disturbance's body-frame acceleration over the MPC's horizon.
+
+    Called once per MPC step with the controller's time ``t_s`` and the horizon's sample
+    times ``times_s`` (``t_s + i T_s``, i = 0 … N_p); returns a (len(times_s), 3) array of
+    (u̇ m/s², v̇ m/s², ṙ rad/s²): the acceleration the disturbance gives the hull at each
+    time (force over the MPC hull's m11, m22, m33). Only its change along the horizon is
+    used: the incremental model already carries today's value in ΔX_k.
+    """
+
+    def __call__(self, t_s: float, times_s: np.ndarray) -> np.ndarray: ...
+
+
+def forecast_trend(forecast: DisturbanceForecast, t_s: float, period_s: float,
+                   horizon_np: int) -> np.ndarray:
+    """The MPC's ``d_accel_rate`` (N_p, 6) from ``forecast``: the change per step of the
+    forecast acceleration, in the rows of u, v, r (the kinematic rows stay 0).
+
+    Raises ``ValueError`` if the forecast is not a finite (N_p + 1, 3) array.
+    """
+    times = t_s + period_s * np.arange(horizon_np + 1)
+    d = np.asarray(forecast(t_s, times), dtype=float)
+    if d.shape != (horizon_np + 1, 3):
+        raise ValueError(f"disturbance forecast must be ({horizon_np + 1}, 3): (u̇, v̇, ṙ) at "
+                         f"t_s + i T_s for i = 0 … N_p, got shape {d.shape}")
+    if not np.isfinite(d).all():
+        raise ValueError("disturbance forecast must be finite (m/s², m/s², rad/s²), "
+                         f"got {d[~np.isfinite(d).all(axis=1)][:1].tolist()} among its rows")
+    out = np.zeros((horizon_np, 6))
+    out[:, 3:] = np.diff(d, axis=0)
+    return out
 
 
 @dataclass(frozen=True, slots=True)
@@ -131,7 +172,7 @@ def _warm_up(
         m = IncrementalMpc(hull, mpc, du)
         window = np.zeros((8, mpc.horizon_np + 1))
         window[3] = 1.0
-        ref_window, a, b, dc = m._step_model_fast(x, window, None, None)
+        ref_window, a, b, dc = m._step_model_fast(x, window, None)
         if mpc.actuator_lag_s > 0.0:
             a, b, dc = lag_augment(a, b, dc, mpc.period_s, mpc.actuator_lag_s)
         m._condense_fast(a, b, np.zeros(m.nx), x, dc, ref_window, True)
@@ -202,6 +243,9 @@ class RdoMpcController:
         self._f_prev: np.ndarray | None = None
         self._input_prev = np.zeros(2)
         self._inc_resid = np.zeros(6)
+        #: optional forecast of the disturbance over the horizon (a diagnostic; None: the
+        #: incremental model holds today's disturbance, as the paper's)
+        self.disturbance_forecast: DisturbanceForecast | None = None
 
     def _model_step(self, x: np.ndarray, tau: np.ndarray, ref: np.ndarray,
                     current: tuple[float, float] | None, psi_rad: float) -> np.ndarray:
@@ -382,11 +426,16 @@ class RdoMpcController:
         self._mpc.set_catch_up(catching_up)
         status["catch_up"] = catching_up
         dx_mpc = dx_used if self._mpc.nx == 6 else np.concatenate([dx_used, dtau_a_mpc])
+        trend = None
+        if self.disturbance_forecast is not None and tracking:
+            trend = forecast_trend(self.disturbance_forecast, t_s, ts, npred)
+        status["disturbance_forecast"] = trend is not None
         if self._mpc.nx == 6:
-            sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, current_ned=current)
+            sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, d_accel_rate=trend,
+                                  current_ned=current)
         else:
-            sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, current_ned=current,
-                                  lag_active=tracking)
+            sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, d_accel_rate=trend,
+                                  current_ned=current, lag_active=tracking)
         status["tracking_options"] = bool(tracking and (self.cs.model_increments
                                                         or self._mpc.nx > 6))
         u_total = sol.u_mpc + u_comp

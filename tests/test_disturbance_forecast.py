@@ -1,0 +1,196 @@
+"""A disturbance forecast for the RDO-MPC (autopilot/control/rdo_mpc.py) and the SITL's
+wave-load oracle that is its one user (sitl/wave_forecast.py, ``usv-demo --wave-preview``)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.control.rdo_mpc import forecast_trend
+from autopilot.messages import VesselState
+from autopilot.mission_mpc import MpcMissionController
+from autopilot.trajectory import Trajectory
+from autopilot.vehicle.geo import GeoOrigin
+from autopilot.vessel import HullParams
+from sitl.environment import EnvironmentToggles
+from sitl.plant import Plant
+from sitl.wave_forecast import WaveLoadForecast
+
+SPEED_M_S = 3.0
+
+
+def _straight_north(speed_m_s: float) -> Trajectory:
+    t = np.arange(0.0, 30.0, 0.1)
+    z = np.zeros_like(t)
+    return Trajectory(t, {"x_m": speed_m_s * t, "y_m": z, "psi_rad": z,
+                          "u_m_s": np.full_like(t, speed_m_s), "v_m_s": z, "r_rad_s": z,
+                          "u_dot_m_s2": z, "r_dot_rad_s2": z})
+
+
+def _controller(cfg) -> MpcMissionController:
+    h = cfg.vehicle.home
+    return MpcMissionController(cfg, None, GeoOrigin(h.latitude_deg, h.longitude_deg))
+
+
+def _yaw_step_in(after_s: float, accel_rad_s2: float):
+    """A forecast of a yaw acceleration that starts ``after_s`` from now."""
+
+    def forecast(t_s, times_s):
+        d = np.zeros((len(times_s), 3))
+        d[np.asarray(times_s) >= t_s + after_s - 1e-9, 2] = accel_rad_s2
+        return d
+
+    return forecast
+
+
+def _tau_r_after_steps(cfg, forecast, speed_m_s: float = SPEED_M_S, steps: int = 4):
+    """τ_r (N·m) and the status of the MPC's last step, the boat exactly on a straight
+    reference; the forecast is given on the last step only."""
+    mpc = _controller(cfg).mpc
+    ref = _straight_north(speed_m_s)
+    out = None
+    for k in range(steps):
+        t = 0.1 * k
+        mpc.disturbance_forecast = forecast if k == steps - 1 else None
+        st = VesselState(t, speed_m_s * t, 0.0, 0.0, speed_m_s, 0.0, 0.0)
+        out = mpc.step(t, st, ref, None)
+    return out.demand.tau_r_Nm, out.status
+
+
+def test_a_forecast_yaw_moment_is_met_before_it_arrives(cfg):
+    """Told that a yaw acceleration of +0.25 rad/s² (11 kN·m on this hull: 1.6 s of the
+    drives' 6.8 kN·m/s to meet) starts in 1 s, the MPC begins turning the other way now;
+    without the forecast it does nothing on the reference. Fails if the forecast does not
+    reach the QP, or reaches it with its sign flipped."""
+    base, st0 = _tau_r_after_steps(cfg, None)
+    told, st1 = _tau_r_after_steps(cfg, _yaw_step_in(1.0, 0.25))
+    rate = cfg.limits.tau_r_rate_Nm_s * 0.1  # the smallest per-step rate the MPC may use
+    assert abs(base) < 0.05 * rate
+    assert told < base - 0.2 * rate
+    assert st0["disturbance_forecast"] is False and st1["disturbance_forecast"] is True
+
+
+def test_only_the_forecasts_change_is_used_not_its_level(cfg):
+    """The incremental model already carries today's disturbance in ΔX_k: a forecast that
+    stays at one value over the horizon changes nothing."""
+    base, _ = _tau_r_after_steps(cfg, None)
+    flat, st = _tau_r_after_steps(cfg, _yaw_step_in(0.0, 0.05))
+    assert st["disturbance_forecast"] is True
+    assert flat == pytest.approx(base, abs=1e-6)
+
+
+def test_the_forecast_is_not_used_while_holding_a_point(cfg):
+    """As the tracking options: below tracking_options_min_speed_m_s (station keeping) the
+    MPC keeps the paper's model."""
+    base, _ = _tau_r_after_steps(cfg, None, speed_m_s=0.0)
+    told, st1 = _tau_r_after_steps(cfg, _yaw_step_in(1.0, 0.25), speed_m_s=0.0)
+    assert st1["disturbance_forecast"] is False
+    assert told == pytest.approx(base, abs=1e-9)
+
+
+def test_the_mpc_predicts_the_heading_a_forecast_yaw_acceleration_gives(cfg):
+    """With the input held (rate bounds 0), the prediction is the free response: a yaw
+    acceleration d from the first step on turns the heading by about ½ d t² (more, not less:
+    at 3 m/s the hull's sway–yaw mode is unstable, which outweighs the yaw damping over 2 s),
+    and the track follows the heading. The trend must go through A to reach ψ_e: added to the
+    increments as the reference drift is, it moved r − r_d but left ψ_e at 0."""
+    from autopilot.control.mpc import MpcBounds
+
+    mpc = _controller(cfg).mpc._mpc
+    npred, ts = mpc.s.horizon_np, mpc.s.period_s
+    window = _straight_north(SPEED_M_S).sample_many(ts * np.arange(npred + 1))
+    x = np.array([0.0, 0.0, 0.0, SPEED_M_S, 0.0, 0.0])
+    held = MpcBounds(u_min=np.array([-1e4, -2e4]), u_max=np.array([1e4, 2e4]),
+                     du_min=np.zeros(2), du_max=np.zeros(2), slack_span=np.ones(2))
+    d = 0.01  # rad/s²
+    trend = np.zeros((npred, 6))
+    trend[0, 5] = d  # the acceleration steps from 0 to d between t_k and t_k+1
+    free = mpc.solve(x, np.zeros(mpc.nx), np.zeros(2), window, held).predicted_y
+    told = mpc.solve(x, np.zeros(mpc.nx), np.zeros(2), window, held,
+                     d_accel_rate=trend).predicted_y
+    t = ts * np.arange(1, npred + 1)  # Y_i at t_k + i T_s
+    k = np.searchsorted(t, 2.0 - 1e-9)  # 2 s ahead
+    dt = t[k] - ts  # the acceleration acts from t_k+1
+    assert 0.9 <= (told[k, 2] - free[k, 2]) / (0.5 * d * dt * dt) <= 1.5
+    # and the track follows the heading: y_e ≈ U d t³ / 6 at the horizon's end, to starboard
+    dt = t[-1] - ts
+    assert 0.9 <= (told[-1, 1] - free[-1, 1]) / (SPEED_M_S * d * dt ** 3 / 6.0) <= 2.0
+
+
+def test_forecast_trend_is_the_change_per_step_in_the_velocity_rows():
+    def f(t_s, times_s):
+        times = np.asarray(times_s)
+        return np.stack([times, 2.0 * times, -times * times], axis=1)
+
+    out = forecast_trend(f, 1.0, 0.1, 3)
+    assert out.shape == (3, 6)
+    assert np.all(out[:, :3] == 0.0)
+    assert out[:, 3] == pytest.approx([0.1, 0.1, 0.1])
+    assert out[:, 4] == pytest.approx([0.2, 0.2, 0.2])
+    assert out[:, 5] == pytest.approx([-(1.1**2 - 1.0), -(1.2**2 - 1.1**2), -(1.3**2 - 1.2**2)])
+
+
+@pytest.mark.parametrize("bad, message", [
+    (lambda t, ts: np.zeros((len(ts), 2)), r"must be \(4, 3\)"),
+    (lambda t, ts: np.zeros((len(ts) - 1, 3)), r"must be \(4, 3\)"),
+    (lambda t, ts: np.full((len(ts), 3), np.nan), "must be finite"),
+])
+def test_a_bad_forecast_is_refused_with_what_it_must_be(bad, message):
+    with pytest.raises(ValueError, match=message):
+        forecast_trend(bad, 0.0, 0.1, 3)
+
+
+def test_the_mission_controller_hands_its_forecast_to_every_mpc_it_builds(cfg):
+    ctrl = _controller(cfg)
+    f = _yaw_step_in(1.0, 0.0)
+    ctrl.disturbance_forecast = f
+    assert ctrl.mpc.disturbance_forecast is f
+    assert ctrl._new_mpc().disturbance_forecast is f  # a (re)start builds a fresh MPC
+    ctrl.disturbance_forecast = None
+    assert ctrl.mpc.disturbance_forecast is None
+    with pytest.raises(TypeError, match="must be callable"):
+        ctrl.disturbance_forecast = 3.0
+
+
+# ------------------------------------------------------------------ the wave-load oracle
+def test_the_oracle_gives_the_plants_wave_loads_over_the_hull_masses(cfg):
+    plant = Plant(cfg, seed=3, nu0=(3.0, 0.2, 0.0), eta0=(10.0, -5.0, 0.4))
+    hull = HullParams.from_config(cfg.vessel)
+    f = WaveLoadForecast(plant, hull)
+    times = 7.0 + 0.1 * np.arange(31)  # the controller's clock need not be the plant's
+    d = f(7.0, times)
+    assert d.shape == (31, 3)
+    st = plant.state
+    env = plant.environment
+    c, s = math.cos(st.psi_rad), math.sin(st.psi_rad)
+    vn, ve = 3.0 * c - 0.2 * s, 3.0 * s + 0.2 * c
+    for i in (0, 12, 30):
+        dt = 0.1 * i
+        w = env.wave_forces(st.t_s + dt, st.x_m + vn * dt, st.y_m + ve * dt, st.psi_rad)
+        assert d[i] == pytest.approx([(w[0] + w[3]) / hull.m11, (w[1] + w[4]) / hull.m22,
+                                      (w[2] + w[5]) / hull.m33], rel=1e-12, abs=1e-15)
+    assert np.ptp(d[:, 2]) > 0.0  # the waves' yaw moment does change over 3 s
+
+
+def test_the_oracle_is_zero_without_waves_and_refuses_bad_times(cfg):
+    plant = Plant(cfg, seed=3, toggles=EnvironmentToggles(waves=False))
+    f = WaveLoadForecast(plant, HullParams.from_config(cfg.vessel))
+    assert np.all(f(0.0, np.arange(5) * 0.1) == 0.0)
+    with pytest.raises(ValueError, match="finite"):
+        f(0.0, np.array([0.0, np.inf]))
+    with pytest.raises(ValueError, match="1-D"):
+        f(0.0, np.zeros((2, 2)))
+
+
+def test_usv_demo_allows_the_wave_preview_only_where_it_means_something(capsys):
+    from sitl.usv_demo import main
+
+    for argv, why in [
+        (["--wave-preview"], "needs --inprocess"),
+        (["--inprocess", "--wave-preview", "--loiter-s", "10"], "is for the mission"),
+        (["--inprocess", "--wave-preview", "--controller", "los-pid"], "needs --controller"),
+    ]:
+        assert main(argv) == 2
+        assert why in capsys.readouterr().err
