@@ -34,7 +34,7 @@ from typing import Any
 
 from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.attainable_set import controller_limits
-from autopilot.config import ExplorerConfig
+from autopilot.config import ExplorerConfig, ThrusterConfig
 from autopilot.control.base import InputLimits
 from autopilot.control.params import (
     ControllerConfig,
@@ -71,18 +71,36 @@ def mission_controller_set(ccfg: ControllerConfig, gcfg: GuidanceConfig) -> Cont
     })
 
 
+def thrust_rate_coupling(thrusters: ThrusterConfig, period_s: float) -> tuple[float, float]:
+    """(a 1/N, b 1/(N·m)) of the drives' shared rate per MPC step, a |Δτ_u| + b |Δτ_r| ≤ 1
+    (:class:`~autopilot.control.mpc.MpcSettings`): two thrusters ``spacing_m`` apart whose
+    thrust moves by at most ΔT = ``thrust_rate_limit_N_s`` × ``period_s`` per step,
+    T = τ_u/2 ± τ_r/B_d, so a = 1/(2 ΔT), b = 1/(B_d ΔT). The rudders are left out: the
+    allocation makes yaw by differential thrust first."""
+    dt_n = thrusters.thrust_rate_limit_N_s * period_s
+    return (1.0 / (2.0 * dt_n), 1.0 / (thrusters.spacing_m * dt_n))
+
+
 def build_mission_mpc(
     ccfg: ControllerConfig, gcfg: GuidanceConfig, hull: HullParams, limits: InputLimits,
-    drive_lag_s: float,
+    drive_lag_s: float, *, thrusters: ThrusterConfig | None = None,
 ) -> RdoMpcController:
     """The mission controller's RDO-MPC: :func:`mission_controller_set` with guidance.yaml's
     ``mission_mpc`` options on the controller itself — the drives' lag ``drive_lag_s``
     (``thrusters.time_constant_s``) in the prediction when ``model_actuator_lag``, and
     model-based increments when ``model_increments``, and while tracking (u_d ≥
     ``tracking_options_min_speed_m_s``) ``mission_mpc``'s rate limits in place of ``limits``'
-    (Table 2's) where it sets them (:func:`mission_tracking_rates`). The lockstep guidance harness
-    (``usv-sim mission|loiter``) builds the same."""
+    (Table 2's) where it sets them (:func:`mission_tracking_rates`), and with
+    ``coupled_thrust_rates`` the drives' shared rate (:func:`thrust_rate_coupling`, from
+    ``thrusters``, then required). The lockstep guidance harness (``usv-sim mission|loiter``)
+    builds the same."""
     mm = gcfg.mission_mpc
+    coupling = None
+    if mm.coupled_thrust_rates:
+        if thrusters is None:
+            raise ValueError("mission_mpc.coupled_thrust_rates needs the thrusters' rate and "
+                             "spacing: pass thrusters=cfg.thrusters")
+        coupling = thrust_rate_coupling(thrusters, ccfg.ours.mpc.period_s)
     return build_mpc_family(
         "rdo-mpc", mission_controller_set(ccfg, gcfg), hull, limits,
         tracking_rate_limits=mission_tracking_rates(limits, gcfg),
@@ -90,6 +108,7 @@ def build_mission_mpc(
         model_increments=mm.model_increments,
         increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
         tracking_options_min_speed_m_s=mm.tracking_options_min_speed_m_s,
+        thrust_rate_coupling=coupling,
     )
 
 
@@ -214,7 +233,7 @@ class MpcMissionController:
 
     def _new_mpc(self) -> RdoMpcController:
         mpc = build_mission_mpc(self._ccfg, self.guidance.cfg, self.hull, self.limits,
-                                self.cfg.thrusters.time_constant_s)
+                                self.cfg.thrusters.time_constant_s, thrusters=self.cfg.thrusters)
         mpc.disturbance_forecast = self._forecast
         return mpc
 

@@ -262,3 +262,15 @@ mission_mpc:
   # τ_u: Table 2's 3 kN/s (the drives would give 8 kN/s; not measured).
   tau_u_rate_N_s: null
   tau_r_rate_Nm_s: 6800.0
+  # The MPC's moves share the drives' thrust rate (ours, an option; the paper's rate limits
+  # are a box): |Δτ_u|/2 + |Δτ_r|/B_d ≤ thrust_rate_limit_N_s × T_s on every move
+  # (autopilot/mission_mpc.py thrust_rate_coupling). The box lets the MPC plan the full yaw
+  # rate above, which takes both thrusters' whole rate, and a surge change at once; the
+  # yaw-first allocation then leaves the surge where it was (docs/guidance.md, "The brake
+  # starved by the yaw ramps"). Measured (seeds 1–10, default sea, path RMS / max medians):
+  # on, the 3 m/s mission loses no heading (worst max 19.3 m against 42.6) and GUIDED holds
+  # better (p95 after the first minute 2.45 m against 3.30), but the missions' medians are
+  # worse at every speed (2.90 / 8.67, 5.84 / 17.0, 8.46 / 21.3 m at 2 / 3 / 4 m/s against
+  # 2.38 / 6.60, 5.23 / 15.1, 7.01 / 19.6 m), and LOITER entered from AUTO holds a little
+  # worse (after the first minute 2.88 / 2.66 m at 2 / 3 m/s against 2.45 / 2.60). So off.
+  coupled_thrust_rates: false

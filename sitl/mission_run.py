@@ -118,13 +118,14 @@ def _nav_items(items: tuple[MissionItem, ...]) -> int:
 
 
 def _controller(name: str, hull: HullParams, limits, guid: Guidance,
-                drive_lag_s: float) -> TrackingController:
+                drive_lag_s: float, thrusters=None) -> TrackingController:
     """The controller the harness flies: ``rdo-mpc`` exactly as the product's mission controller
     runs it (:func:`autopilot.mission_mpc.build_mission_mpc`: ``ours`` with guidance.yaml's
     ``mission_mpc`` changes, the drives' lag ``drive_lag_s``), the others as the lockstep
     scenarios build them."""
     if name == "rdo-mpc":
-        return build_mission_mpc(load_controller_config(), guid.cfg, hull, limits, drive_lag_s)
+        return build_mission_mpc(load_controller_config(), guid.cfg, hull, limits, drive_lag_s,
+                                 thrusters=thrusters)
     return make_controller(name, hull, limits)
 
 
@@ -156,7 +157,7 @@ def run_mission(
     limits = input_limits(cfg, alloc)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
     ctrl: TrackingController = _controller(controller, nominal, limits, guid,
-                                           cfg.thrusters.time_constant_s)
+                                           cfg.thrusters.time_constant_s, cfg.thrusters)
     seqr = MissionSequencer(
         items, default_acceptance_radius_m=cfg.vehicle.navigation.acceptance_radius_m,
         default_loiter_radius_m=cfg.vehicle.navigation.loiter_radius_m,
@@ -301,7 +302,8 @@ def run_loiter(
     limits = input_limits(cfg, alloc)
     origin = GeoOrigin(cfg.vehicle.home.latitude_deg, cfg.vehicle.home.longitude_deg)
     guid = Guidance(nominal, limits, origin, guidance_cfg, alloc=alloc)
-    ctrl = _controller(controller, nominal, limits, guid, cfg.thrusters.time_constant_s)
+    ctrl = _controller(controller, nominal, limits, guid, cfg.thrusters.time_constant_s,
+                       cfg.thrusters)
     trim_N = steady_surge_thrust_N(nominal, start_speed_m_s)
     plant = Plant(cfg, seed=seed, eta0=(0.0, 0.0, start_heading_rad),
                   nu0=(start_speed_m_s, 0.0, 0.0), thrust0_N=(0.5 * trim_N, 0.5 * trim_N))

@@ -165,13 +165,14 @@ def test_build_mission_mpc_takes_the_lag_from_the_thrusters(hull, cfg):
     gcfg = load_guidance_config()
     lim = mission_input_limits(cfg)
     ctrl = build_mission_mpc(load_controller_config(), gcfg, hull, lim,
-                             cfg.thrusters.time_constant_s)
+                             cfg.thrusters.time_constant_s,
+                             thrusters=cfg.thrusters)
     assert ctrl._mpc.s.actuator_lag_s == cfg.thrusters.time_constant_s
     assert ctrl._mpc.nx == 8
     assert ctrl.cs.model_increments
     off = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"model_actuator_lag": False, "model_increments": False})})
-    ctrl = build_mission_mpc(load_controller_config(), off, hull, lim, 0.3)
+    ctrl = build_mission_mpc(load_controller_config(), off, hull, lim, 0.3, thrusters=cfg.thrusters)
     assert ctrl._mpc.s.actuator_lag_s == 0.0 and ctrl._mpc.nx == 6
     assert not ctrl.cs.model_increments
 
@@ -239,7 +240,8 @@ def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only
     null = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": None, "tau_r_rate_Nm_s": None})})
     assert mission_tracking_rates(lim, null) == (lim.tau_u_rate_N_s, lim.tau_r_rate_Nm_s)
-    ctrl = build_mission_mpc(load_controller_config(), null, hull, lim, 0.3)
+    ctrl = build_mission_mpc(load_controller_config(), null, hull, lim, 0.3,
+                             thrusters=cfg.thrusters)
     ts = ctrl.period_s
     table2 = [lim.tau_u_rate_N_s * ts, lim.tau_r_rate_Nm_s * ts]
     assert ctrl._du_track.tolist() == pytest.approx(table2)
@@ -247,7 +249,8 @@ def test_mission_mpc_rate_limits_replace_table_2s_in_the_mission_controller_only
     both = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
         update={"tau_u_rate_N_s": 7000.0, "tau_r_rate_Nm_s": 9000.0})})
     assert mission_tracking_rates(lim, both) == (7000.0, 9000.0)
-    ctrl = build_mission_mpc(load_controller_config(), both, hull, lim, 0.3)
+    ctrl = build_mission_mpc(load_controller_config(), both, hull, lim, 0.3,
+                             thrusters=cfg.thrusters)
     # the box is the limits' own
     assert ctrl._u_min.tolist() == [lim.tau_u_min_N, -lim.tau_r_max_Nm]
     assert ctrl._u_max.tolist() == [lim.tau_u_max_N, lim.tau_r_max_Nm]
@@ -273,9 +276,11 @@ def test_the_drives_yaw_rate_only_while_tracking(hull, cfg):
     lag = cfg.thrusters.time_constant_s
     ts = 0.1
     for speed in (0.0, 3.0):
-        a, _fa = _demands(build_mission_mpc(load_controller_config(), gcfg, hull, lim, lag),
+        a, _fa = _demands(build_mission_mpc(load_controller_config(), gcfg, hull, lim, lag,
+                                            thrusters=cfg.thrusters),
                           speed)
-        b, _fb = _demands(build_mission_mpc(load_controller_config(), t2, hull, lim, lag),
+        b, _fb = _demands(build_mission_mpc(load_controller_config(), t2, hull, lim, lag,
+                                            thrusters=cfg.thrusters),
                           speed)
         da, db = np.abs(np.diff(a[:, 1])).max(), np.abs(np.diff(b[:, 1])).max()
         assert db <= lim.tau_r_rate_Nm_s * ts + 1e-6
@@ -361,8 +366,10 @@ def test_below_the_speed_threshold_the_mpc_is_the_papers(hull, cfg):
     lag = cfg.thrusters.time_constant_s
 
     def pair(speed):
-        a, fa = _demands(build_mission_mpc(load_controller_config(), gcfg, hull, lim, lag), speed)
-        b, fb = _demands(build_mission_mpc(load_controller_config(), off, hull, lim, lag), speed)
+        a, fa = _demands(build_mission_mpc(load_controller_config(), gcfg, hull, lim, lag,
+                                           thrusters=cfg.thrusters), speed)
+        b, fb = _demands(build_mission_mpc(load_controller_config(), off, hull, lim, lag,
+                                           thrusters=cfg.thrusters), speed)
         return a, b, fa, fb
 
     a, b, fa, fb = pair(0.0)

@@ -96,6 +96,14 @@ class MpcSettings:
     # paper's model). With a lag T the incremental state gains the delivered input's increment:
     # see :func:`lag_augment`.
     actuator_lag_s: float = 0.0
+    # The drives' shared thrust rate (ours, option: the mission controller's
+    # ``mission_mpc.coupled_thrust_rates``): (a, b) per step, 1/N and 1/(N·m), for the rows
+    # a |Δτ_u| + b |Δτ_r| ≤ 1 on every move. Two thrusters at ±B/2 whose thrust moves by at
+    # most ΔT per step give T = τ_u/2 ± τ_r/B, so |Δτ_u|/2 + |Δτ_r|/B ≤ ΔT: a = 1/(2ΔT),
+    # b = 1/(B ΔT). The box of rate limits alone lets the MPC plan the full yaw rate (which
+    # takes both thrusters' whole rate) and a surge change at once; the yaw-first allocation
+    # then leaves the surge where it was. None = the box only (the paper).
+    thrust_rate_coupling: tuple[float, float] | None = None
 
     @property
     def r_diag_catch_up(self) -> tuple[float, float]:
@@ -117,6 +125,14 @@ class MpcSettings:
                 f"actuator_lag_s must be a number of seconds in [0, 10], "
                 f"got {self.actuator_lag_s!r}"
             )
+        if self.thrust_rate_coupling is not None:
+            tc = self.thrust_rate_coupling
+            if len(tc) != 2 or not all(math.isfinite(v) and v > 0.0 for v in tc):
+                raise ValueError("thrust_rate_coupling must be None or two finite numbers > 0 "
+                                 f"(a 1/N, b 1/(N·m) per step), got {tc!r}")
+            if self.prestabilise:
+                raise ValueError("thrust_rate_coupling is not supported with prestabilise (its "
+                                 "QP constrains the first moves only); set one of them off")
         if self.actuator_lag_s > 0.0 and self.prestabilise:
             raise ValueError("actuator_lag_s > 0 is not supported with prestabilise (the "
                              "pre-stabilised prediction has no drive-lag states); "
@@ -156,6 +172,9 @@ class MpcBounds:
     # The composite law passes the reconstruction margin |τ_comp| + U_safe, so ζ can give back
     # at most what the compensation took, never more than the physical limits.
     slack_span: np.ndarray  # (2,)
+    # With MpcSettings.thrust_rate_coupling: the share of the drives' rate the MPC's moves may
+    # use, a |Δτ_u| + b |Δτ_r| ≤ this (the composite law leaves the compensation its own step).
+    coupled_rate_budget: float = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -839,7 +858,18 @@ class IncrementalMpc:
         lower = np.hstack([cum, ell])
         zeta = np.zeros((1, nz))
         zeta[0, -1] = 1.0
-        rows = np.vstack([rate, upper, lower, zeta])
+        blocks = [rate, upper, lower, zeta]
+        tc = self.s.thrust_rate_coupling
+        if tc is not None:
+            # |a Δτ_u| + |b Δτ_r| ≤ c  ⇔  |a Δτ_u + b Δτ_r| ≤ c and |a Δτ_u − b Δτ_r| ≤ c, per
+            # move (w is in units of the per-step rate scale)
+            au, br = tc[0] * self._scale[0], tc[1] * self._scale[1]
+            coupled = np.zeros((2 * nc, nz))
+            for j in range(nc):
+                coupled[2 * j, 2 * j : 2 * j + 2] = (au, br)
+                coupled[2 * j + 1, 2 * j : 2 * j + 2] = (au, -br)
+            blocks.append(coupled)
+        rows = np.vstack(blocks)
         self._a_dense = rows
         self._a_mat = sp.csc_matrix(rows)
         # the ζ column (last) holds −L (upper rows), +L (lower rows) and 1 (its box), in order
@@ -943,6 +973,13 @@ class IncrementalMpc:
         inf = self._inf
         lo = np.concatenate([du_lo, -inf, mag_lo, [0.0]])
         hi = np.concatenate([du_hi, mag_hi, inf, [1.0]])
+        if s.thrust_rate_coupling is not None:
+            budget = float(bounds.coupled_rate_budget)
+            if not (math.isfinite(budget) and budget >= 0.0):
+                raise ValueError(f"coupled_rate_budget must be a finite number >= 0, "
+                                 f"got {budget!r}")
+            lo = np.concatenate([lo, np.full(2 * nc, -budget)])
+            hi = np.concatenate([hi, np.full(2 * nc, budget)])
         span = np.asarray(bounds.slack_span, dtype=float)
         if span.shape != (2,) or not (0.0 < span[0] < math.inf and 0.0 < span[1] < math.inf):
             raise ValueError(f"slack_span must be two positive finite numbers, got {span!r}")

@@ -215,6 +215,7 @@ def build_mpc_family(
     increment_residual_time_constant_s: float = 2.0,
     tracking_options_min_speed_m_s: float = 0.0,
     tracking_rate_limits: tuple[float, float] | None = None,
+    thrust_rate_coupling: tuple[float, float] | None = None,
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
     the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
@@ -224,7 +225,8 @@ def build_mpc_family(
     lag_augment`) and ``model_increments`` (ΔX_k from the model's step, :class:`~autopilot.
     control.rdo_mpc.CompositeSettings`) are the mission controller's options
     (config/guidance.yaml ``mission_mpc``), like ``tracking_rate_limits`` (the rates the MPC
-    plans with while tracking); the lockstep scenarios' sets leave them off."""
+    plans with while tracking) and ``thrust_rate_coupling`` (the drives' shared thrust rate,
+    :class:`~autopilot.control.mpc.MpcSettings`); the lockstep scenarios' sets leave them off."""
     if name not in MPC_FAMILY:
         raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
     c = cset.composite
@@ -260,5 +262,6 @@ def build_mpc_family(
         tracking_options_min_speed_m_s=tracking_options_min_speed_m_s,
         tracking_rate_limits=tracking_rate_limits,
     )
-    ms = dataclasses.replace(mpc_settings(cset.mpc, rho_zeta), actuator_lag_s=actuator_lag_s)
+    ms = dataclasses.replace(mpc_settings(cset.mpc, rho_zeta), actuator_lag_s=actuator_lag_s,
+                             thrust_rate_coupling=thrust_rate_coupling)
     return RdoMpcController(name, hull, limits, ms, comp, obs)

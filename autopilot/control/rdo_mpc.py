@@ -418,7 +418,14 @@ class RdoMpcController:
         else:
             du_max, du_min = self._du.copy(), -self._du
         span = np.maximum(np.abs(u_comp) + np.asarray(self.cs.u_safe), 1e-3)
-        bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max, slack_span=span)
+        budget = 1.0
+        tc = self._mpc.s.thrust_rate_coupling
+        if tc is not None:
+            # the drives' shared rate: what the compensation's own step uses is not the MPC's
+            budget = max(1.0 - tc[0] * abs(float(du_comp[0])) - tc[1] * abs(float(du_comp[1])),
+                         0.0)
+        bounds = MpcBounds(u_min=lo, u_max=hi, du_min=du_min, du_max=du_max, slack_span=span,
+                           coupled_rate_budget=budget)
 
         # 4. MPC and the total; a catch-up reference may carry its own weight on Δτ_r
         end = reference.catch_up_end_s

@@ -192,6 +192,9 @@ class MissionMpcParams(_S):
     # limits), as the lockstep scenarios keep
     tau_u_rate_N_s: float | None = Field(gt=0.0, le=1e6, allow_inf_nan=False)
     tau_r_rate_Nm_s: float | None = Field(gt=0.0, le=1e7, allow_inf_nan=False)
+    # the MPC's moves share the drives' thrust rate: |Δτ_u|/2 + |Δτ_r|/B_d ≤ the thrusters'
+    # rate per step (MpcSettings.thrust_rate_coupling); false: the rate box alone
+    coupled_thrust_rates: bool = False
 
 
 class GuidanceConfig(_S):
