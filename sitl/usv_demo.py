@@ -941,6 +941,13 @@ def main(argv: list[str] | None = None) -> int:
     if why is not None:
         print(f"usv-demo: {why}", file=sys.stderr)
         return 2
+    if a.wave_preview and a.controller is None:
+        # the config's mission controller is the one that flies: the preview needs the MPC
+        default = load_config().vehicle.navigation.controller
+        if default != "rdo-mpc":
+            print(f"usv-demo: --wave-preview needs the rdo-mpc controller; the config's is "
+                  f"{default} (give --controller rdo-mpc)", file=sys.stderr)
+            return 2
     run_dir = a.report or Path("runs") / datetime.now().strftime("demo-%Y%m%d-%H%M%S")
     if a.inprocess:
         summary, completed = run_inprocess(run_dir, controller=a.controller, cruise_m_s=a.cruise,

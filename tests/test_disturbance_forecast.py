@@ -194,3 +194,17 @@ def test_usv_demo_allows_the_wave_preview_only_where_it_means_something(capsys):
     ]:
         assert main(argv) == 2
         assert why in capsys.readouterr().err
+
+
+def test_usv_demo_refuses_the_wave_preview_when_the_config_flies_the_los_pid(
+        cfg, monkeypatch, tmp_path, capsys):
+    import sitl.usv_demo as demo
+
+    nav = cfg.vehicle.navigation.model_copy(update={"controller": "los-pid"})
+    other = cfg.model_copy(update={"vehicle": cfg.vehicle.model_copy(
+        update={"navigation": nav})})
+    monkeypatch.setattr(demo, "load_config", lambda: other)
+    report = tmp_path / "r"
+    assert demo.main(["--inprocess", "--wave-preview", "--report", str(report)]) == 2
+    assert "config's is los-pid (give --controller rdo-mpc)" in capsys.readouterr().err
+    assert not report.exists()  # refused before anything ran or was written
