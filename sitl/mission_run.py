@@ -34,7 +34,7 @@ import numpy as np
 from pymavlink.dialects.v20 import common as mavlink2
 
 from autopilot.allocation import Allocator, ThrusterGeometry
-from autopilot.config import ExplorerConfig
+from autopilot.config import ExplorerConfig, ThrusterConfig
 from autopilot.control.base import TrackingController
 from autopilot.control.params import load_controller_config
 from autopilot.gnc import segment_distance_m, stopping_point_ned_m
@@ -118,7 +118,8 @@ def _nav_items(items: tuple[MissionItem, ...]) -> int:
 
 
 def _controller(name: str, hull: HullParams, limits, guid: Guidance,
-                drive_lag_s: float, thrusters=None) -> TrackingController:
+                drive_lag_s: float,
+                thrusters: ThrusterConfig | None = None) -> TrackingController:
     """The controller the harness flies: ``rdo-mpc`` exactly as the product's mission controller
     runs it (:func:`autopilot.mission_mpc.build_mission_mpc`: ``ours`` with guidance.yaml's
     ``mission_mpc`` changes, the drives' lag ``drive_lag_s``), the others as the lockstep

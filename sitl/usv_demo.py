@@ -246,6 +246,16 @@ def _gcs_message(msg, src=(255, 190)):
     return out
 
 
+def check_wave_preview_controller(controller: str | None, cfg) -> None:
+    """``--wave-preview`` tells the RDO-MPC the waves: the controller that flies (``controller``,
+    else the config's) must be it. Raises ``ValueError`` saying which flies and what to give."""
+    flies = controller or cfg.vehicle.navigation.controller
+    if flies != "rdo-mpc":
+        where = "" if controller else "the config's is "
+        raise ValueError(f"--wave-preview needs the rdo-mpc controller; {where}{flies} "
+                         "(give --controller rdo-mpc)")
+
+
 def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   cruise_m_s: float | None = None, seed: int = 1, calm: bool = False,
                   no_waves: bool = False,
@@ -323,10 +333,12 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         if loiter_s is None or loiter_after_s > 0.0 or loiter_from_auto_s > 0.0:
             raise ValueError("guided_to_ne_m needs loiter_s (the hold after arrival) and "
                              "excludes loiter_after_s and loiter_from_auto_s")
+    cfg = load_config()
+    if wave_preview:
+        check_wave_preview_controller(controller, cfg)
     pts = tuple(mission_ne_m) if mission_ne_m is not None else MISSION_NE_M
     run_dir = Path(run_dir)
     run_dir.mkdir(parents=True, exist_ok=True)
-    cfg = load_config()
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg, h.altitude_m)
     argv = ["--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(run_dir / "state"),
@@ -352,8 +364,6 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     if wave_preview:
         from sitl.wave_forecast import WaveLoadForecast
 
-        if not hasattr(ap.controller, "disturbance_forecast"):
-            raise ValueError(f"wave_preview needs the rdo-mpc controller, not {name!r}")
         ap.controller.disturbance_forecast = WaveLoadForecast(io.node.plant,
                                                               ap.controller.hull)
     reached: dict[int, float] = {}
@@ -926,8 +936,6 @@ def _check(a: argparse.Namespace) -> str | None:
             return "--wave-preview needs --inprocess (it reads the plant, which a process cannot)"
         if a.loiter_s is not None or a.guided_to is not None:
             return "--wave-preview is for the mission: it excludes --loiter-s and --guided-to"
-        if a.controller not in (None, "rdo-mpc"):
-            return f"--wave-preview needs --controller rdo-mpc, not {a.controller}"
     if not (math.isfinite(a.sim_limit_s) and a.sim_limit_s > 0):
         return f"--sim-limit-s must be a positive number of seconds, got {a.sim_limit_s}"
     if a.report is not None and a.report.exists() and any(a.report.iterdir()):
@@ -941,12 +949,11 @@ def main(argv: list[str] | None = None) -> int:
     if why is not None:
         print(f"usv-demo: {why}", file=sys.stderr)
         return 2
-    if a.wave_preview and a.controller is None:
-        # the config's mission controller is the one that flies: the preview needs the MPC
-        default = load_config().vehicle.navigation.controller
-        if default != "rdo-mpc":
-            print(f"usv-demo: --wave-preview needs the rdo-mpc controller; the config's is "
-                  f"{default} (give --controller rdo-mpc)", file=sys.stderr)
+    if a.wave_preview:
+        try:  # before anything runs or is written
+            check_wave_preview_controller(a.controller, load_config())
+        except ValueError as exc:
+            print(f"usv-demo: {exc}", file=sys.stderr)
             return 2
     run_dir = a.report or Path("runs") / datetime.now().strftime("demo-%Y%m%d-%H%M%S")
     if a.inprocess:

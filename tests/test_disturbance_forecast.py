@@ -190,7 +190,8 @@ def test_usv_demo_allows_the_wave_preview_only_where_it_means_something(capsys):
     for argv, why in [
         (["--wave-preview"], "needs --inprocess"),
         (["--inprocess", "--wave-preview", "--loiter-s", "10"], "is for the mission"),
-        (["--inprocess", "--wave-preview", "--controller", "los-pid"], "needs --controller"),
+        (["--inprocess", "--wave-preview", "--controller", "los-pid"],
+         "needs the rdo-mpc controller; los-pid (give --controller rdo-mpc)"),
     ]:
         assert main(argv) == 2
         assert why in capsys.readouterr().err
@@ -208,3 +209,35 @@ def test_usv_demo_refuses_the_wave_preview_when_the_config_flies_the_los_pid(
     assert demo.main(["--inprocess", "--wave-preview", "--report", str(report)]) == 2
     assert "config's is los-pid (give --controller rdo-mpc)" in capsys.readouterr().err
     assert not report.exists()  # refused before anything ran or was written
+
+
+@pytest.mark.parametrize("kw, message", [
+    ({"wave_preview": 1}, "wave_preview must be True or False"),
+    ({"wave_preview": True, "loiter_s": 10.0}, "is for the mission"),
+    ({"wave_preview": True, "guided_to_ne_m": (10.0, 0.0), "loiter_s": 10.0},
+     "is for the mission"),
+    ({"wave_preview": True, "controller": "los-pid"}, "needs the rdo-mpc controller; los-pid"),
+])
+def test_run_inprocess_refuses_a_bad_wave_preview_before_it_writes(tmp_path, kw, message):
+    from sitl.usv_demo import run_inprocess
+
+    run_dir = tmp_path / "run"
+    with pytest.raises(ValueError, match=message):
+        run_inprocess(run_dir, log=lambda _m: None, **kw)
+    assert not run_dir.exists()
+
+
+def test_the_mpc_refuses_a_trend_of_the_wrong_shape_or_not_finite(cfg):
+    from autopilot.control.mpc import MpcBounds
+
+    mpc = _controller(cfg).mpc._mpc
+    npred, ts = mpc.s.horizon_np, mpc.s.period_s
+    window = _straight_north(SPEED_M_S).sample_many(ts * np.arange(npred + 1))
+    x = np.array([0.0, 0.0, 0.0, SPEED_M_S, 0.0, 0.0])
+    b = MpcBounds(u_min=np.array([-1e4, -2e4]), u_max=np.array([1e4, 2e4]),
+                  du_min=-np.ones(2), du_max=np.ones(2), slack_span=np.ones(2))
+    bad_nan = np.zeros((npred, 6))
+    bad_nan[3, 5] = np.nan
+    for bad in (np.zeros((npred, 3)), np.zeros((npred - 1, 6)), bad_nan):
+        with pytest.raises(ValueError, match=r"d_accel_rate must be a finite \(60, 6\)"):
+            mpc.solve(x, np.zeros(mpc.nx), np.zeros(2), window, b, d_accel_rate=bad)

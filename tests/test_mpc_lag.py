@@ -214,7 +214,8 @@ def test_composite_settings_reject_a_bad_speed_threshold(bad):
                                             ("tau_r_rate_Nm_s", 0.0), ("tau_r_rate_Nm_s", -5e3),
                                             ("tau_r_rate_Nm_s", "fast"),
                                             ("tau_r_rate_Nm_s", float("inf")),
-                                            ("tau_u_rate_N_s", -1.0), ("tau_u_rate_N_s", 2e6)])
+                                            ("tau_u_rate_N_s", -1.0), ("tau_u_rate_N_s", 2e6),
+                                            ("coupled_thrust_rates", "sometimes")])
 def test_guidance_config_rejects_bad_mission_mpc_options(tmp_path, key, value):
     """An out-of-range or mistyped option is an error that names the key."""
     from autopilot.config import ConfigError
