@@ -116,7 +116,8 @@ class VehicleLogic(Protocol):
     def configure(self, cfg: ExplorerConfig) -> None: ...
 
     def handle(self, t_s: float, msg: Any, *, signature: SignatureStatus = ...,
-               loopback: bool = False, link: str = "") -> list[Any]: ...
+               loopback: bool = False, link: str = "",
+               link_t_s: float | None = None) -> list[Any]: ...
 
     def step(
         self,
@@ -125,6 +126,7 @@ class VehicleLogic(Protocol):
         actuators: ActuatorCommand | None = None,
         nav_status: NavStatus | None = None,
         health: HealthReport | None = None,
+        link_t_s: float | None = None,
     ) -> list[Any]: ...
 
     def nav_request(self, t_s: float) -> NavRequest: ...
@@ -292,7 +294,7 @@ class Autopilot:
         return self.schedule.due(t_s)
 
     def step(self, t_s: float, measurements: Iterable[Any] = (),
-             drives: DriveHealth | None = None) -> TickOutput:
+             drives: DriveHealth | None = None, link_t_s: float | None = None) -> TickOutput:
         """Run one control tick at ``t_s``.
 
         Parameters
@@ -305,6 +307,11 @@ class Autopilot:
         drives
             The thruster drives' health as their driver reports it now (``None``: no drives
             on a bus); feeds the drive failsafe and SYS_STATUS.
+        link_t_s
+            Now on the MAVLink links' clock, when it is not ``t_s``'s: a simulation run faster
+            than real time passes the wall clock, on which a station's HEARTBEAT and
+            MANUAL_CONTROL silence is counted (give :meth:`handle` the same clock). ``None``:
+            the links share ``t_s``'s clock (the boat, the lockstep loop).
 
         Returns
         -------
@@ -327,7 +334,8 @@ class Autopilot:
 
         # 2. vehicle logic: failsafes, modes, mission progress, telemetry; what navigation
         #    should do now
-        mavlink = self.vehicle.step(t_s, state, self.command, self.nav_status, health)
+        mavlink = self.vehicle.step(t_s, state, self.command, self.nav_status, health,
+                                    link_t_s=link_t_s)
         req = self.vehicle.nav_request(t_s)
         armed = bool(self.vehicle.armed)
 

@@ -109,6 +109,9 @@ class CanIO:
         self.thrusters.send_heartbeat(now, self._armed, state, self._overruns)
 
     # ---------------------------------------------------------------- VehicleIO
+    def wall_now(self) -> float:
+        return self._wall()
+
     def now(self) -> float | None:
         """The autopilot's time after taking every frame that arrived (None: no time yet)."""
         self._take(self.endpoint.poll(0.0, MAX_FRAMES_PER_POLL))

@@ -32,6 +32,11 @@ class VehicleIO(Protocol):
         (simulation time before the plant's first System Time)."""
         ...
 
+    def wall_now(self) -> float:
+        """The wall clock [s] (monotonic, any origin): where a ground station lives. The
+        MAVLink links' silences are counted on it when :meth:`now` is simulation time."""
+        ...
+
     def poll(self) -> list[Any]:
         """Sensor messages received since the previous call (may be empty)."""
         ...
@@ -65,6 +70,9 @@ class NoHardware:
 
     def now(self) -> float:
         return time.monotonic() - self._t0
+
+    def wall_now(self) -> float:
+        return self.now()
 
     def poll(self) -> list[Any]:
         return []

@@ -288,11 +288,12 @@ class VehicleRunner:
             self._t_first = t
             self.log(f"usv-autopilot: clock started at {self.io.clock_name} time {t:.3f} s")
         self._t_last = t
-        self._serve_links(t)
+        link_t = self._link_now()
+        self._serve_links(t, link_t)
         if not self.autopilot.due(t):
             return
         pending, self._pending = self._pending, []
-        out = self.autopilot.step(t, pending, self._drive_health(t))
+        out = self.autopilot.step(t, pending, self._drive_health(t), link_t_s=link_t)
         st = out.status
         if st.missed_periods:
             self._last_overrun_s = t
@@ -334,11 +335,20 @@ class VehicleRunner:
                                            "ok" if ok else str(h.get("thrusters", "")), own_stall)
         return self._drives
 
-    def _serve_links(self, t: float) -> None:
+    def _link_now(self) -> float | None:
+        """Now on the links' clock: the wall clock when the autopilot runs on simulation time.
+        A station (QGroundControl, MAVSDK, MAVProxy) beats once a second of *its* time; on a
+        plant K times faster than real time its heartbeats are K s apart in simulation time,
+        so the GCS failsafe (FS_GCS_TIMEOUT, 5 s) and the MANUAL_CONTROL timeout count the
+        station's silence on the wall clock. On the boat's wall clock: the same clock (None)."""
+        return self.io.wall_now() if self.io.clock_name == "sim" else None
+
+    def _serve_links(self, t: float, link_t: float | None = None) -> None:
         for inb in self.links.poll():
             try:
                 replies = self.autopilot.handle(t, inb.msg, signature=inb.signature,
-                                                loopback=inb.loopback, link=inb.link)
+                                                loopback=inb.loopback, link=inb.link,
+                                                link_t_s=link_t)
             except Exception as exc:  # one bad message must not stop the boat: log, go on
                 self.handle_errors += 1
                 self.log_problem(f"usv-autopilot: error handling {inb.msg.get_type()} from "

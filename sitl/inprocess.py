@@ -145,6 +145,9 @@ class InProcessPlant:
         self._advance()
         return self.plant.t_s
 
+    def wall_now(self) -> float:
+        return self._wall()
+
     def poll(self) -> list[Any]:
         out, self._out = self._out, []
         return out
@@ -252,6 +255,9 @@ class InProcessCanPlant:
     def now(self) -> float | None:
         self._advance()
         return self.io.now()
+
+    def wall_now(self) -> float:
+        return self._wall()
 
     def poll(self) -> list[Any]:
         return self.io.poll()

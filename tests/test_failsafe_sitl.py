@@ -38,7 +38,8 @@ class System:
     """The in-process boat and a ground station, stepped in simulation time."""
 
     def __init__(self, tmp_path: Path, mutate: Callable[[dict], None] | None = None,
-                 mission: list | None = None, fence: list | None = None, seed: int = 1):
+                 mission: list | None = None, fence: list | None = None, seed: int = 1,
+                 speedup: float = 1.0, wall_step_s: float = STEP_S):
         raw = copy.deepcopy(yaml.safe_load(Path(DEFAULT_CONFIG_PATH).read_text()))
         if mutate is not None:
             mutate(raw)
@@ -55,7 +56,8 @@ class System:
         if fence is not None:
             store.replace(MAV.MAV_MISSION_TYPE_FENCE, fence)
         self.wall = 0.0
-        self.io = InProcessCanPlant(cfg, seed=seed, wall=lambda: self.wall)
+        self.wall_step_s = wall_step_s
+        self.io = InProcessCanPlant(cfg, seed=seed, speedup=speedup, wall=lambda: self.wall)
         args = build_parser().parse_args(
             ["--config", str(path), "--state-dir", str(state), "--mavlink", LINK])
         self.log: list[str] = []
@@ -65,7 +67,11 @@ class System:
         self.gcs = mavutil.mavlink_connection(f"udpout:127.0.0.1:{port}", source_system=255,
                                               source_component=190, dialect="ardupilotmega")
         self.gcs_alive = True
+        # the station beats once a second of simulation time, or (beat_on_wall) of the wall
+        # clock, as a real station beside a faster-than-real-time plant does
+        self.beat_on_wall = False
         self._last_beat = -1e9
+        self.beats_s: list[float] = []  # simulation times of the heartbeats sent
         self.texts: list[str] = []
         self.acks: list = []
         self.last: dict[str, object] = {}
@@ -85,10 +91,12 @@ class System:
             self.runner.close()
 
     def step(self) -> None:
-        if self.gcs_alive and self.t_s - self._last_beat >= 1.0:
+        clock = self.wall if self.beat_on_wall else self.t_s
+        if self.gcs_alive and clock - self._last_beat >= 1.0:
             self.gcs.mav.heartbeat_send(MAV.MAV_TYPE_GCS, MAV.MAV_AUTOPILOT_INVALID, 0, 0, 0)
-            self._last_beat = self.t_s
-        self.wall += STEP_S
+            self._last_beat = clock
+            self.beats_s.append(self.t_s)
+        self.wall += self.wall_step_s
         self.runner.step_once()
         while (m := self.gcs.recv_match(blocking=False)) is not None:
             kind = m.get_type()
@@ -199,7 +207,10 @@ def test_gcs_heartbeat_loss_in_auto_takes_the_configured_action(system_factory, 
     last_beat = s._last_beat
     timeout = s.cfg.vehicle.failsafe.gcs_timeout_s
     t = s.until(lambda: s.vehicle.mode is expected, timeout + 2.0, f"{expected.name} after loss")
-    assert last_beat + timeout < t <= last_beat + timeout + 0.1 + 1e-6
+    # one control period late at most, plus one harness step: the vehicle counts the silence
+    # on the links' clock (the io's wall clock, Vehicle.link_now), which runs with this
+    # harness's simulation time up to one step apart
+    assert last_beat + timeout < t <= last_beat + timeout + 0.1 + STEP_S + 1e-6
     assert s.vehicle.mode is expected and s.vehicle.armed
     assert s.vehicle.failsafes["gcs"].active
     assert any("failsafe gcs triggered" in line and expected.name in line for line in s.log)
@@ -213,6 +224,23 @@ def test_gcs_heartbeat_loss_in_auto_takes_the_configured_action(system_factory, 
     s.gcs_alive = True
     s.until(lambda: any("GCS failsafe" in x for x in s.texts), 3.0, "notice at the station")
     s.until(lambda: not s.vehicle.failsafes["gcs"].active, 3.0, "cleared by a heartbeat")
+
+
+def test_a_faster_plant_counts_the_stations_silence_on_the_wall_clock(system_factory):
+    """At 10x real time a station's 1 Hz HEARTBEAT arrives every 10 s of simulation time.
+    The GCS failsafe (5 s) counts the station's silence on the links' clock, the wall clock
+    (Vehicle.link_now), so it never trips while the station beats, and trips 5 s of wall time
+    (50 s of simulation time) after the last heartbeat once it stops."""
+    s = system_factory(speedup=10.0, wall_step_s=0.01)  # 0.1 s of simulation time per step
+    s.beat_on_wall = True
+    s.until(lambda: s.t_s > 60.0, 70.0, "a minute of simulation time")
+    gaps = [b - a for a, b in zip(s.beats_s, s.beats_s[1:], strict=False)]
+    assert len(gaps) >= 4 and min(gaps) > 9.0, gaps  # 10 s apart on the plant's clock
+    assert not any(e.name == "gcs" for e in s.vehicle.failsafes.events), s.log[-5:]
+    s.gcs_alive = False
+    last = s.beats_s[-1]
+    t = s.until(lambda: s.vehicle.failsafes["gcs"].active, 70.0, "GCS failsafe after the loss")
+    assert 50.0 < t - last <= 50.0 + 0.3, t - last  # + a control period (0.1 s) and steps
 
 
 @pytest.mark.parametrize(("action", "armed"), [(2, True), (5, False)])

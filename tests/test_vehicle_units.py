@@ -562,3 +562,21 @@ def test_stopping_point_geometry_and_bad_deceleration():
     for bad in (-0.1, math.nan, math.inf):
         with pytest.raises(ValueError, match="min_speed_m_s must be a finite number >= 0"):
             stopping_point_ned_m(0.0, 0.0, 0.0, 1.0, 0.0, 0.15, bad)
+
+
+def test_a_stations_inputs_age_on_the_links_clock(veh):
+    """Given a links' clock (a plant 10x faster than the station's wall clock), MANUAL_CONTROL
+    and the GCS HEARTBEAT age on it: 5 s of simulation time is 0.5 s for the station."""
+    veh.step(0.0, _state(0.0), link_t_s=100.0)
+    veh.handle(0.0, _gcs_hb(), link_t_s=100.0)
+    veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1), link_t_s=100.0)
+    veh.set_mode(type(veh.mode).MANUAL)
+    veh.handle(0.1, _E.manual_control_encode(1, 500, 0, 0, 0, 0), link_t_s=100.01)
+    veh.step(5.0, _state(5.0), link_t_s=100.5)  # 5 s on the plant, 0.5 s on the links
+    assert veh.nav_request(5.0).kind is NavKind.MANUAL
+    veh.step(9.0, _state(9.0), link_t_s=100.9)
+    assert not veh.failsafe_active  # 0.9 s without a heartbeat, not 9 s
+    veh.step(12.0, _state(12.0), link_t_s=101.2)
+    assert veh.nav_request(12.0).kind is NavKind.STOP  # 1.19 s old on the links: stale
+    veh.step(60.0, _state(60.0), link_t_s=106.0)
+    assert veh.failsafe_active  # 6 s of the station's silence

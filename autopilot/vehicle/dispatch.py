@@ -56,7 +56,7 @@ def handle_message(
     src_sys, src_comp = msg.get_srcSystem(), msg.get_srcComponent()
     if kind == "HEARTBEAT":
         if msg.type == MAV.MAV_TYPE_GCS and v.signing.trusted(signature, loopback):
-            v.last_gcs_heartbeat_s = t_s
+            v.last_gcs_heartbeat_s = v.link_now()
         return []
     if kind in ("COMMAND_LONG", "COMMAND_INT"):
         if not for_us(v, msg):
@@ -90,7 +90,7 @@ def handle_message(
     if kind == "MANUAL_CONTROL":
         if msg.target == v.sysid:
             # x: forward −1000..1000 → throttle; r: yaw −1000..1000 → steering.
-            v.manual = (t_s, clip1(msg.x / 1000.0), clip1(msg.r / 1000.0))
+            v.manual = (v.link_now(), clip1(msg.x / 1000.0), clip1(msg.r / 1000.0))
         return []
     if kind == "SETUP_SIGNING":
         return setup_signing(v, msg, loopback) if for_us(v, msg) else []
@@ -108,7 +108,7 @@ def rc_override(v: Vehicle, t_s: float, msg: Message) -> None:
     if steer is None and thr is None:
         v.manual = None
         return
-    v.manual = (t_s, thr or 0.0, steer or 0.0)
+    v.manual = (v.link_now(), thr or 0.0, steer or 0.0)
 
 
 def request_data_stream(v: Vehicle, msg: Message) -> None:

@@ -126,10 +126,14 @@ class FailsafeInputs:
 
     t_s: float  # the tick's time, s
     armed: bool
-    last_gcs_heartbeat_s: float | None  # trusted GCS HEARTBEAT last received (None: never)
+    # trusted GCS HEARTBEAT last received (None: never), on the links' clock
+    last_gcs_heartbeat_s: float | None
     drives: DriveHealth | None  # None: no drives on a bus
     estimator: EstimatorHealth | None  # None: no estimator health (ground truth)
     fence_breach: str | None  # why the position is outside the fence (None: inside / no fence)
+    # now on the links' clock (None: t_s). A simulation run faster than real time counts the
+    # station's silence on the wall clock, where the station lives (Vehicle.link_now).
+    link_t_s: float | None = None
 
 
 LABELS: dict[str, str] = {
@@ -181,7 +185,8 @@ class Failsafes:
         out: list[Transition | None] = []
 
         last = x.last_gcs_heartbeat_s
-        silent = t - last if last is not None else 0.0
+        link_t = x.link_t_s if x.link_t_s is not None else t
+        silent = link_t - last if last is not None else 0.0
         gcs_bad = cfg.gcs_enabled and last is not None and silent > cfg.gcs_timeout_s
         out.append(self.monitors["gcs"].update(
             t, gcs_bad, f"no heartbeat for {silent:.1f} s", 0.0))

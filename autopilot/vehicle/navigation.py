@@ -27,7 +27,7 @@ def nav_request(v: Vehicle, t_s: float) -> NavRequest:
     nav = v.vcfg.navigation
     if v.mode is Mode.MANUAL:
         m = v.manual
-        if m is None or t_s - m[0] > MANUAL_INPUT_TIMEOUT_S:
+        if m is None or v.link_now(t_s) - m[0] > MANUAL_INPUT_TIMEOUT_S:
             return NavRequest(t_s, NavKind.STOP)
         return NavRequest(t_s, NavKind.MANUAL, throttle=m[1], steering=m[2])
     if v.mode is Mode.HOLD:

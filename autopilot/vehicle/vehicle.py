@@ -106,6 +106,7 @@ class Vehicle:
         self.speed_m_s = self.vcfg.navigation.cruise_speed_m_s
         self.t_s = 0.0  # the latest time passed in, s
         self._t0: float | None = None
+        self._link_t_s: float | None = None  # now on the links' clock, when the caller gave it
         self.nav: VesselState | None = None  # latest navigation state (NED, body velocities)
         self.actuators: ActuatorCommand | None = None  # the tick's latest command
         self.nav_status: NavStatus | None = None
@@ -115,7 +116,8 @@ class Vehicle:
         self._rally: tuple[tuple[float, float], ...] = ()
         self._rally_crc: int | None = None
         self.guided_from: tuple[float, float] | None = None  # GUIDED leg start (NED, m)
-        self.manual: tuple[float, float, float] | None = None  # (t_s, throttle, steering)
+        # (link time: link_now(), throttle, steering)
+        self.manual: tuple[float, float, float] | None = None
         self.last_gcs_heartbeat_s: float | None = None
         self._pending: list[Message] = []  # broadcasts produced by handle() (mode changes …)
         self._last_reject_notice = -math.inf
@@ -161,10 +163,20 @@ class Vehicle:
     def t_boot_s(self) -> float:
         return 0.0 if self._t0 is None else self.t_s - self._t0
 
-    def _clock(self, t_s: float) -> None:
+    def _clock(self, t_s: float, link_t_s: float | None = None) -> None:
         if self._t0 is None:
             self._t0 = t_s
         self.t_s = t_s
+        self._link_t_s = link_t_s
+
+    def link_now(self, t_s: float | None = None) -> float:
+        """Now (or at ``t_s`` of the vehicle's clock) on the links' clock: what a station's
+        silence is measured on (its HEARTBEAT, its MANUAL_CONTROL). The caller's ``link_t_s``
+        when it gave one (a simulation faster than real time: the station lives on the wall
+        clock), else the vehicle's time; a ``t_s`` after the last one given adds its
+        difference."""
+        base = self._link_t_s if self._link_t_s is not None else self.t_s
+        return base if t_s is None else base + (t_s - self.t_s)
 
     @property
     def failsafe_active(self) -> bool:
@@ -373,9 +385,11 @@ class Vehicle:
         signature: SignatureStatus = SignatureStatus.UNSIGNED,
         loopback: bool = False,
         link: str = "",
+        link_t_s: float | None = None,
     ) -> list[Message]:
-        """Replies to one received message (for the link it came on)."""
-        self._clock(t_s)
+        """Replies to one received message (for the link it came on). ``link_t_s``: its
+        arrival on the links' clock, when that is not ``t_s``'s (:meth:`link_now`)."""
+        self._clock(t_s, link_t_s)
         return dispatch.handle_message(self, t_s, msg, signature, loopback, link)
 
     # ================================================================== guided targets
@@ -400,10 +414,11 @@ class Vehicle:
         actuators: ActuatorCommand | None = None,
         nav_status: NavStatus | None = None,
         health: HealthReport | None = None,
+        link_t_s: float | None = None,
     ) -> list[Message]:
         """Advance to ``t_s`` with the latest navigation state and the tick's health inputs;
-        returns the broadcasts."""
-        self._clock(t_s)
+        returns the broadcasts. ``link_t_s``: now on the links' clock (:meth:`link_now`)."""
+        self._clock(t_s, link_t_s)
         if nav is not None:
             self.nav = nav
         self.actuators = actuators
@@ -436,6 +451,7 @@ class Vehicle:
         h = self.health
         inputs = FailsafeInputs(
             t_s=t_s, armed=self.armed, last_gcs_heartbeat_s=self.last_gcs_heartbeat_s,
+            link_t_s=self.link_now(),
             drives=h.drives if h is not None else None,
             estimator=h.estimator if h is not None else None,
             fence_breach=self.fence_breach(),
