@@ -22,6 +22,9 @@ Public API (stable; the vehicle side imports it)
 ``validate_mission(items, *, home_seq0=True) -> ItemProblem | None``
     Whole-plan checks that need every item: DO_JUMP loops that never navigate, fence polygons
     whose vertex runs disagree with their vertex count.
+``plan_home_seq0(first, *, home_seq0=True) -> bool``
+    Whether seq 0 of a mission plan whose seq 0 is ``first`` is its home, under the vehicle's
+    convention ``home_seq0`` (below).
 ``mission_crc32(items) -> int``
     CRC32 over a canonical binary packing of the items (the PX4-style opaque mission id).
 ``position_deg(item) -> (lat_deg, lon_deg)``, ``make_item(...)`` helper constructor.
@@ -33,6 +36,14 @@ For the MISSION plan type, seq 0 is the home position (ArduPilot, Mission Planne
 verbatim (ground stations round-trip what they uploaded) but never executed; DO_JUMP targets
 must be ≥ 1. ``home_seq0=False`` selects the PX4 convention (seq 0 is the first real item).
 Fence and rally plans have no home item in either convention.
+
+One exception, per plan (:func:`plan_home_seq0`): a NAV_WAYPOINT at seq 0 in a relative-altitude
+frame (GLOBAL_RELATIVE_ALT, GLOBAL_RELATIVE_ALT_INT) is the plan's first real item. Every
+station that knows the convention writes its home there in an absolute frame: QGroundControl's
+planned home is MAV_FRAME_GLOBAL, Mission Planner's and MAVProxy's row 0 is frame 0, MAVSDK's
+MissionRaw import adds a GLOBAL_INT home for ArduPilot. MAVSDK's Mission plugin does not know
+it: it writes its first waypoint at seq 0 in a relative-altitude frame (GLOBAL_RELATIVE_ALT in
+MAVSDK 4), and ArduPilot, taking that as home, never sails it. Here it is sailed.
 
 Validation rules (what each result means here)
 ----------------------------------------------
@@ -586,6 +597,9 @@ def _check_param(spec: _Param, value: float, index: int, item: MissionItem) -> I
 def check_item(item: MissionItem, count: int, *, home_seq0: bool = True) -> ItemProblem | None:
     """Check one item as item ``item.seq`` of a plan of ``count`` items.
 
+    ``home_seq0``: whether *this plan's* seq 0 is its home (:func:`plan_home_seq0` of its seq 0;
+    :func:`validate_mission` works it out itself).
+
     Returns
     -------
     ItemProblem | None
@@ -667,6 +681,30 @@ def check_item(item: MissionItem, count: int, *, home_seq0: bool = True) -> Item
     return None
 
 
+_RELATIVE_ALT_FRAMES = frozenset(
+    {mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT, mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT_INT}
+)
+
+
+def plan_home_seq0(first: MissionItem | None, *, home_seq0: bool = True) -> bool:
+    """Whether seq 0 of a mission plan is its home (stored, never executed).
+
+    ``first`` is the plan's seq-0 item (``None``: an empty plan); ``home_seq0`` the vehicle's
+    convention (ArduPilot's, ``True``, or PX4's). Under ArduPilot's convention seq 0 is home
+    except when it is a NAV_WAYPOINT in a relative-altitude frame: what MAVSDK's Mission plugin
+    sends as its first waypoint, and no station as a home (see the module doc). Fence and
+    rally plans never have a home item.
+    """
+    if not home_seq0:
+        return False
+    if first is None:
+        return True
+    if first.mission_type != _MISSION:
+        return False
+    return not (first.command == mavlink2.MAV_CMD_NAV_WAYPOINT
+                and first.frame in _RELATIVE_ALT_FRAMES)
+
+
 def validate_item(item: MissionItem, count: int, *, home_seq0: bool = True) -> int | None:
     """MAV_MISSION_RESULT for an unacceptable item, ``None`` when it is fine (see module doc)."""
     problem = check_item(item, count, home_seq0=home_seq0)
@@ -684,6 +722,9 @@ def _jump_successor(items: Sequence[MissionItem], i: int) -> int:
 def validate_mission(items: Sequence[MissionItem], *, home_seq0: bool = True) -> ItemProblem | None:
     """Whole-plan checks (run after every item passed :func:`check_item`).
 
+    ``home_seq0`` is the vehicle's convention; whether this plan's seq 0 is home follows from it
+    and the plan's seq 0 (:func:`plan_home_seq0`).
+
     - seq numbers are 0..n-1 in order and one mission type throughout (INVALID_SEQUENCE);
     - every item passes :func:`check_item` with ``count=len(items)``;
     - mission: no loop of DO_/CONDITION_ items closed by a forever DO_JUMP (``repeat -1``) without
@@ -696,6 +737,7 @@ def validate_mission(items: Sequence[MissionItem], *, home_seq0: bool = True) ->
     if n == 0:
         return None
     mtype = items[0].mission_type
+    home_seq0 = plan_home_seq0(items[0], home_seq0=home_seq0)
     for i, item in enumerate(items):
         if item.seq != i or item.mission_type != mtype:
             return ItemProblem(

@@ -85,6 +85,7 @@ from mission.items import (
     check_item,
     item_from_message,
     item_to_message,
+    plan_home_seq0,
     result_name,
     validate_mission,
 )
@@ -339,7 +340,7 @@ class MissionProtocol:
 
     def _out_of_range_text(self, seq: int) -> str:
         n = len(self.sequencer.items)
-        first = 1 if self.home_seq0 else 0
+        first = self.sequencer.first_seq
         if n <= first:
             return f"set current {seq}: no mission"
         return f"set current {seq} out of range; allowed {first}..{n - 1}"
@@ -441,7 +442,9 @@ class MissionProtocol:
             item = item_from_message(msg)
         except MissionItemError as e:
             return self._fail(e.result, f"item {msg.seq}: {e.reason}")
-        problem = check_item(item, tr.count, home_seq0=self.home_seq0)
+        # whether this plan's seq 0 is home is known once seq 0 is in (items arrive in order)
+        home = plan_home_seq0(tr.items[0] if tr.items else item, home_seq0=self.home_seq0)
+        problem = check_item(item, tr.count, home_seq0=home)
         if problem is not None:
             return self._fail(problem.result, f"item {problem.seq}: {problem.reason}")
         tr.items.append(item)
@@ -459,7 +462,16 @@ class MissionProtocol:
             return self._fail(mavlink2.MAV_MISSION_ERROR, f"could not store the plan: {e}")
         self._transfer = None
         self._last_upload = (src, t, item)
-        return [self._ack(src, mavlink2.MAV_MISSION_ACCEPTED, t), *self._plan_changed(t)]
+        out = [self._ack(src, mavlink2.MAV_MISSION_ACCEPTED, t), *self._plan_changed(t)]
+        if (t == mavlink2.MAV_MISSION_TYPE_MISSION and self.home_seq0
+                and not plan_home_seq0(tr.items[0], home_seq0=True)):
+            # Say so: a station that meant it as home (ArduPilot ignores seq 0's frame) sees
+            # that its seq 0 will be sailed, and MAVSDK's user that the first waypoint counts.
+            out += self._statustext(
+                mavlink2.MAV_SEVERITY_INFO,
+                "seq 0 is a waypoint in a relative-altitude frame, not a home: sailed as item 0",
+            )
+        return out
 
     def _on_request_list(self, msg: Message, src: Source) -> list[Message]:
         t = int(msg.mission_type)

@@ -18,7 +18,8 @@ default_loiter_radius_m=10.0, distance_m=local_distance_m)``
 - ``set_home(lat_deg, lon_deg)``: home used by NAV_RETURN_TO_LAUNCH (the vehicle sets it when
   arming; DO_SET_HOME items change it; before either, the planned home at seq 0 is used).
 - Read-only: ``state`` (MISSION_STATE_*), ``current_seq``, ``target`` (:class:`NavTarget` or
-  ``None``), ``speed_m_s`` (``None`` = vehicle default), ``home``, ``total``.
+  ``None``), ``speed_m_s`` (``None`` = vehicle default), ``home``, ``total``, ``first_seq``
+  (1 when the plan's seq 0 is home, 0 when it is a real item: ``mission.items.plan_home_seq0``).
 
 Events (frozen): :class:`ItemStarted`, :class:`ItemReached` (→ MISSION_ITEM_REACHED),
 :class:`CurrentChanged` (→ MISSION_CURRENT), :class:`SpeedChanged`, :class:`HomeChanged`,
@@ -53,7 +54,7 @@ from dataclasses import dataclass
 from pymavlink.dialects.v20 import common as mavlink2
 
 from mission.geo import local_distance_m, local_offset_m
-from mission.items import NAV_COMMANDS, MissionItem, position_deg
+from mission.items import NAV_COMMANDS, MissionItem, plan_home_seq0, position_deg
 
 #: Upper bound on DO_JUMP resolutions while looking for one navigation command.
 MAX_JUMP_STEPS = 65_536
@@ -173,7 +174,10 @@ class MissionSequencer:
     def load(self, items: Sequence[MissionItem]) -> None:
         """Take a new plan; the mission stops (NOT_STARTED, or NO_MISSION when nothing to run)."""
         self._items: tuple[MissionItem, ...] = tuple(items)
-        self._first = 1 if self.home_seq0 else 0
+        # seq 0 is home under ArduPilot's convention, unless this plan's seq 0 is a real item
+        # (MAVSDK's Mission plugin: mission.items.plan_home_seq0)
+        self._first = 1 if plan_home_seq0(self._items[0] if self._items else None,
+                                          home_seq0=self.home_seq0) else 0
         self._jumps: dict[int, int] = {}
         self._nav: int | None = None
         self._phase = "idle"  # "approach" | "hold" | "loiter_unlim"
@@ -194,7 +198,7 @@ class MissionSequencer:
             self._home = self._planned_home()
 
     def _planned_home(self) -> tuple[float, float] | None:
-        if self.home_seq0 and self._items:
+        if self._first == 1 and self._items:
             return position_deg(self._items[0])
         return None
 
@@ -209,6 +213,11 @@ class MissionSequencer:
     def current_seq(self) -> int:
         """Current item (the navigation item being executed, or where execution will start)."""
         return self._current
+
+    @property
+    def first_seq(self) -> int:
+        """The first executable seq of the loaded plan: 1 when its seq 0 is home, else 0."""
+        return self._first
 
     @property
     def total(self) -> int:

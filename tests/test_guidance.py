@@ -352,6 +352,20 @@ def test_do_jump_is_unrolled_with_the_sequencer_counters(setup):
     assert [w.seq for w in wps] == [1, 2, 3]
 
 
+
+def test_a_plan_without_home_is_looked_ahead_from_seq0(setup):
+    """MAVSDK's Mission plugin puts its first waypoint at seq 0 (a relative-altitude frame):
+    guidance plans it, and a DO_JUMP to 0 goes back to it, not to the next item."""
+    home_plan = _mission([(100.0, 0.0), (100.0, 100.0), (0.0, 100.0)],
+                         extra={3: [(mavlink2.MAV_CMD_DO_JUMP, (0, 1, 0, 0))]})
+    items = tuple(it.replace(seq=it.seq - 1) for it in home_plan[1:])  # the same, without home
+    assert items[0].frame == mavlink2.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    seq = MissionSequencer(items)
+    seq.update(0.0, 31.2, 120.2)
+    seq.start(0.0)
+    wps, _o = upcoming_waypoints(seq, ORIGIN, 3.0, None, 30)
+    assert [w.seq for w in wps] == [0, 1, 2, 0, 1, 2]
+
 def test_do_change_speed_applies_to_later_legs(setup):
     pts = [(100.0, 0.0), (100.0, 100.0), (0.0, 100.0)]
     items = _mission(pts, extra={1: [(mavlink2.MAV_CMD_DO_CHANGE_SPEED, (1, 1.5, -1, 0))]})

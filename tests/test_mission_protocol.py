@@ -488,3 +488,59 @@ def test_long_reasons_are_chunked_statustext(loaded):
 def test_bad_constructor_arguments_are_named(store, kw, phrase):
     with pytest.raises(ValueError, match=phrase):
         MissionProtocol(store, **kw)
+
+
+# --- seq 0: home, or MAVSDK's first waypoint ---------------------------------------------------
+
+
+def mavsdk_mission(n: int = 3, lat0: float = 47.3977, lon0: float = 8.5456, frame: int = 3):
+    """What MAVSDK's Mission plugin uploads (mission_impl.cpp): its first waypoint at seq 0 in
+    a relative-altitude frame (GLOBAL_RELATIVE_ALT from MAVSDK 4, GLOBAL_RELATIVE_ALT_INT
+    before) with current = 1, each followed by its DO_CHANGE_SPEED; no home."""
+    items = []
+    for k in range(n):
+        items.append(make_item(len(items), R.MAV_CMD_NAV_WAYPOINT, lat_deg=lat0 + 0.00045 * (k + 1),
+                               lon_deg=lon0, params=(0.0, 5.0, 0.0, NAN), frame=frame,
+                               current=int(k == 0)))
+        items.append(make_item(len(items), R.MAV_CMD_DO_CHANGE_SPEED, params=(1.0, 2.0, -1.0, 0.0)))
+    return items
+
+
+@pytest.mark.parametrize("frame", [3, 6])
+def test_mavsdks_first_waypoint_at_seq0_is_sailed_and_said_so(proto, store, frame):
+    plan = mavsdk_mission(3, frame=frame)
+    result, replies = upload(proto, plan)
+    assert result == R.MAV_MISSION_ACCEPTED
+    assert download(proto)[0] == plan  # stored as sent
+    text = "".join(m.text for m in of_type(replies, "STATUSTEXT"))  # chunks
+    assert "seq 0 is a waypoint" in text and "sailed as item 0" in text, text
+    mc = wire(proto.mission_current_message())
+    assert (mc.seq, mc.total) == (0, len(plan))  # nothing is home: all six items count
+    assert proto.sequencer.first_seq == 0 and proto.sequencer.home is None
+    proto.sequencer.start(0.0)
+    _events, msgs = proto.update_mission(1.0, plan[0].x / 1e7, plan[0].y / 1e7)
+    assert [m.seq for m in of_type(msgs, "MISSION_ITEM_REACHED")] == [0]
+    # ...and the DO_JUMP to it, which a plan with a home could not have, is accepted
+    jump = make_item(len(plan), R.MAV_CMD_DO_JUMP, params=(0.0, 1.0))
+    assert upload(proto, [*plan, jump])[0] == R.MAV_MISSION_ACCEPTED
+
+
+@pytest.mark.parametrize("frame", [0, 5])  # QGC's, Mission Planner's, MAVSDK MissionRaw's home
+def test_a_home_in_an_absolute_frame_stays_home(proto, frame):
+    plan = [make_item(0, R.MAV_CMD_NAV_WAYPOINT, lat_deg=47.3977, lon_deg=8.5456, frame=frame,
+                      current=1), *mavsdk_mission(2)[1:]]
+    plan = [it.replace(seq=i) for i, it in enumerate(plan)]
+    result, replies = upload(proto, plan)
+    assert result == R.MAV_MISSION_ACCEPTED
+    assert not of_type(replies, "STATUSTEXT")
+    assert proto.sequencer.first_seq == 1 and proto.sequencer.total == len(plan) - 1
+    assert proto.sequencer.home == (47.3977, 8.5456)
+    jump_home = make_item(len(plan), R.MAV_CMD_DO_JUMP, params=(0.0, 1.0))
+    assert upload(proto, [*plan, jump_home])[0] == R.MAV_MISSION_INVALID_PARAM1
+
+
+def test_px4_convention_needs_no_announcement(tmp_path):
+    p = MissionProtocol(MissionStore(tmp_path / "px4", home_seq0=False))
+    result, replies = upload(p, mavsdk_mission(2))
+    assert result == R.MAV_MISSION_ACCEPTED and not of_type(replies, "STATUSTEXT")
+    assert p.sequencer.first_seq == 0

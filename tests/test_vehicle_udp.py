@@ -173,10 +173,12 @@ def item(seq: int, lat: float, lon: float, cmd: int = M.MAV_CMD_NAV_WAYPOINT, fr
 
 
 def square_mission(n: int = 4, size_m: float = 60.0) -> list:
-    """Home at seq 0, then ``n`` waypoints on a square north-east of home (the one local frame)."""
+    """Home at seq 0, then ``n`` waypoints on a square north-east of home (the one local frame).
+    Home in GLOBAL_INT, an absolute frame, as stations write it (in a relative-altitude frame
+    seq 0 would be a first waypoint: mission.items.plan_home_seq0)."""
     frame = GeoOrigin(LAT0, LON0)
     corners = [(size_m, 0.0), (size_m, size_m), (0.0, size_m), (0.0, 0.0)]
-    items = [item(0, LAT0, LON0, current=1)]
+    items = [item(0, LAT0, LON0, frame=M.MAV_FRAME_GLOBAL_INT, current=1)]
     for i in range(n):
         items.append(item(i + 1, *frame.to_geodetic(*corners[i % 4])))
     return items

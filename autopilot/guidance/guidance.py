@@ -113,6 +113,9 @@ class MissionView(Protocol):
     @property
     def jump_counts(self) -> Mapping[int, int]: ...
 
+    @property
+    def first_seq(self) -> int: ...  # 1 when the plan's seq 0 is home, else 0
+
     default_acceptance_radius_m: float  # for items whose param2 gives none
 
 
@@ -187,7 +190,6 @@ def upcoming_waypoints(
     default_speed_m_s: float,
     override_m_s: float | None,
     max_items: int,
-    home_seq0: bool = True,
 ) -> tuple[list[PlanWaypoint], tuple[float, float] | None]:
     """The current navigation target and the ones after it, as planned waypoints.
 
@@ -199,7 +201,7 @@ def upcoming_waypoints(
     if tgt is None:
         return [], None
     items = mission.items
-    first = 1 if home_seq0 else 0
+    first = mission.first_seq
     speed = override_m_s if override_m_s is not None else (
         mission.speed_m_s if mission.speed_m_s is not None else default_speed_m_s)
     x, y = frame.to_ned(tgt.lat_deg, tgt.lon_deg)
@@ -266,7 +268,6 @@ class Guidance:
     frame : lat/lon → local NED.
     cfg : guidance parameters (default ``config/guidance.yaml``).
     alloc : the thrusters' allocator (tightens the turn table to the exact attainable yaw).
-    home_seq0 : the mission's seq-0-is-home convention (ArduPilot).
     """
 
     def __init__(
@@ -276,13 +277,11 @@ class Guidance:
         frame: LocalFrame,
         cfg: GuidanceConfig | None = None,
         alloc: Allocator | None = None,
-        home_seq0: bool = True,
     ) -> None:
         self.cfg = cfg or load_guidance_config()
         self.hull = hull
         self.limits = limits
         self.frame = frame
-        self.home_seq0 = home_seq0
         self.table = TurnTable.build(hull, limits, self.cfg.turning, self.cfg.speed, alloc)
         # integral (equivalent) current estimate, NED m/s: the environment's, kept by reset()
         self._c_int = np.zeros(2)
@@ -611,7 +610,7 @@ class Guidance:
         self._last_rejoin_t = t_s
         wps, origin = upcoming_waypoints(mission, self.frame, req.cruise_speed_m_s,
                                          req.speed_override_m_s,
-                                         self.cfg.path.max_lookahead_items, self.home_seq0)
+                                         self.cfg.path.max_lookahead_items)
         if origin is None:
             # the sequencer knows no start of this leg: fly it again along the leg it was
             # planned on (the previous planned waypoint, or where that plan's first leg began),
@@ -649,7 +648,7 @@ class Guidance:
         if self._mode is GuidanceMode.AUTO and mission is not None and mission.target is not None:
             wps, origin = upcoming_waypoints(mission, self.frame, req.cruise_speed_m_s,
                                              req.speed_override_m_s,
-                                             self.cfg.path.max_lookahead_items, self.home_seq0)
+                                             self.cfg.path.max_lookahead_items)
         else:
             wps, origin = list(plan.waypoints[self._wp_index:]), None
         if wps:
@@ -755,8 +754,7 @@ class Guidance:
                     self._key = old
                     return
         wps, origin = upcoming_waypoints(mission, self.frame, req.cruise_speed_m_s,
-                                         req.speed_override_m_s, self.cfg.path.max_lookahead_items,
-                                         self.home_seq0)
+                                         req.speed_override_m_s, self.cfg.path.max_lookahead_items)
         if not wps:
             return
         self._new_plan(t_s, nav, wps, origin, reason, events)
