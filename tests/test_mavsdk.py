@@ -12,12 +12,12 @@ ArduPilot's convention has home: the vehicle must sail it (``mission.items.plan_
 from __future__ import annotations
 
 import json
-import math
 import threading
 import time
 
 import pytest
 
+from autopilot.vehicle.geo import GeoOrigin
 from tests.test_vehicle_udp import LAT0, LON0, VehicleThread, wait_for
 
 mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK-Python is not installed (the dev extra)")
@@ -35,12 +35,11 @@ SPEEDUP = 4.0
 MISSION_WALL_S = 150.0  # ≈ 25 s of wall time at 4× on an idle machine
 # local (north, east) m of the waypoints; 25-30 m legs, corners of 90° and less
 POINTS_NE = [(25.0, 0.0), (25.0, 25.0), (0.0, 30.0), (-5.0, 5.0)]
-M_PER_DEG_LAT = 111_320.0
+HOME = GeoOrigin(LAT0, LON0)
 
 
 def _latlon(north_m: float, east_m: float) -> tuple[float, float]:
-    return (LAT0 + north_m / M_PER_DEG_LAT,
-            LON0 + east_m / (M_PER_DEG_LAT * math.cos(math.radians(LAT0))))
+    return HOME.to_geodetic(north_m, east_m)
 
 
 class Collector:
@@ -116,3 +115,19 @@ def _try(call) -> bool:
         time.sleep(0.5)
         return False
     return True
+
+
+@pytest.mark.parametrize(("args", "phrase"), [
+    (["--side-m", "5"], "--side-m must be in [10, 500] m"),
+    (["--side-m", "nan"], "--side-m must be in"),
+    (["--speed", "6"], "--speed must be in [0.5, 5] m/s"),
+    (["--timeout-s", "0"], "--timeout-s must be > 0"),
+    (["--connect", "127.0.0.1:14550"], "--connect must be a MAVSDK URL"),
+])
+def test_the_example_app_names_a_bad_argument(capsys, args, phrase):
+    """scripts/mavsdk_mission.py (the MAVSDK example of docs/howto-qgc-sitl.md) refuses a bad
+    argument before it connects: exit 2 and what is allowed."""
+    from scripts.mavsdk_mission import main
+
+    assert main(args) == 2
+    assert phrase in capsys.readouterr().err
