@@ -11,6 +11,7 @@ ArduPilot's convention has home: the vehicle must sail it (``mission.items.plan_
 
 from __future__ import annotations
 
+import contextlib
 import json
 import threading
 import time
@@ -18,6 +19,7 @@ import time
 import pytest
 
 from autopilot.vehicle.geo import GeoOrigin
+from autopilot.vehicle.modes import Mode
 from tests.test_vehicle_udp import LAT0, LON0, VehicleThread, wait_for
 
 mavsdk = pytest.importorskip("mavsdk", reason="MAVSDK-Python is not installed (the dev extra)")
@@ -59,7 +61,10 @@ class Collector:
             return list(self.got[name])
 
 
-def test_mavsdk_uploads_and_flies_a_mission_its_first_waypoint_included(tmp_path):
+@contextlib.contextmanager
+def connected(tmp_path):
+    """The vehicle in a thread and a MAVSDK ground station that has found it: (vehicle,
+    MAVSDK's System)."""
     v = VehicleThread(tmp_path, "--speedup", f"{SPEEDUP:g}")
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
@@ -67,6 +72,14 @@ def test_mavsdk_uploads_and_flies_a_mission_its_first_waypoint_included(tmp_path
         system = m.first_autopilot(15.0)
         assert system is not None, "MAVSDK found no autopilot"
         assert system.autopilot_type() == Autopilot.ARDUPILOT  # HEARTBEAT ARDUPILOTMEGA
+        yield v, system
+    finally:
+        m.destroy()
+        v.close()
+
+
+def test_mavsdk_uploads_and_flies_a_mission_its_first_waypoint_included(tmp_path):
+    with connected(tmp_path) as (v, system):
         seen = Collector(MavlinkDirect(system), "MISSION_ITEM_REACHED", "STATUSTEXT")
         mission, action, telemetry = Mission(system), Action(system), Telemetry(system)
 
@@ -91,6 +104,20 @@ def test_mavsdk_uploads_and_flies_a_mission_its_first_waypoint_included(tmp_path
         assert wait_for(lambda: _try(mission.start_mission), 15), (
             "start refused: " + " | ".join(t["text"] for t in seen("STATUSTEXT")[-6:]))
         assert wait_for(lambda: telemetry.flight_mode() == FlightMode.MISSION, 10)
+
+        # pause after the first waypoint (MAVSDK: HOLD), then go on (MAVSDK: AUTO again)
+        assert wait_for(lambda: any(r["seq"] == 0 for r in seen("MISSION_ITEM_REACHED")),
+                        MISSION_WALL_S), seen("MISSION_ITEM_REACHED")
+        mission.pause_mission()
+        assert wait_for(lambda: v.vehicle.mode is Mode.HOLD, 5)
+        assert wait_for(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5)
+        paused_at = v.runner.mission.sequencer.current_seq
+        time.sleep(1.0)  # 4 s of the boat's time in HOLD
+        assert v.runner.mission.sequencer.current_seq == paused_at
+        mission.start_mission()
+        assert wait_for(lambda: v.vehicle.mode is Mode.AUTO, 5)
+        assert v.runner.mission.sequencer.current_seq == paused_at, v.logs[-12:]  # resumed
+
         assert wait_for(mission.is_mission_finished, MISSION_WALL_S), (
             f"progress {progress[-5:]}, reached {seen('MISSION_ITEM_REACHED')}; "
             + "\n".join(v.logs[-20:]))
@@ -103,10 +130,28 @@ def test_mavsdk_uploads_and_flies_a_mission_its_first_waypoint_included(tmp_path
         currents = [c for c, _t in progress]
         assert currents == sorted(currents), progress
         assert wait_for(lambda: telemetry.flight_mode() == FlightMode.HOLD, 10)  # complete → HOLD
-    finally:
-        m.destroy()
-        v.close()
 
+
+
+def test_mavsdk_actions_goto_hold_and_return(tmp_path):
+    """MAVSDK's Action plugin on this vehicle: goto_location (MAVSDK switches ArduPilot to
+    GUIDED, then DO_REPOSITION as COMMAND_INT) sets the GUIDED target; hold → HOLD; return to
+    launch → RTL."""
+    with connected(tmp_path) as (v, system):
+        action, telemetry = Action(system), Telemetry(system)
+        assert wait_for(lambda: _try(action.arm), 15), "MAVSDK could not arm the vehicle"
+        lat, lon = _latlon(40.0, 30.0)
+        assert wait_for(lambda: _try(lambda: action.goto_location(lat, lon, 0.0, 0.0)), 15)
+        assert wait_for(lambda: v.vehicle.mode is Mode.GUIDED, 5)
+        x, y = v.vehicle.hold_point
+        assert (x, y) == pytest.approx((40.0, 30.0), abs=0.05)  # the target, in local NED m
+        assert wait_for(lambda: v.vehicle.nav is not None and v.vehicle.nav.u_m_s > 0.3, 30)
+        action.hold()
+        assert wait_for(lambda: v.vehicle.mode is Mode.HOLD, 5)
+        assert wait_for(lambda: telemetry.flight_mode() == FlightMode.HOLD, 5)
+        action.return_to_launch()
+        assert wait_for(lambda: v.vehicle.mode is Mode.RTL, 5)
+        assert wait_for(lambda: telemetry.flight_mode() == FlightMode.RETURN_TO_LAUNCH, 5)
 
 def _try(call) -> bool:
     try:

@@ -580,3 +580,31 @@ def test_a_stations_inputs_age_on_the_links_clock(veh):
     assert veh.nav_request(12.0).kind is NavKind.STOP  # 1.19 s old on the links: stale
     veh.step(60.0, _state(60.0), link_t_s=106.0)
     assert veh.failsafe_active  # 6 s of the station's silence
+
+
+def test_mission_start_goes_on_with_a_mission_under_way_or_paused(veh):
+    """MAV_CMD_MISSION_START as ArduPilot's: a switch to AUTO, which resumes. MAVSDK's
+    start_mission sends it (param1 0) right after its own switch to AUTO, so after MAVSDK's
+    pause (HOLD) the boat must go on from its current item, not start over; a later item named
+    in param1 is started there; a mission not started yet starts at its first item."""
+    from tests.mission_helpers import sample_mission
+
+    veh.step(0.0, _state(0.0))
+    assert _upload(veh, sample_mission(3, lat0=31.2, lon0=120.2)) == M.MAV_MISSION_ACCEPTED
+    veh.handle(0.0, _gcs_hb())
+    assert veh.handle(0.0, _cmd(M.MAV_CMD_COMPONENT_ARM_DISARM, 1))[0].result == 0
+    seq = veh.mission.sequencer
+    start = _cmd(M.MAV_CMD_MISSION_START, 0, 0)
+    assert veh.handle(0.0, start)[0].result == 0 and veh.mode.name == "AUTO"
+    assert seq.current_seq == 1  # not started before: the first item (seq 0 is home)
+    assert seq.set_current(0.1, 2)[0] and seq.current_seq == 2  # under way at item 2
+    assert veh.handle(0.2, start)[0].result == 0 and seq.current_seq == 2  # running: goes on
+    assert veh.set_mode(type(veh.mode).HOLD) is None  # MAVSDK's pause_mission
+    assert veh.set_mode(type(veh.mode).AUTO) is None  # MAVSDK's start_mission: the mode...
+    assert veh.handle(0.3, start)[0].result == 0  # ...then MISSION_START 0
+    assert seq.current_seq == 2 and veh.mode.name == "AUTO"
+    assert veh.set_mode(type(veh.mode).HOLD) is None
+    assert veh.handle(0.4, start)[0].result == 0  # from HOLD: AUTO again, item 2 still
+    assert seq.current_seq == 2 and veh.mode.name == "AUTO"
+    assert veh.handle(0.5, _cmd(M.MAV_CMD_MISSION_START, 3, 0))[0].result == 0
+    assert seq.current_seq == 3  # a later item named: started there

@@ -132,13 +132,23 @@ class MissionGlue:
         self.sequencer.set_home(lat_deg, lon_deg)
 
     def start(self, t_s: float, first: int = 0) -> int:
-        """MAV_CMD_MISSION_START from ``first`` (0/1: the first item)."""
+        """MAV_CMD_MISSION_START from ``first`` (0 or the plan's first seq: the first item).
+
+        A mission under way, or paused by leaving AUTO, goes on from its current item unless
+        ``first`` names a later item: ArduPilot's MISSION_START only switches to AUTO, which
+        resumes (MIS_RESTART 0), and MAVSDK's start_mission sends it with ``first`` 0 right
+        after that switch, so MAVSDK's pause + start would otherwise start over. To start
+        over: MISSION_SET_CURRENT."""
         s = self.sequencer
         if first >= len(s.items) or first < 0:
             return mavlink2.MAV_RESULT_DENIED
+        named = first > s.first_seq  # a later item asked for: start there
+        if not named and s.state in (mavlink2.MISSION_STATE_ACTIVE, mavlink2.MISSION_STATE_PAUSED):
+            self.resume(t_s)
+            return mavlink2.MAV_RESULT_ACCEPTED
         self._speed_override = None
         self._events(s.start(t_s))
-        if first > 1:
+        if named:
             _ok, ev = s.set_current(t_s, first)
             self._events(ev)
         self.protocol.mission_mode = MISSION_MODE_IN_MISSION
