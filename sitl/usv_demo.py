@@ -112,7 +112,10 @@ class Station:
 
     def beat(self) -> None:
         now = time.monotonic()
-        if now - self._last_beat >= 0.1:  # 10 Hz: the GCS failsafe counts on the plant's clock
+        # 1 Hz, as QGroundControl and MAVSDK beat: the vehicle counts a station's silence on
+        # the wall clock, whatever the plant's speed-up (it beat at 10 Hz while the GCS
+        # failsafe counted on the plant's clock)
+        if now - self._last_beat >= 1.0:
             self._last_beat = now
             self.m.mav.heartbeat_send(mavutil.mavlink.MAV_TYPE_GCS,
                                       mavutil.mavlink.MAV_AUTOPILOT_INVALID, 0, 0, 0)
