@@ -66,7 +66,12 @@ def main(argv: list[str] | None = None) -> int:
 
     m = Mavsdk(Configuration.create_with_component_type(ComponentType.GROUND_STATION))
     try:
-        m.add_any_connection(a.connect)
+        result = m.add_any_connection(a.connect)
+        if int(result) != 0:  # ConnectionResult.SUCCESS
+            print(f"mavsdk_mission: --connect {a.connect!r} refused by MAVSDK ({result!r}); "
+                  "give e.g. udpin://127.0.0.1:14550 or udpout://127.0.0.1:14551",
+                  file=sys.stderr)
+            return 2
         print(f"mavsdk_mission: waiting for the autopilot on {a.connect}", flush=True)
         system = m.first_autopilot(60.0)
         if system is None:

@@ -168,6 +168,7 @@ def _try(call) -> bool:
     (["--speed", "6"], "--speed must be in [0.5, 5] m/s"),
     (["--timeout-s", "0"], "--timeout-s must be > 0"),
     (["--connect", "127.0.0.1:14550"], "--connect must be a MAVSDK URL"),
+    (["--connect", "carrier-pigeon://127.0.0.1:14550"], "refused by MAVSDK"),
 ])
 def test_the_example_app_names_a_bad_argument(capsys, args, phrase):
     """scripts/mavsdk_mission.py (the MAVSDK example of docs/howto-qgc-sitl.md) refuses a bad
