@@ -22,6 +22,11 @@ Conventions
   ``mission.plannedHomePosition`` and SimpleItems become seq 1…n; in ``.waypoints`` it is line 0.
   An empty ``items`` list imports as an empty mission (the planned home alone is not a mission);
   ``.plan`` keeps home only as a position, so a seq-0 item's other fields are not preserved.
+  A mission whose seq 0 is its first waypoint (a NAV_WAYPOINT in a relative-altitude frame,
+  MAVSDK's layout: :func:`mission.items.plan_home_seq0`) is exported with every item a
+  SimpleItem, seq k as ``doJumpId`` k + 1, and ``home`` (else that first waypoint's position)
+  as ``plannedHomePosition``: it imports in the ArduPilot layout, the same items one seq later,
+  none lost.
 - ``.plan`` DO_JUMP param1 is the target's ``doJumpId`` (QGC's rule); on import it is mapped to
   the target's seq, on export ``doJumpId`` = seq so the two agree.
 - QGC geofence polygons/circles become NAV_FENCE_POLYGON_VERTEX_* (param1 = vertex count) and
@@ -52,6 +57,7 @@ from mission.items import (
     f32,
     has_position,
     item_from_message,
+    plan_home_seq0,
     result_name,
     validate_mission,
 )
@@ -418,9 +424,13 @@ def dump_plan(plan: MissionPlan, *, home: tuple[float, float, float] | None = No
     Parameters
     ----------
     plan : MissionPlan
-        Mission seq 0 is written as ``plannedHomePosition``; seq 1… as SimpleItems.
+        Mission seq 0 is written as ``plannedHomePosition``; seq 1… as SimpleItems. When seq 0
+        is not a home but the first waypoint (:func:`mission.items.plan_home_seq0`: MAVSDK's
+        layout), every item is a SimpleItem, seq k with ``doJumpId`` k + 1 (DO_JUMP targets
+        moved with them), so nothing is lost and the file imports in the ArduPilot layout.
     home : (lat_deg, lon_deg, alt_m), optional
-        ``plannedHomePosition`` when the mission is empty (default (0, 0, 0)).
+        ``plannedHomePosition`` when the mission is empty (default (0, 0, 0)) or its seq 0 is a
+        waypoint (default that waypoint's position); ignored when seq 0 is the home.
 
     Raises
     ------
@@ -435,24 +445,32 @@ def dump_plan(plan: MissionPlan, *, home: tuple[float, float, float] | None = No
                     f"dump_plan: item {i} has seq {it.seq} / mission_type {it.mission_type}; "
                     f"expected seq {i} and mission_type {t}"
                 )
+    has_home = plan_home_seq0(plan.mission[0] if plan.mission else None)
+    shift = 0 if has_home else 1  # the .plan's doJumpId of seq k is k + shift
     mission_items = []
-    for it in plan.mission[1:]:
+    for it in plan.mission[1:] if has_home else plan.mission:
         positioned = has_position(it.command, it.param1)
         x = it.x / 1e7 if positioned else it.x
         y = it.y / 1e7 if positioned else it.y
+        params = [*(_json_num(p) for p in it.params), x, y, _json_num(it.z)]
+        if it.command == mavlink2.MAV_CMD_DO_JUMP:
+            params[0] = it.param1 + shift  # the target's doJumpId
         mission_items.append(
             {
                 "autoContinue": bool(it.autocontinue),
                 "command": it.command,
-                "doJumpId": it.seq,
+                "doJumpId": it.seq + shift,
                 "frame": it.frame,
-                "params": [*(_json_num(p) for p in it.params), x, y, _json_num(it.z)],
+                "params": params,
                 "type": "SimpleItem",
             }
         )
-    if plan.mission:
+    if plan.mission and has_home:
         h = plan.mission[0]
         planned = [h.x / 1e7, h.y / 1e7, _json_num(h.z)]
+    elif plan.mission and home is None:
+        w = plan.mission[0]
+        planned = [w.x / 1e7, w.y / 1e7, _json_num(w.z)]
     else:
         planned = list(home) if home is not None else [0.0, 0.0, 0.0]
     polygons, circles = [], []

@@ -105,6 +105,32 @@ def test_empty_plan_round_trip():
     assert parse_plan(text) == MissionPlan(cruise_speed_m_s=3.0, hover_speed_m_s=1.0)
 
 
+def test_a_plan_whose_seq0_is_its_first_waypoint_exports_without_losing_it():
+    """MAVSDK's layout: seq 0 a NAV_WAYPOINT in a relative-altitude frame is a waypoint, not a
+    home. Exported, it becomes the first SimpleItem (not the planned home, which would drop
+    it), and the plan imports in the ArduPilot layout: home, then the same items one seq on."""
+    rel = R.MAV_FRAME_GLOBAL_RELATIVE_ALT
+    wps = [make_item(i, 16, lat_deg=31.2 + 0.001 * i, lon_deg=120.2, frame=rel,
+                     params=(0.0, 5.0, 0.0, math.nan)) for i in range(3)]
+    jump = make_item(3, R.MAV_CMD_DO_JUMP, params=(0.0, 1.0, 0.0, 0.0))  # back to seq 0, once
+    mission = (*wps, jump)
+    assert validate_mission(mission) is None
+    back = parse_plan(dump_plan(MissionPlan(mission=mission))).mission
+    assert len(back) == 5
+    assert (back[0].command, back[0].frame, back[0].x, back[0].y) == (16, 0, e7(31.2), e7(120.2))
+    assert back[1:4] == tuple(w.replace(seq=w.seq + 1) for w in wps)
+    assert back[4] == jump.replace(seq=4, param1=1.0)  # still the first waypoint
+    assert validate_mission(back) is None
+    # a home given is the planned home; the waypoints are unchanged
+    doc = json.loads(dump_plan(MissionPlan(mission=mission), home=(31.1, 120.1, 2.0)))
+    assert doc["mission"]["plannedHomePosition"] == [31.1, 120.1, 2.0]
+    assert [d["doJumpId"] for d in doc["mission"]["items"]] == [1, 2, 3, 4]
+    # seq 0 in an absolute frame is a home, as before: written as the planned home alone
+    homed = (wps[0].replace(frame=0), *wps[1:], jump.replace(param1=1.0))
+    out = parse_plan(dump_plan(MissionPlan(mission=homed))).mission
+    assert out[1:] == homed[1:] and (out[0].x, out[0].y) == (homed[0].x, homed[0].y)
+
+
 # --- QGC WPL 110 -------------------------------------------------------------------------------
 
 
