@@ -1,0 +1,186 @@
+"""How close to its plan any controller could sail the demonstration mission in the default sea
+(sitl/mission_oracle.py; docs/guidance.md, "The bound on the mission").
+
+    .venv/bin/python scripts/mission_oracle_study.py [--cruise 3] [--seeds 1-3]
+        [--runs oracle,causal,preview] [--horizon-steps 60] [--max] [--drive-rates]
+        [--reference FLIGHT_LOG] [--duration-s S] [--out results/mission_oracle] [--jobs J]
+
+The plan is the calm-water plan at the cruise speed (``usv-demo --inprocess --calm --nav truth
+--cruise U``, made once into ``--out`` and reused; ``--reference`` gives another flight log).
+Per seed, in the seed's default sea on the plant's clock from the plan's first tick:
+
+* ``oracle``: the whole sea known in advance, the whole mission in one problem (IPOPT); with
+  ``--max`` also the least max lateral error, started from that solution;
+* ``causal``: a nonlinear MPC on the same model from the true state, ``--horizon-steps``
+  periods ahead, told the present current and wind but no waves;
+* ``preview``: the same, told the true waves over its horizon.
+
+One JSON per (run, seed) in ``--out`` (skipped when it exists: resumable), then a table of the
+lateral error from the plan and the distance from the mission's legs (RMS / max, m), and the
+plan's own distance from the legs. ``--jobs J`` > 1 runs the (run, seed) jobs on a Dask
+LocalCluster on 127.0.0.1 (the ``study`` extra). An oracle solve of the whole mission at 3 m/s
+takes minutes, a causal run ≈ 10 min, on this 2-core machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import statistics
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from scripts.loiter_study import parse_seeds, write_json
+from sitl.control_cli import _run_jobs
+
+RUNS = ("oracle", "causal", "preview")
+KEYS = ("rms_lateral_to_plan_m", "max_lateral_to_plan_m", "rms_path_error_m", "max_path_error_m")
+
+
+def parse_runs(text: str) -> list[str]:
+    runs = [r.strip() for r in text.split(",") if r.strip()]
+    bad = [r for r in runs if r not in RUNS]
+    if not runs or bad:
+        raise ValueError(f"runs {text!r}: expected a comma list of {', '.join(RUNS)}")
+    return runs
+
+
+def make_plan(out: Path, cruise_m_s: float) -> Path:
+    """The calm-water plan at ``cruise_m_s``: a flight log of ``usv-demo --inprocess --calm
+    --nav truth``, made once (written to a temporary name, renamed when complete)."""
+    import tempfile
+
+    from sitl.usv_demo import run_inprocess
+
+    path = out / f"plan_u{cruise_m_s:g}.flightlog"
+    if path.exists():
+        return path
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = out / f".{path.name}.part"
+    tmp.unlink(missing_ok=True)
+    with tempfile.TemporaryDirectory() as d:
+        summary, done = run_inprocess(Path(d) / "run", cruise_m_s=cruise_m_s, calm=True,
+                                      nav="truth", flight_log=tmp, log=lambda *a, **k: None)
+    if not done:
+        raise RuntimeError(f"the calm-water plan at {cruise_m_s:g} m/s did not complete: "
+                           f"{summary}")
+    tmp.replace(path)
+    return path
+
+
+def one_job(job: tuple) -> dict:
+    """(run, seed, reference path, duration_s, horizon_steps, max, drive_rates, out) → the
+    run's metrics (also written to ``out``)."""
+    from autopilot.config import load_config
+    from sitl.mission_oracle import (
+        receding_horizon_run,
+        reference_from_flight_log,
+        solve_mission_oracle,
+    )
+
+    run, seed, ref_path, duration_s, horizon, want_max, drive_rates, out = job
+    cfg = load_config()
+    ref = reference_from_flight_log(ref_path, duration_s=duration_s)
+    res: dict = {"run": run, "seed": seed, "reference": str(ref_path)}
+    if run == "oracle":
+        o = solve_mission_oracle(cfg, ref, seed=seed, objective="rms", drive_rates=drive_rates)
+        states, u = o.pop("states"), o.pop("U_N")
+        res["rms"] = o
+        if want_max:
+            m = solve_mission_oracle(cfg, ref, seed=seed, objective="max",
+                                     drive_rates=drive_rates, init=(states, u))
+            np.savez_compressed(Path(out) / f"oracle-max_s{seed}.npz", states=m.pop("states"),
+                                U_N=m.pop("U_N"))
+            res["max"] = m
+    else:
+        o = receding_horizon_run(cfg, ref, seed=seed, knows_waves=run == "preview",
+                                 horizon_steps=horizon)
+        states, u = o.pop("states"), o.pop("U_N")
+        res["rms"] = o
+    np.savez_compressed(Path(out) / f"{run}_s{seed}.npz", states=states, U_N=u)
+    write_json(str(Path(out) / f"{run}_s{seed}.json"), res)
+    return res
+
+
+def _f(v) -> str:
+    return "—" if v is None or not math.isfinite(v) else f"{v:.2f}"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--cruise", type=float, default=3.0, help="m/s (default 3)")
+    ap.add_argument("--seeds", default="1-3")
+    ap.add_argument("--runs", default=",".join(RUNS))
+    ap.add_argument("--horizon-steps", type=int, default=60,
+                    help="causal / preview: periods of 0.1 s ahead (default 60, the RDO-MPC's)")
+    ap.add_argument("--max", action="store_true",
+                    help="oracle: also the least max lateral error")
+    ap.add_argument("--drive-rates", action="store_true",
+                    help="oracle: add the drives' shared thrust rate to the box")
+    ap.add_argument("--reference", type=Path, default=None, metavar="FLIGHT_LOG")
+    ap.add_argument("--duration-s", type=float, default=None,
+                    help="only the plan's first S seconds (default all of it)")
+    ap.add_argument("--out", type=Path, default=Path("results/mission_oracle"))
+    ap.add_argument("--jobs", type=int, default=1)
+    a = ap.parse_args(argv)
+    try:
+        seeds = parse_seeds(a.seeds)
+        runs = parse_runs(a.runs)
+        if not (math.isfinite(a.cruise) and 0.5 <= a.cruise <= 6.0):
+            raise ValueError(f"--cruise must be in [0.5, 6] m/s, got {a.cruise:g}")
+        if not 5 <= a.horizon_steps <= 600:
+            raise ValueError(f"--horizon-steps must be in [5, 600], got {a.horizon_steps}")
+        if a.jobs < 1:
+            raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
+        if a.reference is not None and not a.reference.is_file():
+            raise ValueError(f"--reference {a.reference}: no such file")
+        from sitl.extras import require
+
+        require("casadi", "the mission oracle", extra="study")
+    except (ValueError, ImportError) as exc:
+        print(f"mission_oracle_study: {exc}", file=sys.stderr)
+        return 2
+    a.out.mkdir(parents=True, exist_ok=True)
+    ref_path = a.reference or make_plan(a.out, a.cruise)
+    done, jobs = {}, []
+    for run in runs:
+        for s in seeds:
+            f = a.out / f"{run}_s{s}.json"
+            if f.exists():
+                done[(run, s)] = json.loads(f.read_text())
+            else:
+                jobs.append((run, s, str(ref_path), a.duration_s, a.horizon_steps, a.max,
+                             a.drive_rates, str(a.out)))
+    for r in _run_jobs(jobs, a.jobs, "mission oracle", fn=one_job):
+        done[(r["run"], r["seed"])] = r
+    print(f"plan: {ref_path}")
+    print("run            seed  lateral to plan RMS / max (m)  from the legs RMS / max (m)")
+    rows = []
+    for run in runs:
+        for part in ("rms", "max") if run == "oracle" and a.max else ("rms",):
+            label = run if part == "rms" else "oracle (max)"
+            vals = []
+            for s in seeds:
+                r = done[(run, s)].get(part)
+                if r is None:
+                    continue
+                vals.append(r)
+                print(f"{label:14s} {s:4d}  {_f(r[KEYS[0]]):>6s} / {_f(r[KEYS[1]]):<6s}"
+                      f"               {_f(r[KEYS[2]]):>6s} / {_f(r[KEYS[3]])}")
+            if vals:
+                med = {k: statistics.median(v[k] for v in vals) for k in KEYS}
+                rows.append({"run": label, "seeds": seeds, **med})
+                print(f"{label:14s} med.  {_f(med[KEYS[0]]):>6s} / {_f(med[KEYS[1]]):<6s}"
+                      f"               {_f(med[KEYS[2]]):>6s} / {_f(med[KEYS[3]])}")
+    any_r = next(iter(done.values()))["rms"]
+    print(f"the plan itself from the legs: RMS {_f(any_r['plan_rms_path_error_m'])} / max "
+          f"{_f(any_r['plan_max_path_error_m'])} m")
+    write_json(str(a.out / "summary.json"), {"plan": str(ref_path), "rows": rows})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

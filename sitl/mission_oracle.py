@@ -1,0 +1,430 @@
+"""The oracle bound on the demonstration mission: how close to its plan any controller could sail.
+
+Issue 10 asks the RDO-MPC for RMS ≤ 1.5 m and max ≤ 5 m of cross-track error on the
+demonstration mission at 3 m/s in the default sea. :mod:`sitl.oracle` answers "what is the best
+any controller could do?" for the paper's Tests; this module asks it of the mission:
+
+* the **reference** is the plan guidance makes for the mission, the (x_d, y_d, ψ_d) of every
+  control tick of a flight log (:func:`reference_from_flight_log`; the bound's own figures use
+  the calm-water plan at the cruise speed, ``usv-demo --inprocess --calm --nav truth
+  --flight-log F``: the mission at its planned speed, not the slower reference a lagging boat
+  is given in the sea);
+* the **plant** is :mod:`sitl.oracle`'s model of it: the plant's hull, the drives' 0.3 s lag,
+  the allocation's side force, and the seed's whole current, wind and wave realisation known
+  in advance, on the plant's clock from the reference's first tick (so the same sea as the
+  closed-loop run of that seed);
+* the **inputs** are a box of surge force and yaw moment with per-period rate limits, by
+  default the RDO-MPC's own while it tracks (:func:`autopilot.mission_mpc.mission_input_limits`
+  and ``mission_mpc.tau_u_rate_N_s`` / ``tau_r_rate_Nm_s`` of config/guidance.yaml); a wider box
+  asks what faster drives would give;
+* the **objective** is the lateral error from the plan, e_lat = −sin ψ_d (x − x_d) + cos ψ_d
+  (y − y_d). ``objective="rms"`` minimises Σ e_lat² (with a lighter weight on the along-track
+  error and a small regulariser on the input steps); ``objective="max"`` minimises max |e_lat|
+  (an epigraph variable z ≥ |e_lat,k|, with the "rms" objective as a small tie-breaker). The
+  along-track error is held within ``along_max_m`` (the boat keeps the plan's pace; heading
+  is free).
+
+The bound is a local optimum of a non-convex problem (IPOPT, as :mod:`sitl.oracle`): a
+trajectory no controller of that box can beat near it, not a proof about every other one.
+Its states are scored as ``usv-demo`` scores a run (:func:`score_mission`): the distance from
+the mission's legs (the nearest leg of the polyline home → waypoint 1 → …), which has the
+plan's own floor at each turn (the plan rounds the corner on a radius), and the lateral error
+from the plan.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from autopilot.allocation import Allocator, ThrusterGeometry
+from autopilot.config import ExplorerConfig
+from autopilot.control.base import InputLimits
+from autopilot.vessel import HullParams
+from sitl.environment import Environment, EnvironmentToggles
+from sitl.oracle import (
+    _KN,
+    PERIOD_S,
+    DisturbanceRecord,
+    _model_functions,
+    _require_casadi,
+    _steady_thrust_N,
+    side_force_table,
+)
+
+OBJECTIVES = ("rms", "max")
+ALONG_WEIGHT = 0.1  # weight of e_al² against e_lat² in the "rms" objective
+STEP_REGULARISER = 1e-6  # weight of (ΔU in N or N·m)² against e_lat² in m²
+MAX_TIE_BREAK = 1e-2  # weight of the mean "rms" objective (m²) beside z (m) in "max"
+
+
+@dataclass(frozen=True)
+class MissionReference:
+    """The plan on the 0.1 s control grid: t_s (n + 1,) on the plant's clock and ref (3, n + 1)
+    rows x_d (m, north), y_d (m, east), ψ_d (rad)."""
+
+    t_s: np.ndarray
+    ref: np.ndarray
+
+    @property
+    def n(self) -> int:
+        return len(self.t_s) - 1
+
+
+def reference_from_flight_log(path: str | Path, *, duration_s: float | None = None
+                              ) -> MissionReference:
+    """The reference of every tick of a flight log (``usv-autopilot --flight-log``) that has one,
+    from the first such tick for ``duration_s`` (default all), on the 0.1 s grid.
+
+    Raises ``ValueError`` when the log has no reference (the LOS + PID fallback logs none), its
+    ticks are not 0.1 s apart, or ``duration_s`` is not a positive number of seconds within it.
+    """
+    from autopilot.flight_log import read_flight_log
+
+    c = read_flight_log(path).columns
+    ok = np.isfinite(c["x_ref_m"])
+    if not ok.any():
+        raise ValueError(f"flight log {path} has no reference (x_ref_m is NaN on every tick): "
+                         "log a run of the RDO-MPC (the LOS + PID fallback makes none)")
+    i0 = int(np.argmax(ok))
+    i1 = len(ok) - int(np.argmax(ok[::-1]))
+    t = c["t_s"][i0:i1]
+    if not ok[i0:i1].all() or np.max(np.abs(np.diff(t) - PERIOD_S)) > 1e-6:
+        raise ValueError(f"flight log {path}: the reference must be on every tick, "
+                         f"{PERIOD_S} s apart, from its first to its last")
+    if duration_s is not None:
+        if not (isinstance(duration_s, float | int) and math.isfinite(duration_s)
+                and PERIOD_S <= duration_s <= t[-1] - t[0]):
+            raise ValueError(f"duration_s must be a number of seconds in [{PERIOD_S}, "
+                             f"{t[-1] - t[0]:.1f}] (the log's reference), got {duration_s!r}")
+        m = round(duration_s / PERIOD_S) + 1
+        t = t[:m]
+        i1 = i0 + m
+    ref = np.vstack([c["x_ref_m"][i0:i1], c["y_ref_m"][i0:i1],
+                     np.unwrap(c["psi_ref_rad"][i0:i1])])
+    return MissionReference(t_s=np.array(t, dtype=float), ref=ref)
+
+
+def record_disturbance_from(cfg: ExplorerConfig, seed: int, toggles: EnvironmentToggles,
+                            t0_s: float, n_periods: int) -> DisturbanceRecord:
+    """:func:`sitl.oracle.record_disturbance` for periods starting at ``t0_s`` on the plant's
+    clock (a multiple of its internal step): the environment is stepped there from 0, as the
+    plant steps it, and each period's flow is the mean over its internal steps."""
+    from sitl.oracle import record_disturbance
+
+    h = cfg.simulation.integration_step_s
+    k0 = round(t0_s / h)
+    if not (t0_s >= 0.0 and abs(k0 * h - t0_s) < 1e-9):
+        raise ValueError(f"t0_s must be a time >= 0 on the plant's {h} s step, got {t0_s!r}")
+    base = record_disturbance(cfg, seed, toggles, 0)
+    env = Environment(cfg.environment, cfg.vessel, seed=seed, step_s=h, toggles=toggles)
+    for _ in range(k0):
+        env.advance()
+    per = round(PERIOD_S / h)
+    flow = np.zeros((n_periods, 4))
+    for k in range(n_periods):
+        acc = np.zeros(4)
+        for _ in range(per):
+            env.advance()
+            acc += env.flow_velocities_ned_m_s
+        flow[k] = acc / per
+    return DisturbanceRecord(**{**base.__dict__, "flow": flow})
+
+
+def oracle_limits(cfg: ExplorerConfig, *, tau_u_rate_N_s: float | None = None,
+                  tau_r_rate_Nm_s: float | None = None) -> InputLimits:
+    """The RDO-MPC's box while it tracks (magnitudes of ``mission_input_limits``, rates of
+    ``mission_tracking_rates``), with either rate replaced where given (N/s, N·m/s, > 0)."""
+    from autopilot.guidance.config import load_guidance_config
+    from autopilot.mission_mpc import mission_input_limits, mission_tracking_rates
+
+    lim = mission_input_limits(cfg)
+    du, dr = mission_tracking_rates(lim, load_guidance_config())
+    for name, v in (("tau_u_rate_N_s", tau_u_rate_N_s), ("tau_r_rate_Nm_s", tau_r_rate_Nm_s)):
+        if v is not None and not (isinstance(v, float | int) and math.isfinite(v) and v > 0):
+            raise ValueError(f"{name} must be a finite rate > 0, got {v!r}")
+    return InputLimits(tau_u_min_N=lim.tau_u_min_N, tau_u_max_N=lim.tau_u_max_N,
+                       tau_r_max_Nm=lim.tau_r_max_Nm,
+                       tau_u_rate_N_s=float(tau_u_rate_N_s or du),
+                       tau_r_rate_Nm_s=float(tau_r_rate_Nm_s or dr))
+
+
+def plan_errors(x, y, ref):
+    """(e_along, e_lat) of positions against the plan's points and headings (m; e_lat > 0 to
+    the right of the plan, NED). Works on numpy arrays and CasADi expressions alike."""
+    import casadi as ca
+
+    lib = ca if isinstance(x, ca.MX | ca.SX) else np
+    dx, dy = x - ref[0], y - ref[1]
+    c, s = lib.cos(ref[2]), lib.sin(ref[2])
+    return c * dx + s * dy, -s * dx + c * dy
+
+
+def solve_mission_oracle(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
+                         waves: bool = True, calm: bool = False,
+                         limits: InputLimits | None = None,
+                         objective: str = "rms", along_max_m: float = 15.0,
+                         drive_rates: bool = False,
+                         max_iter: int = 1000, init: tuple[np.ndarray, np.ndarray] | None = None,
+                         verbose: bool = False) -> dict:
+    """Solve the mission oracle (module docstring). Returns the metrics of
+    :func:`score_mission` plus ``ipopt_status``, ``converged``, ``iterations``, ``solve_s``,
+    ``max_defect``, ``mean_square_m2`` (the "rms" objective's value), the limits used, and
+    ``states`` (n + 1, 8; forces in N) and ``U_N`` (n, 2).
+    ``init`` = (states, U_N) of an earlier solution of the same reference (e.g. the "rms"
+    solution for the "max" objective): where IPOPT starts, not the problem. ``waves=False``:
+    the seed's current and wind alone; ``calm=True``: no disturbance at all.
+    ``drive_rates=True`` adds the drives' shared thrust rate to the box: two thrusters B_d
+    apart, each moving at most ``thrusters.thrust_rate_limit_N_s`` × 0.1 s per period, give
+    |Δτ_u| / 2 + |Δτ_r| / B_d ≤ that step (``mission_mpc.thrust_rate_coupling``'s diamond;
+    the rudders' share of the yaw moment, above ≈ 9 kN·m, is left out as there)."""
+    ca = _require_casadi()
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if not (isinstance(along_max_m, float | int) and math.isfinite(along_max_m)
+            and along_max_m > 0):
+        raise ValueError(f"along_max_m must be a finite distance > 0 m, got {along_max_m!r}")
+    if not isinstance(max_iter, int) or max_iter < 1:
+        raise ValueError(f"max_iter must be an integer >= 1, got {max_iter!r}")
+    lim = limits or oracle_limits(cfg)
+    n = reference.n
+    hull = HullParams.from_config(cfg.vessel)
+    alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
+    if not isinstance(calm, bool) or not isinstance(waves, bool):
+        raise ValueError(f"waves and calm must be True or False, got {waves!r}, {calm!r}")
+    toggles = (EnvironmentToggles.none() if calm
+               else EnvironmentToggles(current=True, wind=True, waves=waves))
+    dist = record_disturbance_from(cfg, seed, toggles, float(reference.t_s[0]), n)
+    step, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s,
+                               side_force_table(alloc, lim), 1)
+    F = step.map(n, "serial")
+    opti = ca.Opti()
+    X = opti.variable(8, n + 1)
+    U = opti.variable(2, n)  # kN, kN·m
+    tk = ca.DM(reference.t_s[:-1]).T
+    flow = ca.DM(dist.flow.T)
+    opti.subject_to(X[:, 1:] == F(X[:, :-1], U, tk, flow)[0])
+    ref = reference.ref
+    s0 = np.array([ref[0, 0], ref[1, 0], ref[2, 0], 0, 0, 0, 0, 0], dtype=float)
+    opti.subject_to(X[:, 0] == ca.DM(s0))
+    opti.subject_to(opti.bounded(lim.tau_u_min_N / _KN, U[0, :], lim.tau_u_max_N / _KN))
+    opti.subject_to(opti.bounded(-lim.tau_r_max_Nm / _KN, U[1, :], lim.tau_r_max_Nm / _KN))
+    dU = ca.horzcat(U[:, :1], U[:, 1:] - U[:, :-1])
+    opti.subject_to(opti.bounded(-lim.tau_u_rate_N_s * PERIOD_S / _KN, dU[0, :],
+                                 lim.tau_u_rate_N_s * PERIOD_S / _KN))
+    opti.subject_to(opti.bounded(-lim.tau_r_rate_Nm_s * PERIOD_S / _KN, dU[1, :],
+                                 lim.tau_r_rate_Nm_s * PERIOD_S / _KN))
+    if not isinstance(drive_rates, bool):
+        raise ValueError(f"drive_rates must be True or False, got {drive_rates!r}")
+    if drive_rates:
+        step_N = cfg.thrusters.thrust_rate_limit_N_s * PERIOD_S / _KN
+        for su in (1.0, -1.0):
+            for sr in (1.0, -1.0):
+                opti.subject_to(su * dU[0, :] / 2 + sr * dU[1, :] / cfg.thrusters.spacing_m
+                                <= step_N)
+    rdm = ca.DM(ref[:, 1:])
+    e_al, e_lat = plan_errors(X[0, 1:], X[1, 1:], [rdm[0, :], rdm[1, :], rdm[2, :]])
+    opti.subject_to(opti.bounded(-along_max_m, e_al, along_max_m))
+    mean_sq = (ca.sumsqr(e_lat) + ALONG_WEIGHT * ca.sumsqr(e_al)
+               + STEP_REGULARISER * _KN**2 * ca.sumsqr(dU)) / n
+    if objective == "rms":
+        opti.minimize(mean_sq)
+    else:
+        z = opti.variable()
+        opti.subject_to(opti.bounded(-z, e_lat, z))
+        opti.minimize(z + MAX_TIE_BREAK * mean_sq)
+    # start: on the plan at the pace of its points, drag-balancing thrust (or ``init``)
+    speed = np.r_[0.0, np.hypot(np.diff(ref[0]), np.diff(ref[1])) / PERIOD_S]
+    thr = np.clip(_steady_thrust_N(hull, speed), lim.tau_u_min_N, lim.tau_u_max_N)
+    guess = np.vstack([ref, speed, np.zeros(n + 1), np.r_[0.0, np.diff(ref[2]) / PERIOD_S],
+                       thr / _KN, np.zeros(n + 1)])
+    uguess = np.vstack([thr[1:] / _KN, np.zeros(n)])
+    if init is not None:
+        xs, us = np.asarray(init[0], dtype=float), np.asarray(init[1], dtype=float)
+        if xs.shape != (n + 1, 8) or us.shape != (n, 2):
+            raise ValueError(f"init must be (states ({n + 1}, 8), U_N ({n}, 2)) of a solution "
+                             f"of this reference, got shapes {xs.shape}, {us.shape}")
+        guess = (xs / np.r_[np.ones(6), _KN, _KN]).T
+        uguess = (us / _KN).T
+    guess[:, 0] = s0
+    opti.set_initial(X, guess)
+    opti.set_initial(U, uguess)
+    if objective == "max":
+        _, e0 = plan_errors(guess[0, 1:], guess[1, 1:], ref[:, 1:])
+        opti.set_initial(z, float(np.max(np.abs(e0))))
+    opti.solver("ipopt", {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
+                          "ipopt.acceptable_tol": 1e-6, "ipopt.print_level": 5 if verbose else 0,
+                          "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"})
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+        status = sol.stats()["return_status"]
+        Xv, Uv = np.array(sol.value(X)), np.array(sol.value(U)).reshape(2, n)
+    except RuntimeError:
+        status = opti.stats()["return_status"]
+        Xv, Uv = np.array(opti.debug.value(X)), np.array(opti.debug.value(U)).reshape(2, n)
+    solve_s = time.perf_counter() - t0
+    xnext = np.array(F(Xv[:, :-1], Uv, tk, flow)[0])
+    out = score_mission(Xv[0], Xv[1], ref)
+    ea, el = plan_errors(Xv[0, 1:], Xv[1, 1:], ref[:, 1:])
+    dUv = np.diff(np.hstack([np.zeros((2, 1)), Uv]), axis=1) * _KN
+    out["mean_square_m2"] = float((np.sum(el**2) + ALONG_WEIGHT * np.sum(ea**2)
+                                   + STEP_REGULARISER * np.sum(dUv**2)) / n)
+    out.update(objective=objective, seed=seed, waves=waves and not calm, calm=calm,
+               ipopt_status=status,
+               converged=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
+               iterations=int(opti.stats().get("iter_count", -1)), solve_s=solve_s,
+               max_defect=float(np.max(np.abs(xnext - Xv[:, 1:]))), along_max_m=along_max_m,
+               t0_s=float(reference.t_s[0]), duration_s=n * PERIOD_S, drive_rates=drive_rates,
+               tau_u_rate_N_s=lim.tau_u_rate_N_s, tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s,
+               max_abs_tau_r_Nm=float(np.max(np.abs(Uv[1]))) * _KN,
+               max_abs_tau_u_N=float(np.max(np.abs(Uv[0]))) * _KN)
+    st = Xv.T.copy()
+    st[:, 6:] *= _KN
+    out["states"] = st
+    out["U_N"] = (Uv * _KN).T
+    return out
+
+
+def legs_of(mission_ne_m, home_ne_m=(0.0, 0.0)) -> list[tuple[tuple[float, float],
+                                                              tuple[float, float]]]:
+    """The mission's legs: home → waypoint 1 → … (north, east m)."""
+    pts = [tuple(home_ne_m), *(tuple(p) for p in mission_ne_m)]
+    return [(pts[i], pts[i + 1]) for i in range(len(pts) - 1)]
+
+
+def score_mission(x: np.ndarray, y: np.ndarray, ref: np.ndarray, mission_ne_m=None) -> dict:
+    """RMS and max of the lateral error from the plan (``rms_lateral_to_plan_m``,
+    ``max_lateral_to_plan_m``, along-track likewise) and of the distance from the mission's
+    legs (``rms_path_error_m``, ``max_path_error_m``: the nearest leg segment, as ``usv-demo``'s
+    path error far from a crossing), over the samples after the first; and the same distance
+    for the plan itself (``plan_max_path_error_m``: the floor a boat exactly on the plan has)."""
+    from sitl.usv_demo import MISSION_NE_M
+    from sitl.usv_demo import segment_distance_m as seg
+
+    legs = legs_of(MISSION_NE_M if mission_ne_m is None else mission_ne_m)
+    e_al, e_lat = plan_errors(np.asarray(x), np.asarray(y), ref)
+
+    def dist(px, py):
+        return np.array([min(seg(a, b, *leg) for leg in legs) for a, b in zip(px, py, strict=True)])
+
+    d = dist(x[1:], y[1:])
+    dp = dist(ref[0, 1:], ref[1, 1:])
+    return {"rms_lateral_to_plan_m": float(np.sqrt(np.mean(e_lat[1:] ** 2))),
+            "max_lateral_to_plan_m": float(np.max(np.abs(e_lat[1:]))),
+            "max_along_to_plan_m": float(np.max(np.abs(e_al[1:]))),
+            "rms_path_error_m": float(np.sqrt(np.mean(d**2))),
+            "max_path_error_m": float(np.max(d)),
+            "plan_rms_path_error_m": float(np.sqrt(np.mean(dp**2))),
+            "plan_max_path_error_m": float(np.max(dp))}
+
+
+def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
+                         knows_waves: bool = False, horizon_steps: int = 60,
+                         limits: InputLimits | None = None, max_iter: int = 100,
+                         progress=None) -> dict:
+    """A causal nonlinear MPC on the oracle's own model, in closed loop with that model: what
+    the bound loses when the sea is not known in advance.
+
+    The "plant" is :func:`solve_mission_oracle`'s model with the seed's whole sea (so the
+    controller's model is exact but for what it is not told). Every 0.1 s the controller solves
+    the same objective over ``horizon_steps`` periods from the plant's true state (IPOPT, warm
+    started from its previous plan), applies its first move, and the plant takes one period.
+    Its model has the current and wind of the present period held over the horizon (a
+    causal controller estimates the slowly varying flow) and, with ``knows_waves=False``, no
+    waves; with ``knows_waves=True`` the true waves over its horizon (a perfect wave predictor
+    of that reach). The along-track bound of the oracle is a penalty here (a hard bound could
+    leave a step infeasible). Returns the metrics of :func:`score_mission`, ``solver_failures``
+    (steps whose solve did not converge; their plan is applied as IPOPT left it) and
+    ``states`` / ``U_N`` as :func:`solve_mission_oracle`'s.
+    """
+    ca = _require_casadi()
+    if not isinstance(knows_waves, bool):
+        raise ValueError(f"knows_waves must be True or False, got {knows_waves!r}")
+    if not (isinstance(horizon_steps, int) and 5 <= horizon_steps <= 600):
+        raise ValueError(f"horizon_steps must be an integer in [5, 600], got {horizon_steps!r}")
+    lim = limits or oracle_limits(cfg)
+    n, H = reference.n, horizon_steps
+    hull = HullParams.from_config(cfg.vessel)
+    alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
+    table = side_force_table(alloc, lim)
+    toggles = EnvironmentToggles(current=True, wind=True, waves=True)
+    dist = record_disturbance_from(cfg, seed, toggles, float(reference.t_s[0]), n)
+    plant, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s, table, 1)
+    ctrl_dist = dist if knows_waves else DisturbanceRecord(**{**dist.__dict__,
+                                                              "waves_on": False})
+    model, _ = _model_functions(hull, ctrl_dist, cfg.thrusters.time_constant_s, table, 1)
+    # the reference padded past its end (the plan's last point held) for the last horizons
+    ref = np.hstack([reference.ref, np.repeat(reference.ref[:, -1:], H, axis=1)])
+    t_all = reference.t_s[0] + np.arange(n + H + 1) * PERIOD_S
+    opti = ca.Opti()
+    X = opti.variable(8, H + 1)
+    U = opti.variable(2, H)
+    p_x0 = opti.parameter(8)
+    p_ref = opti.parameter(3, H)
+    p_t = opti.parameter(1, H)
+    p_flow = opti.parameter(4)
+    p_u0 = opti.parameter(2)
+    F = model.map(H, "serial")
+    opti.subject_to(X[:, 1:] == F(X[:, :-1], U, p_t, ca.repmat(p_flow, 1, H))[0])
+    opti.subject_to(X[:, 0] == p_x0)
+    opti.subject_to(opti.bounded(lim.tau_u_min_N / _KN, U[0, :], lim.tau_u_max_N / _KN))
+    opti.subject_to(opti.bounded(-lim.tau_r_max_Nm / _KN, U[1, :], lim.tau_r_max_Nm / _KN))
+    dU = ca.horzcat(U[:, :1] - p_u0, U[:, 1:] - U[:, :-1])
+    opti.subject_to(opti.bounded(-lim.tau_u_rate_N_s * PERIOD_S / _KN, dU[0, :],
+                                 lim.tau_u_rate_N_s * PERIOD_S / _KN))
+    opti.subject_to(opti.bounded(-lim.tau_r_rate_Nm_s * PERIOD_S / _KN, dU[1, :],
+                                 lim.tau_r_rate_Nm_s * PERIOD_S / _KN))
+    e_al, e_lat = plan_errors(X[0, 1:], X[1, 1:], [p_ref[0, :], p_ref[1, :], p_ref[2, :]])
+    over = ca.fmax(ca.fabs(e_al) - 15.0, 0)
+    opti.minimize((ca.sumsqr(e_lat) + ALONG_WEIGHT * ca.sumsqr(e_al) + 100.0 * ca.sumsqr(over)
+                   + STEP_REGULARISER * _KN**2 * ca.sumsqr(dU)) / H)
+    opti.solver("ipopt", {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6,
+                          "ipopt.print_level": 0, "ipopt.sb": "yes",
+                          "ipopt.mu_strategy": "adaptive", "ipopt.warm_start_init_point": "yes"})
+    s = np.array([ref[0, 0], ref[1, 0], ref[2, 0], 0, 0, 0, 0, 0], dtype=float)
+    u_prev = np.zeros(2)
+    xs, us = [s.copy()], []
+    Xw = np.tile(s[:, None], (1, H + 1))
+    Uw = np.zeros((2, H))
+    failures = 0
+    t_start = time.perf_counter()
+    for k in range(n):
+        opti.set_value(p_x0, s)
+        opti.set_value(p_ref, ref[:, k + 1:k + 1 + H])
+        opti.set_value(p_t, t_all[k:k + H].reshape(1, -1))
+        opti.set_value(p_flow, dist.flow[k])
+        opti.set_value(p_u0, u_prev)
+        opti.set_initial(X, Xw)
+        opti.set_initial(U, Uw)
+        try:
+            sol = opti.solve()
+            Xv, Uv = np.array(sol.value(X)), np.array(sol.value(U)).reshape(2, H)
+        except RuntimeError:
+            failures += 1
+            Xv, Uv = np.array(opti.debug.value(X)), np.array(opti.debug.value(U)).reshape(2, H)
+        u = Uv[:, 0]
+        s = np.array(plant(s, u, t_all[k], dist.flow[k])[0]).ravel()
+        xs.append(s.copy())
+        us.append(u.copy())
+        u_prev = u
+        Xw = np.hstack([Xv[:, 1:], Xv[:, -1:]])
+        Xw[:, 0] = s
+        Uw = np.hstack([Uv[:, 1:], Uv[:, -1:]])
+        if progress is not None:
+            progress(k + 1, n)
+    Xs = np.array(xs).T
+    out = score_mission(Xs[0], Xs[1], reference.ref)
+    out.update(seed=seed, knows_waves=knows_waves, horizon_steps=H, solver_failures=failures,
+               run_s=time.perf_counter() - t_start, t0_s=float(reference.t_s[0]),
+               duration_s=n * PERIOD_S, tau_u_rate_N_s=lim.tau_u_rate_N_s,
+               tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
+    st = Xs.T.copy()
+    st[:, 6:] *= _KN
+    out["states"] = st
+    out["U_N"] = np.array(us) * _KN
+    return out

@@ -1,0 +1,196 @@
+"""The mission oracle (sitl/mission_oracle.py): its reference, its sea, its objectives, its score.
+
+The solves here are short (a few seconds of a straight reference), enough to show that each
+objective does what it names and that the bound tightens and loosens as its inputs say; the
+bound on the demonstration mission itself is a study (`scripts/mission_oracle_study.py`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+import pytest
+
+from autopilot.config import load_config
+from autopilot.flight_log import FlightLogRecord, FlightLogWriter
+from sitl.environment import EnvironmentToggles
+from sitl.oracle import record_disturbance
+
+pytest.importorskip("casadi", reason="the oracle needs CasADi (the study extra)")
+
+from sitl.mission_oracle import (
+    MissionReference,
+    oracle_limits,
+    record_disturbance_from,
+    reference_from_flight_log,
+    score_mission,
+    solve_mission_oracle,
+)
+
+CFG = load_config()
+
+
+def _log(path, n: int, *, t0: float = 0.45, ref_from: int = 2, step: float = 0.1):
+    """A flight log of ``n`` ticks whose reference (x = 2 t north) starts at tick ``ref_from``."""
+    nan = math.nan
+    with FlightLogWriter(path, chunk_rows=7) as w:
+        for k in range(n):
+            vals = {f.name: 0.0 for f in dataclasses.fields(FlightLogRecord)}
+            t = t0 + step * k
+            has = k >= ref_from
+            vals.update(t_s=t, qp_status="solved", x_ref_m=2.0 * t if has else nan,
+                        y_ref_m=0.0 if has else nan, psi_ref_rad=0.0 if has else nan,
+                        u_ref_m_s=2.0 if has else nan, r_ref_rad_s=0.0 if has else nan)
+            w.write(FlightLogRecord(**vals))
+    return path
+
+
+def test_the_reference_is_the_logs_from_its_first_tick_with_one(tmp_path):
+    ref = reference_from_flight_log(_log(tmp_path / "a.log", 40))
+    assert ref.n == 37 and ref.t_s[0] == pytest.approx(0.65)
+    assert np.allclose(ref.ref[0], 2.0 * ref.t_s) and np.allclose(ref.ref[1:], 0.0)
+    short = reference_from_flight_log(tmp_path / "a.log", duration_s=1.0)
+    assert short.n == 10 and short.t_s[-1] == pytest.approx(1.65)
+
+
+def test_a_log_without_a_usable_reference_is_refused_with_the_reason(tmp_path):
+    with pytest.raises(ValueError, match=r"no reference .* LOS \+ PID"):
+        reference_from_flight_log(_log(tmp_path / "none.log", 10, ref_from=10))
+    with pytest.raises(ValueError, match=r"0\.1 s apart"):
+        reference_from_flight_log(_log(tmp_path / "fast.log", 10, step=0.05))
+    for bad in (0.0, -1.0, math.nan, 100.0, "3"):
+        with pytest.raises(ValueError, match="duration_s must be a number of seconds in"):
+            reference_from_flight_log(_log(tmp_path / f"d{bad}.log", 20), duration_s=bad)
+
+
+def test_the_sea_is_the_plants_from_the_references_first_tick():
+    toggles = EnvironmentToggles(current=True, wind=True, waves=False)
+    whole = record_disturbance(CFG, 3, toggles, 25)
+    later = record_disturbance_from(CFG, 3, toggles, 1.5, 10)
+    assert np.allclose(later.flow, whole.flow[15:25])
+    assert not np.allclose(later.flow, whole.flow[:10])
+    for bad in (-0.1, 0.455):
+        with pytest.raises(ValueError, match="t0_s must be a time >= 0 on the plant's"):
+            record_disturbance_from(CFG, 3, toggles, bad, 5)
+
+
+def test_the_score_measures_from_the_legs_and_from_the_plan():
+    t = np.arange(11) * 0.1
+    ref = np.vstack([10.0 + 2.0 * t, np.zeros_like(t), np.zeros_like(t)])  # on leg 1
+    s = score_mission(ref[0], ref[1] + 2.0, ref)  # 2 m east of it: right of a northward plan
+    assert s["rms_path_error_m"] == pytest.approx(2.0)
+    assert s["max_lateral_to_plan_m"] == pytest.approx(2.0)
+    assert s["plan_max_path_error_m"] == pytest.approx(0.0, abs=1e-12)
+    behind = score_mission(ref[0] - 3.0, ref[1], ref)
+    assert behind["max_along_to_plan_m"] == pytest.approx(3.0)
+    assert behind["max_path_error_m"] == pytest.approx(0.0, abs=1e-12)
+
+
+def _straight(duration_s: float, t0_s: float = 10.0, accel_m_s2: float = 0.2
+              ) -> MissionReference:
+    """Gathering way north at ``accel_m_s2`` from rest: the oracle's start (at rest on it)
+    fits."""
+    t = t0_s + np.arange(round(duration_s / 0.1) + 1) * 0.1
+    tau = t - t0_s
+    return MissionReference(t_s=t, ref=np.vstack([accel_m_s2 / 2 * tau**2, 0 * tau, 0 * tau]))
+
+
+def test_bad_arguments_are_named():
+    ref = _straight(0.5)
+    with pytest.raises(ValueError, match="objective must be one of"):
+        solve_mission_oracle(CFG, ref, objective="mean")
+    with pytest.raises(ValueError, match="along_max_m must be a finite distance"):
+        solve_mission_oracle(CFG, ref, along_max_m=0.0)
+    with pytest.raises(ValueError, match="max_iter must be an integer"):
+        solve_mission_oracle(CFG, ref, max_iter=0)
+    with pytest.raises(ValueError, match="waves and calm must be True or False"):
+        solve_mission_oracle(CFG, ref, calm="yes")
+    with pytest.raises(ValueError, match="tau_r_rate_Nm_s must be a finite rate"):
+        oracle_limits(CFG, tau_r_rate_Nm_s=-1.0)
+    with pytest.raises(ValueError, match=r"init must be \(states \(6, 8\)"):
+        solve_mission_oracle(CFG, ref, init=(np.zeros((3, 8)), np.zeros((2, 2))))
+
+
+@pytest.fixture(scope="module")
+def sea_solves():
+    ref = _straight(15.0)
+    rms = solve_mission_oracle(CFG, ref, seed=2, waves=True, objective="rms")
+    mx = solve_mission_oracle(CFG, ref, seed=2, waves=True, objective="max",
+                              init=(rms["states"], rms["U_N"]))
+    return ref, rms, mx
+
+
+def test_in_calm_water_the_oracle_sails_a_straight_plan_exactly():
+    o = solve_mission_oracle(CFG, _straight(5.0), calm=True)
+    assert o["converged"] and o["max_defect"] < 1e-6
+    assert o["max_lateral_to_plan_m"] < 1e-3
+    assert o["max_along_to_plan_m"] < 0.5  # the thrust's ramp and lag from rest
+
+
+def test_each_objective_is_the_best_at_what_it_names(sea_solves):
+    _, rms, mx = sea_solves
+    assert rms["converged"] and mx["converged"]
+    assert rms["max_lateral_to_plan_m"] > 0.01  # the sea pushes the boat off
+    assert mx["max_lateral_to_plan_m"] <= rms["max_lateral_to_plan_m"] + 1e-6
+    assert rms["mean_square_m2"] <= mx["mean_square_m2"] + 1e-9
+    assert mx["max_lateral_to_plan_m"] < rms["max_lateral_to_plan_m"] - 0.01
+
+
+def test_slower_drives_give_a_looser_bound_and_the_limits_hold(sea_solves):
+    ref, rms, _ = sea_solves
+    lim = oracle_limits(CFG, tau_r_rate_Nm_s=50.0)  # next to no steering
+    slow = solve_mission_oracle(CFG, ref, seed=2, waves=True, objective="rms", limits=lim,
+                                init=(rms["states"], rms["U_N"]))
+    assert slow["converged"] and slow["tau_r_rate_Nm_s"] == 50.0
+    assert slow["rms_lateral_to_plan_m"] > 2.0 * rms["rms_lateral_to_plan_m"]
+    du = np.diff(np.vstack([np.zeros((1, 2)), slow["U_N"]]), axis=0)
+    assert np.max(np.abs(du[:, 1])) <= 50.0 * 0.1 + 1e-3  # IPOPT's bound tolerance
+    assert np.max(np.abs(du[:, 0])) <= lim.tau_u_rate_N_s * 0.1 + 1e-3
+
+
+def test_the_drives_shared_rate_holds_on_every_step_when_asked():
+    ref = _straight(5.0, accel_m_s2=1.0)  # hard on the surge: its steps want the box's corners
+    bd, step = CFG.thrusters.spacing_m, CFG.thrusters.thrust_rate_limit_N_s * 0.1
+
+    def diamond(o):
+        du = np.diff(np.vstack([np.zeros((1, 2)), o["U_N"]]), axis=0)
+        return np.abs(du[:, 0]) / 2 + np.abs(du[:, 1]) / bd
+
+    wide = oracle_limits(CFG, tau_u_rate_N_s=8000.0)  # the box beside the drives' 8 kN/s
+    box = solve_mission_oracle(CFG, ref, seed=2, waves=True, objective="rms", limits=wide)
+    shared = solve_mission_oracle(CFG, ref, seed=2, waves=True, objective="rms", limits=wide,
+                                  drive_rates=True, init=(box["states"], box["U_N"]))
+    assert box["converged"] and shared["converged"] and shared["drive_rates"] is True
+    assert np.max(diamond(box)) > step + 1.0  # the box alone uses more than the drives have
+    assert np.max(diamond(shared)) <= step + 1e-3
+    assert shared["mean_square_m2"] >= box["mean_square_m2"] - 1e-9
+    with pytest.raises(ValueError, match="drive_rates must be True or False"):
+        solve_mission_oracle(CFG, ref, drive_rates=1)
+
+
+def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
+    from scripts.mission_oracle_study import main
+
+    log = _log(tmp_path / "plan.log", 20)
+    out = tmp_path / "out"
+    args = ["--reference", str(log), "--duration-s", "1.0", "--seeds", "1", "--runs",
+            "oracle,causal", "--horizon-steps", "5", "--out", str(out)]
+    assert main(args) == 0
+    text = capsys.readouterr().out
+    assert "oracle" in text and "causal" in text and "the plan itself from the legs" in text
+    first = json.loads((out / "causal_s1.json").read_text())
+    assert first["rms"]["horizon_steps"] == 5 and first["rms"]["knows_waves"] is False
+    assert (out / "oracle_s1.npz").exists() and (out / "summary.json").exists()
+    mtime = (out / "oracle_s1.json").stat().st_mtime_ns
+    assert main(args) == 0  # resumed: nothing solved again
+    assert (out / "oracle_s1.json").stat().st_mtime_ns == mtime
+    for bad, phrase in ((["--runs", "oracle,nmpc"], "expected a comma list of"),
+                        (["--seeds", "x"], "expected a range like"),
+                        (["--cruise", "9"], "--cruise must be in"),
+                        (["--horizon-steps", "2"], "--horizon-steps must be in"),
+                        (["--reference", str(tmp_path / "none")], "no such file")):
+        assert main(["--out", str(out), *bad]) == 2
+        assert phrase in capsys.readouterr().err
