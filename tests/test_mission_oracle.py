@@ -194,3 +194,26 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
                         (["--reference", str(tmp_path / "none")], "no such file")):
         assert main(["--out", str(out), *bad]) == 2
         assert phrase in capsys.readouterr().err
+
+
+def test_the_causal_controller_keeps_the_box_and_is_told_the_waves_only_when_asked():
+    """The plumbing of the receding-horizon run on a short plan (a short horizon: what it can
+    do on the mission is the study's, docs/guidance.md "The bound on the mission")."""
+    from sitl.mission_oracle import receding_horizon_run
+
+    ref = _straight(3.0)
+    blind = receding_horizon_run(CFG, ref, seed=2, knows_waves=False, horizon_steps=10)
+    told = receding_horizon_run(CFG, ref, seed=2, knows_waves=True, horizon_steps=10)
+    assert blind["solver_failures"] == 0 and told["solver_failures"] == 0
+    assert blind["knows_waves"] is False and told["knows_waves"] is True
+    assert len(blind["states"]) == ref.n + 1 and len(blind["U_N"]) == ref.n
+    assert np.all(np.isfinite(blind["states"])) and blind["max_lateral_to_plan_m"] < 1.0
+    assert np.max(np.abs(told["U_N"] - blind["U_N"])) > 10.0  # the waves change its moves
+    du = np.diff(np.vstack([np.zeros((1, 2)), blind["U_N"]]), axis=0)
+    lim = oracle_limits(CFG)
+    assert np.max(np.abs(du[:, 1])) <= lim.tau_r_rate_Nm_s * 0.1 + 1e-3
+    assert np.max(np.abs(du[:, 0])) <= lim.tau_u_rate_N_s * 0.1 + 1e-3
+    with pytest.raises(ValueError, match="horizon_steps must be an integer in"):
+        receding_horizon_run(CFG, ref, horizon_steps=2)
+    with pytest.raises(ValueError, match="knows_waves must be True or False"):
+        receding_horizon_run(CFG, ref, knows_waves="no")
