@@ -54,6 +54,7 @@ from sitl.oracle import (
     _require_casadi,
     _steady_thrust_N,
     side_force_table,
+    solve_with_ipopt,
 )
 
 OBJECTIVES = ("rms", "max")
@@ -256,18 +257,7 @@ def solve_mission_oracle(cfg: ExplorerConfig, reference: MissionReference, *, se
     if objective == "max":
         _, e0 = plan_errors(guess[0, 1:], guess[1, 1:], ref[:, 1:])
         opti.set_initial(z, float(np.max(np.abs(e0))))
-    opti.solver("ipopt", {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
-                          "ipopt.acceptable_tol": 1e-6, "ipopt.print_level": 5 if verbose else 0,
-                          "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"})
-    t0 = time.perf_counter()
-    try:
-        sol = opti.solve()
-        status = sol.stats()["return_status"]
-        Xv, Uv = np.array(sol.value(X)), np.array(sol.value(U)).reshape(2, n)
-    except RuntimeError:
-        status = opti.stats()["return_status"]
-        Xv, Uv = np.array(opti.debug.value(X)), np.array(opti.debug.value(U)).reshape(2, n)
-    solve_s = time.perf_counter() - t0
+    status, Xv, Uv, solve_s, iters = solve_with_ipopt(opti, X, U, max_iter, verbose)
     xnext = np.array(F(Xv[:, :-1], Uv, tk, flow)[0])
     out = score_mission(Xv[0], Xv[1], ref)
     ea, el = plan_errors(Xv[0, 1:], Xv[1, 1:], ref[:, 1:])
@@ -277,7 +267,7 @@ def solve_mission_oracle(cfg: ExplorerConfig, reference: MissionReference, *, se
     out.update(objective=objective, seed=seed, waves=waves and not calm, calm=calm,
                ipopt_status=status,
                converged=status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"),
-               iterations=int(opti.stats().get("iter_count", -1)), solve_s=solve_s,
+               iterations=iters, solve_s=solve_s,
                max_defect=float(np.max(np.abs(xnext - Xv[:, 1:]))), along_max_m=along_max_m,
                t0_s=float(reference.t_s[0]), duration_s=n * PERIOD_S, drive_rates=drive_rates,
                tau_u_rate_N_s=lim.tau_u_rate_N_s, tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s,

@@ -340,20 +340,8 @@ def solve_oracle(cfg: ExplorerConfig, scenario: str, *, seed: int = 1, waves: bo
         guess[:, 0] = su.s0
     opti.set_initial(X, guess)
     opti.set_initial(U, uguess)
-    opts = {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
-            "ipopt.acceptable_tol": 1e-6, "ipopt.print_level": 5 if verbose else 0,
-            "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"}
-    opti.solver("ipopt", opts)
     t0 = time.perf_counter()
-    try:
-        sol = opti.solve()
-        status = sol.stats()["return_status"]
-        Xv, Uv = np.array(sol.value(X)), np.array(sol.value(U)).reshape(2, n)
-    except RuntimeError:
-        status = opti.stats()["return_status"]
-        Xv, Uv = np.array(opti.debug.value(X)), np.array(opti.debug.value(U)).reshape(2, n)
-    solve_s = time.perf_counter() - t0
-    iters = int(opti.stats().get("iter_count", -1))
+    status, Xv, Uv, solve_s, iters = solve_with_ipopt(opti, X, U, max_iter, verbose)
     if verbose:
         print({k: round(v, 2) for k, v in opti.stats().items() if k.startswith("t_wall")})
     xnext = np.array(F(Xv[:, :-1], Uv, tk, flow)[0])
@@ -373,6 +361,25 @@ def solve_oracle(cfg: ExplorerConfig, scenario: str, *, seed: int = 1, waves: bo
     st[:, 6:] *= _KN
     out["states"] = st
     return out
+
+
+def solve_with_ipopt(opti, X, U, max_iter: int, verbose: bool = False):
+    """Solve ``opti`` with IPOPT (exact Hessian, MUMPS, tolerance 1e-8): returns (status,
+    X value, U value (2, n), solve seconds, iterations), the last iterate when IPOPT stops
+    without converging."""
+    opti.solver("ipopt", {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-8,
+                          "ipopt.acceptable_tol": 1e-6, "ipopt.print_level": 5 if verbose else 0,
+                          "ipopt.sb": "yes", "ipopt.mu_strategy": "adaptive"})
+    n = U.shape[1]
+    t0 = time.perf_counter()
+    try:
+        sol = opti.solve()
+        status = sol.stats()["return_status"]
+        Xv, Uv = np.array(sol.value(X)), np.array(sol.value(U)).reshape(2, n)
+    except RuntimeError:
+        status = opti.stats()["return_status"]
+        Xv, Uv = np.array(opti.debug.value(X)), np.array(opti.debug.value(U)).reshape(2, n)
+    return status, Xv, Uv, time.perf_counter() - t0, int(opti.stats().get("iter_count", -1))
 
 
 def score_trajectory(su: OracleSetup, X: np.ndarray, U_N: np.ndarray) -> dict:
