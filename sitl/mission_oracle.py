@@ -61,6 +61,11 @@ OBJECTIVES = ("rms", "max")
 ALONG_WEIGHT = 0.1  # weight of e_al² against e_lat² in the "rms" objective
 STEP_REGULARISER = 1e-6  # weight of (ΔU in N or N·m)² against e_lat² in m²
 MAX_TIE_BREAK = 1e-2  # weight of the mean "rms" objective (m²) beside z (m) in "max"
+# The receding-horizon controller's weight (m² per rad²) on 2 (1 − cos ψ_e), ≈ ψ_e²: small
+# beside the position (a 17° swing costs 0.09 m²), but a short horizon without it finds that
+# turning round and sailing astern to the plan's point costs nothing more (measured: seed 1
+# reversed within 10 s and lost the track, 34 m RMS).
+RECEDING_HEADING_WEIGHT = 1.0
 
 
 @dataclass(frozen=True)
@@ -157,9 +162,7 @@ def oracle_limits(cfg: ExplorerConfig, *, tau_u_rate_N_s: float | None = None,
 def plan_errors(x, y, ref):
     """(e_along, e_lat) of positions against the plan's points and headings (m; e_lat > 0 to
     the right of the plan, NED). Works on numpy arrays and CasADi expressions alike."""
-    import casadi as ca
-
-    lib = ca if isinstance(x, ca.MX | ca.SX) else np
+    lib = np if isinstance(x, np.ndarray | float | int) else _require_casadi()
     dx, dy = x - ref[0], y - ref[1]
     c, s = lib.cos(ref[2]), lib.sin(ref[2])
     return c * dx + s * dy, -s * dx + c * dy
@@ -328,9 +331,10 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     causal controller estimates the slowly varying flow) and, with ``knows_waves=False``, no
     waves; with ``knows_waves=True`` the true waves over its horizon (a perfect wave predictor
     of that reach). The along-track bound of the oracle is a penalty here (a hard bound could
-    leave a step infeasible). Returns the metrics of :func:`score_mission`, ``solver_failures``
-    (steps whose solve did not converge; their plan is applied as IPOPT left it) and
-    ``states`` / ``U_N`` as :func:`solve_mission_oracle`'s.
+    leave a step infeasible), and a small heading term (:data:`RECEDING_HEADING_WEIGHT`) keeps
+    a short horizon from sailing astern. Returns the metrics of :func:`score_mission`,
+    ``solver_failures`` (steps whose solve did not converge; their plan is applied as IPOPT
+    left it) and ``states`` / ``U_N`` as :func:`solve_mission_oracle`'s.
     """
     ca = _require_casadi()
     if not isinstance(knows_waves, bool):
@@ -371,7 +375,9 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
                                  lim.tau_r_rate_Nm_s * PERIOD_S / _KN))
     e_al, e_lat = plan_errors(X[0, 1:], X[1, 1:], [p_ref[0, :], p_ref[1, :], p_ref[2, :]])
     over = ca.fmax(ca.fabs(e_al) - 15.0, 0)
+    heading = 2.0 * ca.sum2(1.0 - ca.cos(X[2, 1:] - p_ref[2, :]))
     opti.minimize((ca.sumsqr(e_lat) + ALONG_WEIGHT * ca.sumsqr(e_al) + 100.0 * ca.sumsqr(over)
+                   + RECEDING_HEADING_WEIGHT * heading
                    + STEP_REGULARISER * _KN**2 * ca.sumsqr(dU)) / H)
     opti.solver("ipopt", {"print_time": False, "ipopt.max_iter": max_iter, "ipopt.tol": 1e-6,
                           "ipopt.print_level": 0, "ipopt.sb": "yes",
