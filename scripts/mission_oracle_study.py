@@ -19,7 +19,8 @@ One JSON per (run, seed) in ``--out`` (skipped when it exists: resumable), then 
 lateral error from the plan and the distance from the mission's legs (RMS / max, m), and the
 plan's own distance from the legs. ``--jobs J`` > 1 runs the (run, seed) jobs on a Dask
 LocalCluster on 127.0.0.1 (the ``study`` extra). An oracle solve of the whole mission at 3 m/s
-takes minutes, a causal run ≈ 10 min, on this 2-core machine.
+takes 4–10 minutes, a causal run ≈ 15 min (over an hour when its solves stop converging), on
+this 2-core machine.
 """
 
 from __future__ import annotations
