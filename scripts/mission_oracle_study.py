@@ -134,6 +134,8 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--cruise must be in [0.5, 6] m/s, got {a.cruise:g}")
         if not 5 <= a.horizon_steps <= 600:
             raise ValueError(f"--horizon-steps must be in [5, 600], got {a.horizon_steps}")
+        if a.duration_s is not None and not (math.isfinite(a.duration_s) and a.duration_s > 0):
+            raise ValueError(f"--duration-s must be a number of seconds > 0, got {a.duration_s:g}")
         if a.jobs < 1:
             raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
         if a.reference is not None and not a.reference.is_file():
@@ -146,6 +148,13 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     a.out.mkdir(parents=True, exist_ok=True)
     ref_path = a.reference or make_plan(a.out, a.cruise)
+    from sitl.mission_oracle import reference_from_flight_log
+
+    try:  # the plan and --duration-s checked before any job starts
+        reference_from_flight_log(ref_path, duration_s=a.duration_s)
+    except ValueError as exc:
+        print(f"mission_oracle_study: {exc}", file=sys.stderr)
+        return 2
     done, jobs = {}, []
     for run in runs:
         for s in seeds:

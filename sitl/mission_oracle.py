@@ -34,6 +34,7 @@ from the plan.
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass
@@ -45,7 +46,7 @@ from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.config import ExplorerConfig
 from autopilot.control.base import InputLimits
 from autopilot.vessel import HullParams
-from sitl.environment import Environment, EnvironmentToggles
+from sitl.environment import EnvironmentToggles
 from sitl.oracle import (
     _KN,
     PERIOD_S,
@@ -53,6 +54,7 @@ from sitl.oracle import (
     _model_functions,
     _require_casadi,
     _steady_thrust_N,
+    record_disturbance,
     side_force_table,
     solve_with_ipopt,
 )
@@ -113,32 +115,6 @@ def reference_from_flight_log(path: str | Path, *, duration_s: float | None = No
     ref = np.vstack([c["x_ref_m"][i0:i1], c["y_ref_m"][i0:i1],
                      np.unwrap(c["psi_ref_rad"][i0:i1])])
     return MissionReference(t_s=np.array(t, dtype=float), ref=ref)
-
-
-def record_disturbance_from(cfg: ExplorerConfig, seed: int, toggles: EnvironmentToggles,
-                            t0_s: float, n_periods: int) -> DisturbanceRecord:
-    """:func:`sitl.oracle.record_disturbance` for periods starting at ``t0_s`` on the plant's
-    clock (a multiple of its internal step): the environment is stepped there from 0, as the
-    plant steps it, and each period's flow is the mean over its internal steps."""
-    from sitl.oracle import record_disturbance
-
-    h = cfg.simulation.integration_step_s
-    k0 = round(t0_s / h)
-    if not (t0_s >= 0.0 and abs(k0 * h - t0_s) < 1e-9):
-        raise ValueError(f"t0_s must be a time >= 0 on the plant's {h} s step, got {t0_s!r}")
-    base = record_disturbance(cfg, seed, toggles, 0)
-    env = Environment(cfg.environment, cfg.vessel, seed=seed, step_s=h, toggles=toggles)
-    for _ in range(k0):
-        env.advance()
-    per = round(PERIOD_S / h)
-    flow = np.zeros((n_periods, 4))
-    for k in range(n_periods):
-        acc = np.zeros(4)
-        for _ in range(per):
-            env.advance()
-            acc += env.flow_velocities_ned_m_s
-        flow[k] = acc / per
-    return DisturbanceRecord(**{**base.__dict__, "flow": flow})
 
 
 def oracle_limits(cfg: ExplorerConfig, *, tau_u_rate_N_s: float | None = None,
@@ -202,7 +178,7 @@ def solve_mission_oracle(cfg: ExplorerConfig, reference: MissionReference, *, se
         raise ValueError(f"waves and calm must be True or False, got {waves!r}, {calm!r}")
     toggles = (EnvironmentToggles.none() if calm
                else EnvironmentToggles(current=True, wind=True, waves=waves))
-    dist = record_disturbance_from(cfg, seed, toggles, float(reference.t_s[0]), n)
+    dist = record_disturbance(cfg, seed, toggles, n, float(reference.t_s[0]))
     step, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s,
                                side_force_table(alloc, lim), 1)
     F = step.map(n, "serial")
@@ -286,8 +262,7 @@ def solve_mission_oracle(cfg: ExplorerConfig, reference: MissionReference, *, se
 def legs_of(mission_ne_m, home_ne_m=(0.0, 0.0)) -> list[tuple[tuple[float, float],
                                                               tuple[float, float]]]:
     """The mission's legs: home → waypoint 1 → … (north, east m)."""
-    pts = [tuple(home_ne_m), *(tuple(p) for p in mission_ne_m)]
-    return [(pts[i], pts[i + 1]) for i in range(len(pts) - 1)]
+    return list(itertools.pairwise([tuple(home_ne_m), *(tuple(p) for p in mission_ne_m)]))
 
 
 def score_mission(x: np.ndarray, y: np.ndarray, ref: np.ndarray, mission_ne_m=None) -> dict:
@@ -347,7 +322,7 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
     table = side_force_table(alloc, lim)
     toggles = EnvironmentToggles(current=True, wind=True, waves=True)
-    dist = record_disturbance_from(cfg, seed, toggles, float(reference.t_s[0]), n)
+    dist = record_disturbance(cfg, seed, toggles, n, float(reference.t_s[0]))
     plant, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s, table, 1)
     ctrl_dist = dist if knows_waves else DisturbanceRecord(**{**dist.__dict__,
                                                               "waves_on": False})

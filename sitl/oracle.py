@@ -94,11 +94,17 @@ class DisturbanceRecord:
 
 
 def record_disturbance(cfg: ExplorerConfig, seed: int, toggles: EnvironmentToggles,
-                       n_periods: int) -> DisturbanceRecord:
+                       n_periods: int, t0_s: float = 0.0) -> DisturbanceRecord:
     """Step an :class:`Environment` exactly as the plant does (its seed, its internal step) and
-    record the flow velocities per period; copy the wave components."""
+    record the flow velocities per period, the periods starting at ``t0_s`` on the plant's
+    clock (a time >= 0 on its internal step); copy the wave components."""
     h = cfg.simulation.integration_step_s
+    k0 = round(t0_s / h) if isinstance(t0_s, float | int) and math.isfinite(t0_s) else -1
+    if not (k0 >= 0 and abs(k0 * h - t0_s) < 1e-9):
+        raise ValueError(f"t0_s must be a time >= 0 on the plant's {h} s step, got {t0_s!r}")
     env = Environment(cfg.environment, cfg.vessel, seed=seed, step_s=h, toggles=toggles)
+    for _ in range(k0):
+        env.advance()
     per = round(PERIOD_S / h)
     flow = np.zeros((n_periods, 4))
     for k in range(n_periods):

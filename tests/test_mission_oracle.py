@@ -24,7 +24,6 @@ pytest.importorskip("casadi", reason="the oracle needs CasADi (the study extra)"
 from sitl.mission_oracle import (
     MissionReference,
     oracle_limits,
-    record_disturbance_from,
     reference_from_flight_log,
     score_mission,
     solve_mission_oracle,
@@ -69,12 +68,12 @@ def test_a_log_without_a_usable_reference_is_refused_with_the_reason(tmp_path):
 def test_the_sea_is_the_plants_from_the_references_first_tick():
     toggles = EnvironmentToggles(current=True, wind=True, waves=False)
     whole = record_disturbance(CFG, 3, toggles, 25)
-    later = record_disturbance_from(CFG, 3, toggles, 1.5, 10)
+    later = record_disturbance(CFG, 3, toggles, 10, 1.5)
     assert np.allclose(later.flow, whole.flow[15:25])
     assert not np.allclose(later.flow, whole.flow[:10])
-    for bad in (-0.1, 0.455):
+    for bad in (-0.1, 0.455, math.nan, "1"):
         with pytest.raises(ValueError, match="t0_s must be a time >= 0 on the plant's"):
-            record_disturbance_from(CFG, 3, toggles, bad, 5)
+            record_disturbance(CFG, 3, toggles, 5, bad)
 
 
 def test_the_score_measures_from_the_legs_and_from_the_plan():
@@ -191,6 +190,11 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
                         (["--seeds", "x"], "expected a range like"),
                         (["--cruise", "9"], "--cruise must be in"),
                         (["--horizon-steps", "2"], "--horizon-steps must be in"),
+                        (["--duration-s", "-1"], "--duration-s must be a number of seconds"),
+                        (["--duration-s", "nan"], "--duration-s must be a number of seconds"),
+                        (["--jobs", "0"], "--jobs must be >= 1"),
+                        (["--reference", str(log), "--duration-s", "60"],
+                         "duration_s must be a number of seconds in"),
                         (["--reference", str(tmp_path / "none")], "no such file")):
         assert main(["--out", str(out), *bad]) == 2
         assert phrase in capsys.readouterr().err
