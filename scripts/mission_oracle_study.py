@@ -2,7 +2,7 @@
 (sitl/mission_oracle.py; docs/guidance.md, "The bound on the mission").
 
     .venv/bin/python scripts/mission_oracle_study.py [--cruise 3] [--seeds 1-3]
-        [--runs oracle,causal,preview] [--horizon-steps 60] [--max] [--drive-rates]
+        [--runs oracle,causal,held,preview,preview:20] [--horizon-steps 60] [--max] [--drive-rates]
         [--reference FLIGHT_LOG] [--duration-s S] [--out results/mission_oracle] [--jobs J]
 
 The plan is the calm-water plan at the cruise speed (``usv-demo --inprocess --calm --nav truth
@@ -13,7 +13,10 @@ Per seed, in the seed's default sea on the plant's clock from the plan's first t
   ``--max`` also the least max lateral error, started from that solution;
 * ``causal``: a nonlinear MPC on the same model from the true state, ``--horizon-steps``
   periods ahead, told the present current and wind but no waves;
-* ``preview``: the same, told the true waves over its horizon.
+* ``held``: the same, its model given the waves' mean load of the last period, held over the
+  horizon (a perfect disturbance observer, no forecast: the RDO-MPC's assumption);
+* ``preview``: the same, told the true waves over its horizon; ``preview:P`` over its first P
+  periods only, their last load then held (the reach a wave predictor would need).
 
 One JSON per (run, seed) in ``--out`` (skipped when it exists: resumable), then a table of the
 lateral error from the plan and the distance from the mission's legs (RMS / max, m), and the
@@ -37,16 +40,28 @@ import numpy as np
 from scripts.loiter_study import parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 
-RUNS = ("oracle", "causal", "preview")
+RUNS = ("oracle", "causal", "held", "preview")
 KEYS = ("rms_lateral_to_plan_m", "max_lateral_to_plan_m", "rms_path_error_m", "max_path_error_m")
+
+
+def preview_reach(run: str) -> int | None:
+    """The forecast's reach in periods of a ``preview:P`` run; None for every other run."""
+    head, _, tail = run.partition(":")
+    return int(tail) if head == "preview" and tail.isdigit() and int(tail) >= 1 else None
 
 
 def parse_runs(text: str) -> list[str]:
     runs = [r.strip() for r in text.split(",") if r.strip()]
-    bad = [r for r in runs if r not in RUNS]
+    bad = [r for r in runs if r not in RUNS and preview_reach(r) is None]
     if not runs or bad:
-        raise ValueError(f"runs {text!r}: expected a comma list of {', '.join(RUNS)}")
+        raise ValueError(f"runs {text!r}: expected a comma list of {', '.join(RUNS)} or "
+                         f"preview:P (the waves known P >= 1 periods ahead)")
     return runs
+
+
+def run_file_stem(run: str) -> str:
+    """``preview:20`` → ``preview-p20`` (a file name without the colon)."""
+    return run.replace(":", "-p")
 
 
 def make_plan(out: Path, cruise_m_s: float) -> Path:
@@ -97,12 +112,17 @@ def one_job(job: tuple) -> dict:
                                 U_N=m.pop("U_N"))
             res["max"] = m
     else:
-        o = receding_horizon_run(cfg, ref, seed=seed, knows_waves=run == "preview",
+        reach = preview_reach(run)
+        o = receding_horizon_run(cfg, ref, seed=seed,
+                                 knows_waves=run == "preview" or reach is not None,
+                                 holds_wave_load=run == "held", preview_steps=reach,
                                  horizon_steps=horizon)
         states, u = o.pop("states"), o.pop("U_N")
+        o.pop("wave_load_held", None)
         res["rms"] = o
-    np.savez_compressed(Path(out) / f"{run}_s{seed}.npz", states=states, U_N=u)
-    write_json(str(Path(out) / f"{run}_s{seed}.json"), res)
+    stem = run_file_stem(run)
+    np.savez_compressed(Path(out) / f"{stem}_s{seed}.npz", states=states, U_N=u)
+    write_json(str(Path(out) / f"{stem}_s{seed}.json"), res)
     return res
 
 
@@ -116,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="1-3")
     ap.add_argument("--runs", default=",".join(RUNS))
     ap.add_argument("--horizon-steps", type=int, default=60,
-                    help="causal / preview: periods of 0.1 s ahead (default 60, the RDO-MPC's)")
+                    help="causal / held / preview: periods of 0.1 s ahead "
+                         "(default 60, the RDO-MPC's)")
     ap.add_argument("--max", action="store_true",
                     help="oracle: also the least max lateral error")
     ap.add_argument("--drive-rates", action="store_true",
@@ -134,6 +155,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--cruise must be in [0.5, 6] m/s, got {a.cruise:g}")
         if not 5 <= a.horizon_steps <= 600:
             raise ValueError(f"--horizon-steps must be in [5, 600], got {a.horizon_steps}")
+        far = [r for r in runs if (preview_reach(r) or 0) > a.horizon_steps]
+        if far:
+            raise ValueError(f"{far[0]}: the forecast's reach must be within --horizon-steps "
+                             f"({a.horizon_steps})")
         if a.duration_s is not None and not (math.isfinite(a.duration_s) and a.duration_s > 0):
             raise ValueError(f"--duration-s must be a number of seconds > 0, got {a.duration_s:g}")
         if a.jobs < 1:
@@ -158,7 +183,7 @@ def main(argv: list[str] | None = None) -> int:
     done, jobs = {}, []
     for run in runs:
         for s in seeds:
-            f = a.out / f"{run}_s{s}.json"
+            f = a.out / f"{run_file_stem(run)}_s{s}.json"
             if f.exists():
                 done[(run, s)] = json.loads(f.read_text())
             else:

@@ -292,7 +292,8 @@ def score_mission(x: np.ndarray, y: np.ndarray, ref: np.ndarray, mission_ne_m=No
 
 
 def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
-                         knows_waves: bool = False, horizon_steps: int = 60,
+                         knows_waves: bool = False, holds_wave_load: bool = False,
+                         preview_steps: int | None = None, horizon_steps: int = 60,
                          limits: InputLimits | None = None, max_iter: int = 100,
                          progress=None) -> dict:
     """A causal nonlinear MPC on the oracle's own model, in closed loop with that model: what
@@ -305,17 +306,37 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     Its model has the current and wind of the present period held over the horizon (a
     causal controller estimates the slowly varying flow) and, with ``knows_waves=False``, no
     waves; with ``knows_waves=True`` the true waves over its horizon (a perfect wave predictor
-    of that reach). The along-track bound of the oracle is a penalty here (a hard bound could
-    leave a step infeasible), and a small heading term (:data:`RECEDING_HEADING_WEIGHT`) keeps
-    a short horizon from sailing astern. Returns the metrics of :func:`score_mission`,
-    ``solver_failures`` (steps whose solve did not converge; their plan is applied as IPOPT
-    left it) and ``states`` / ``U_N`` as :func:`solve_mission_oracle`'s.
+    of that reach), or with ``preview_steps`` = P < ``horizon_steps`` over its first P periods
+    only, the waves' load of the last of them then held in the body frame (a perfect predictor
+    of P periods' reach). With ``holds_wave_load=True`` (and ``knows_waves=False``) its model
+    has, in place of the waves, the waves' mean load of the last period in the body frame,
+    held over the horizon: what a perfect disturbance observer gives a controller that assumes
+    today's disturbance lasts, as the RDO-MPC's incremental model does. The along-track bound
+    of the oracle is a penalty here (a hard bound could leave a step infeasible), and a small
+    heading term (:data:`RECEDING_HEADING_WEIGHT`) keeps a short horizon from sailing astern.
+    Returns the metrics of :func:`score_mission`, ``solver_failures`` (steps whose solve did
+    not converge; their plan is applied as IPOPT left it), ``states`` / ``U_N`` as
+    :func:`solve_mission_oracle`'s and, with ``holds_wave_load``, ``wave_load_held`` (n, 3):
+    the load (X N, Y N, N N·m; body frame) its model held at each step.
     """
     ca = _require_casadi()
     if not isinstance(knows_waves, bool):
         raise ValueError(f"knows_waves must be True or False, got {knows_waves!r}")
+    if not isinstance(holds_wave_load, bool):
+        raise ValueError(f"holds_wave_load must be True or False, got {holds_wave_load!r}")
+    if knows_waves and holds_wave_load:
+        raise ValueError("knows_waves and holds_wave_load exclude each other: a controller told "
+                         "the waves over its horizon has no need to hold the last period's load")
     if not (isinstance(horizon_steps, int) and 5 <= horizon_steps <= 600):
         raise ValueError(f"horizon_steps must be an integer in [5, 600], got {horizon_steps!r}")
+    if preview_steps is not None:
+        if not knows_waves:
+            raise ValueError("preview_steps is the reach of the wave forecast: it needs "
+                             "knows_waves=True")
+        if not (isinstance(preview_steps, int) and not isinstance(preview_steps, bool)
+                and 1 <= preview_steps <= horizon_steps):
+            raise ValueError(f"preview_steps must be an integer in [1, horizon_steps = "
+                             f"{horizon_steps}], got {preview_steps!r}")
     lim = limits or oracle_limits(cfg)
     n, H = reference.n, horizon_steps
     hull = HullParams.from_config(cfg.vessel)
@@ -326,7 +347,17 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     plant, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s, table, 1)
     ctrl_dist = dist if knows_waves else DisturbanceRecord(**{**dist.__dict__,
                                                               "waves_on": False})
-    model, _ = _model_functions(hull, ctrl_dist, cfg.thrusters.time_constant_s, table, 1)
+    model, _ = _model_functions(hull, ctrl_dist, cfg.thrusters.time_constant_s, table, 1,
+                                body_load=holds_wave_load)
+    # the controller's estimate of the waves' load: the plant's mean env load over the last
+    # period less the wave-free model's, from the same state and move (N, N, N·m; body frame)
+    P = H if preview_steps is None else preview_steps
+    calm_dist = DisturbanceRecord(**{**dist.__dict__, "waves_on": False})
+    calm_model = _model_functions(hull, calm_dist, cfg.thrusters.time_constant_s, table, 1)[0] \
+        if holds_wave_load or P < H else None
+    # past the forecast's reach: the wave-free model with the last forecast load held
+    beyond = _model_functions(hull, calm_dist, cfg.thrusters.time_constant_s, table, 1,
+                              body_load=True)[0] if P < H else None
     # the reference padded past its end (the plan's last point held) for the last horizons
     ref = np.hstack([reference.ref, np.repeat(reference.ref[:, -1:], H, axis=1)])
     t_all = reference.t_s[0] + np.arange(n + H + 1) * PERIOD_S
@@ -338,8 +369,19 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     p_t = opti.parameter(1, H)
     p_flow = opti.parameter(4)
     p_u0 = opti.parameter(2)
-    F = model.map(H, "serial")
-    opti.subject_to(X[:, 1:] == F(X[:, :-1], U, p_t, ca.repmat(p_flow, 1, H))[0])
+    p_load = opti.parameter(3)
+    F = model.map(P, "serial")
+    args = [X[:, :P], U[:, :P], p_t[:, :P], ca.repmat(p_flow, 1, P)]
+    if holds_wave_load:
+        args.append(ca.repmat(p_load, 1, P))
+    opti.subject_to(X[:, 1:P + 1] == F(*args)[0])
+    if P < H:
+        xl, ul, tl = X[:, P - 1], U[:, P - 1], p_t[:, P - 1]
+        last = (model(xl, ul, tl, p_flow)[1] - calm_model(xl, ul, tl, p_flow)[1])
+        G = beyond.map(H - P, "serial")
+        opti.subject_to(X[:, P + 1:] == G(X[:, P:-1], U[:, P:], p_t[:, P:],
+                                          ca.repmat(p_flow, 1, H - P),
+                                          ca.repmat(last, 1, H - P))[0])
     opti.subject_to(X[:, 0] == p_x0)
     opti.subject_to(opti.bounded(lim.tau_u_min_N / _KN, U[0, :], lim.tau_u_max_N / _KN))
     opti.subject_to(opti.bounded(-lim.tau_r_max_Nm / _KN, U[1, :], lim.tau_r_max_Nm / _KN))
@@ -363,9 +405,13 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     Xw = np.tile(s[:, None], (1, H + 1))
     Uw = np.zeros((2, H))
     failures = 0
+    wave_load = np.zeros(3)
+    held_loads = []
     t_start = time.perf_counter()
     for k in range(n):
         opti.set_value(p_x0, s)
+        opti.set_value(p_load, wave_load)
+        held_loads.append(wave_load.copy())
         opti.set_value(p_ref, ref[:, k + 1:k + 1 + H])
         opti.set_value(p_t, t_all[k:k + H].reshape(1, -1))
         opti.set_value(p_flow, dist.flow[k])
@@ -379,7 +425,10 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
             failures += 1
             Xv, Uv = np.array(opti.debug.value(X)), np.array(opti.debug.value(U)).reshape(2, H)
         u = Uv[:, 0]
-        s = np.array(plant(s, u, t_all[k], dist.flow[k])[0]).ravel()
+        s_next, load_true = plant(s, u, t_all[k], dist.flow[k])
+        if holds_wave_load:
+            wave_load = np.array(load_true - calm_model(s, u, t_all[k], dist.flow[k])[1]).ravel()
+        s = np.array(s_next).ravel()
         xs.append(s.copy())
         us.append(u.copy())
         u_prev = u
@@ -390,7 +439,8 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
             progress(k + 1, n)
     Xs = np.array(xs).T
     out = score_mission(Xs[0], Xs[1], reference.ref)
-    out.update(seed=seed, knows_waves=knows_waves, horizon_steps=H, solver_failures=failures,
+    out.update(seed=seed, knows_waves=knows_waves, holds_wave_load=holds_wave_load,
+               preview_steps=P if knows_waves else 0, horizon_steps=H, solver_failures=failures,
                run_s=time.perf_counter() - t_start, t0_s=float(reference.t_s[0]),
                duration_s=n * PERIOD_S, tau_u_rate_N_s=lim.tau_u_rate_N_s,
                tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
@@ -398,4 +448,6 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     st[:, 6:] *= _KN
     out["states"] = st
     out["U_N"] = np.array(us) * _KN
+    if holds_wave_load:
+        out["wave_load_held"] = np.array(held_loads)
     return out

@@ -132,8 +132,13 @@ def side_force_table(alloc: Allocator, limits: InputLimits, n_u: int = 29, n_r: 
 
 
 def _model_functions(hull: HullParams, dist: DisturbanceRecord, lag_s: float,
-                     table: tuple, substeps: int):
-    """CasADi functions of one period: step(s, U, t0, flow) -> (s_next, mean env load)."""
+                     table: tuple, substeps: int, *, body_load: bool = False):
+    """CasADi functions of one period: step(s, U, t0, flow) -> (s_next, mean env load).
+
+    With ``body_load`` the step takes a fifth input, a load (X N, Y N, N N·m) in the body frame
+    held over the period and added to the environment's (a disturbance estimate held by a
+    causal controller, :func:`sitl.mission_oracle.receding_horizon_run`); the mean env load
+    returned includes it."""
     ca = _require_casadi()
     p = hull
     m, xg = p.mass_kg, p.x_g_m
@@ -186,11 +191,13 @@ def _model_functions(hull: HullParams, dist: DisturbanceRecord, lag_s: float,
             fn += 2.0 * sb * cb * sn_ + ddn * 2.0 * sb * cb * env2
         return fx, fy, fn
 
-    def rhs(t, st, U, flow):
+    def rhs(t, st, U, flow, held):
         x, y, psi, u, v, r, au, ar = (st[i] for i in range(8))
         tu, tr = au * _KN, ar * _KN
         tvv = tv_fn(ca.vertcat(au, ar)) * _KN
         ex, ey, en = env_load(t, x, y, psi, u, v, r, flow)
+        if held is not None:
+            ex, ey, en = ex + held[0], ey + held[1], en + held[2]
         c13 = -cv * v - cr * r
         c23 = cu * u
         fu = tu + ex - c13 * r - (p.x_u_kg_s + p.x_uu_kg_m * ca.fabs(u)) * u
@@ -207,18 +214,20 @@ def _model_functions(hull: HullParams, dist: DisturbanceRecord, lag_s: float,
     U = ca.SX.sym("U", 2)
     t0 = ca.SX.sym("t0")
     flow = ca.SX.sym("flow", 4)
+    held = ca.SX.sym("load", 3) if body_load else None
     h = PERIOD_S / substeps
     xk = st
     load = ca.SX.zeros(3)
     for j in range(substeps):
         t = t0 + j * h
-        k1, l1 = rhs(t, xk, U, flow)
-        k2, l2 = rhs(t + h / 2, xk + h / 2 * k1, U, flow)
-        k3, l3 = rhs(t + h / 2, xk + h / 2 * k2, U, flow)
-        k4, l4 = rhs(t + h, xk + h * k3, U, flow)
+        k1, l1 = rhs(t, xk, U, flow, held)
+        k2, l2 = rhs(t + h / 2, xk + h / 2 * k1, U, flow, held)
+        k3, l3 = rhs(t + h / 2, xk + h / 2 * k2, U, flow, held)
+        k4, l4 = rhs(t + h, xk + h * k3, U, flow, held)
         xk = xk + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
         load = load + (l1 + 2 * l2 + 2 * l3 + l4) / (6 * substeps)
-    step = ca.Function("oracle_step", [st, U, t0, flow], [xk, load])
+    inputs = [st, U, t0, flow] + ([held] if body_load else [])
+    step = ca.Function("oracle_step", inputs, [xk, load])
     return step, tv_fn
 
 

@@ -8,6 +8,7 @@ bound on the demonstration mission itself is a study (`scripts/mission_oracle_st
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import json
 import math
 
@@ -176,17 +177,26 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     log = _log(tmp_path / "plan.log", 20)
     out = tmp_path / "out"
     args = ["--reference", str(log), "--duration-s", "1.0", "--seeds", "1", "--runs",
-            "oracle,causal", "--horizon-steps", "5", "--out", str(out)]
+            "oracle,causal,held,preview:3", "--horizon-steps", "5", "--out", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "oracle" in text and "causal" in text and "the plan itself from the legs" in text
+    assert "held" in text and "preview:3" in text
     first = json.loads((out / "causal_s1.json").read_text())
     assert first["rms"]["horizon_steps"] == 5 and first["rms"]["knows_waves"] is False
+    held = json.loads((out / "held_s1.json").read_text())["rms"]
+    assert held["holds_wave_load"] is True and held["knows_waves"] is False
+    reach = json.loads((out / "preview-p3_s1.json").read_text())["rms"]
+    assert reach["knows_waves"] is True and reach["preview_steps"] == 3
     assert (out / "oracle_s1.npz").exists() and (out / "summary.json").exists()
     mtime = (out / "oracle_s1.json").stat().st_mtime_ns
     assert main(args) == 0  # resumed: nothing solved again
     assert (out / "oracle_s1.json").stat().st_mtime_ns == mtime
     for bad, phrase in ((["--runs", "oracle,nmpc"], "expected a comma list of"),
+                        (["--runs", "preview:0"], "expected a comma list of"),
+                        (["--runs", "preview:x"], "expected a comma list of"),
+                        (["--runs", "preview:9", "--horizon-steps", "5"],
+                         "preview:9: the forecast's reach must be within --horizon-steps"),
                         (["--seeds", "x"], "expected a range like"),
                         (["--cruise", "9"], "--cruise must be in"),
                         (["--horizon-steps", "2"], "--horizon-steps must be in"),
@@ -221,3 +231,120 @@ def test_the_causal_controller_keeps_the_box_and_is_told_the_waves_only_when_ask
         receding_horizon_run(CFG, ref, horizon_steps=2)
     with pytest.raises(ValueError, match="knows_waves must be True or False"):
         receding_horizon_run(CFG, ref, knows_waves="no")
+
+
+def test_a_held_body_load_moves_the_hull_as_the_waves_load_it_stands_for():
+    """The held-load model (``_model_functions(..., body_load=True)``, the ``held`` causal run):
+    the waves' mean load over a period, taken off the sea and held in the body frame, moves the
+    hull over that period as the waves did, within what the load's change inside the period
+    explains; the same load with its sign or its axes wrong does not."""
+    from autopilot.allocation import Allocator, ThrusterGeometry
+    from autopilot.vessel import HullParams
+    from sitl.oracle import _model_functions, side_force_table
+
+    lim = oracle_limits(CFG)
+    hull = HullParams.from_config(CFG.vessel)
+    table = side_force_table(Allocator(ThrusterGeometry.from_config(CFG.thrusters)), lim)
+    sea = record_disturbance(CFG, 2, EnvironmentToggles(current=True, wind=True, waves=True), 40)
+    calm = dataclasses.replace(sea, waves_on=False)
+    lag = CFG.thrusters.time_constant_s
+    wavy, _ = _model_functions(hull, sea, lag, table, 1)
+    flat, _ = _model_functions(hull, calm, lag, table, 1)
+    held, _ = _model_functions(hull, calm, lag, table, 1, body_load=True)
+    moved = []
+    for k, psi in ((5, 0.3), (17, 2.5), (33, -1.9)):  # three headings, three moments
+        s = np.array([3.0, -2.0, psi, 3.0, 0.2, 0.05, 6.0, 1.5])  # forces in kN
+        u = np.array([6.2, 1.2])
+        t = 0.1 * k
+        with_waves, load_all = (np.array(v).ravel() for v in wavy(s, u, t, sea.flow[k]))
+        _, load_flat = flat(s, u, t, sea.flow[k])
+        wave_load = load_all - np.array(load_flat).ravel()
+        assert np.max(np.abs(wave_load)) > 500.0  # a real wave load (N, N·m)
+        same = np.array(held(s, u, t, sea.flow[k], wave_load)[0]).ravel()
+        wrong_sign = np.array(held(s, u, t, sea.flow[k], -wave_load)[0]).ravel()
+        swapped = np.array(held(s, u, t, sea.flow[k], wave_load[[1, 0, 2]])[0]).ravel()
+        err = np.abs(same[3:6] - with_waves[3:6])
+        moved.append(np.abs(with_waves[3:6] - np.array(flat(s, u, t, sea.flow[k])[0]).ravel()[3:6]))
+        # the velocities over 0.1 s within a tenth of what the waves changed them by
+        assert np.all(err <= 0.1 * moved[-1] + 1e-9), (err, moved[-1])
+        assert np.max(np.abs(wrong_sign[3:6] - with_waves[3:6])) > 5 * np.max(err)
+        assert np.max(np.abs(swapped[3:6] - with_waves[3:6])) > 5 * np.max(err)
+
+
+def test_the_held_load_controller_is_neither_blind_nor_told_the_forecast():
+    from sitl.mission_oracle import receding_horizon_run
+
+    ref = _straight(3.0)
+    blind = receding_horizon_run(CFG, ref, seed=2, horizon_steps=10)
+    held = receding_horizon_run(CFG, ref, seed=2, holds_wave_load=True, horizon_steps=10)
+    told = receding_horizon_run(CFG, ref, seed=2, knows_waves=True, horizon_steps=10)
+    assert held["solver_failures"] == 0
+    assert held["holds_wave_load"] is True and blind["holds_wave_load"] is False
+    assert held["knows_waves"] is False
+    # its first move is blind's (no load seen yet), its later moves answer the load it holds
+    assert np.allclose(held["U_N"][0], blind["U_N"][0], atol=1e-3)
+    assert np.max(np.abs(held["U_N"] - blind["U_N"])) > 10.0
+    assert np.max(np.abs(held["U_N"] - told["U_N"])) > 10.0
+    # what it held at step k is the waves' mean load over step k − 1, from the state and move
+    # of that step (the sea's load less the wave-free model's)
+    from autopilot.allocation import Allocator, ThrusterGeometry
+    from autopilot.vessel import HullParams
+    from sitl.oracle import _model_functions, side_force_table
+
+    lim = oracle_limits(CFG)
+    table = side_force_table(Allocator(ThrusterGeometry.from_config(CFG.thrusters)), lim)
+    hull, lag = HullParams.from_config(CFG.vessel), CFG.thrusters.time_constant_s
+    sea = record_disturbance(CFG, 2, EnvironmentToggles(current=True, wind=True, waves=True),
+                             ref.n, float(ref.t_s[0]))
+    wavy, _ = _model_functions(hull, sea, lag, table, 1)
+    flat, _ = _model_functions(hull, dataclasses.replace(sea, waves_on=False), lag, table, 1)
+    st = held["states"].copy()
+    st[:, 6:] /= 1000.0  # the model's forces are in kN
+    loads = held["wave_load_held"]
+    assert loads.shape == (ref.n, 3) and np.all(loads[0] == 0.0)
+    for k in (1, ref.n // 2, ref.n - 1):
+        t = float(ref.t_s[0]) + 0.1 * (k - 1)
+        u = held["U_N"][k - 1] / 1000.0
+        true = (np.array(wavy(st[k - 1], u, t, sea.flow[k - 1])[1]).ravel()
+                - np.array(flat(st[k - 1], u, t, sea.flow[k - 1])[1]).ravel())
+        assert np.max(np.abs(true)) > 100.0
+        assert np.allclose(loads[k], true, rtol=1e-6, atol=1e-3)
+    assert "wave_load_held" not in blind
+    with pytest.raises(ValueError, match="holds_wave_load must be True or False"):
+        receding_horizon_run(CFG, ref, holds_wave_load=1)
+    with pytest.raises(ValueError, match="knows_waves and holds_wave_load exclude each other"):
+        receding_horizon_run(CFG, ref, knows_waves=True, holds_wave_load=True)
+
+
+def test_the_forecasts_reach_ends_where_it_is_asked_to():
+    """``preview_steps``: the waves known over the first P periods, then their last load held.
+    The whole horizon is the full forecast; a shorter reach plans otherwise, and only a reach
+    the horizon holds is allowed."""
+    from sitl.mission_oracle import receding_horizon_run
+
+    ref = _straight(3.0)
+
+    def run(**kw):
+        return receding_horizon_run(CFG, ref, seed=2, horizon_steps=10, **kw)
+
+    told = run(knows_waves=True)
+    whole = run(knows_waves=True, preview_steps=10)
+    assert told["preview_steps"] == 10 and run()["preview_steps"] == 0
+    assert np.allclose(whole["U_N"], told["U_N"], atol=1e-6)
+
+    def off(r):  # RMS distance of a run's moves from the full forecast's (N, N·m)
+        return float(np.sqrt(np.mean((r["U_N"] - told["U_N"]) ** 2)))
+
+    # the longer the reach, the nearer the moves to the full forecast's (measured: blind
+    # 6.1, held 5.0, reach 1 3.9, 2 2.8, 5 0.75)
+    runs = [run(), run(holds_wave_load=True)] + [run(knows_waves=True, preview_steps=p)
+                                                 for p in (1, 2, 5)]
+    assert all(r["solver_failures"] == 0 for r in runs)
+    d = [off(r) for r in runs]
+    assert all(a > b for a, b in itertools.pairwise(d)) and d[-1] > 0.1, d
+    for bad in (0, 11, 2.0, True):
+        with pytest.raises(ValueError, match=r"preview_steps must be an integer in \[1, "):
+            receding_horizon_run(CFG, ref, knows_waves=True, preview_steps=bad,
+                                 horizon_steps=10)
+    with pytest.raises(ValueError, match="preview_steps is the reach of the wave forecast"):
+        receding_horizon_run(CFG, ref, preview_steps=3, horizon_steps=10)
