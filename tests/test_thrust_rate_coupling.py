@@ -78,7 +78,10 @@ def test_with_the_coupling_the_allocation_delivers_what_the_mpc_plans(cfg):
     results = {}
     for coupled in (False, True):
         du = _first_move(cfg, coupled, u_prev)
-        assert du[0] <= 0.0 and du[1] < 0.0  # turn back, and brake if it can
+        # turn back, and brake if it can: with the coupling the yaw takes the whole budget and
+        # the surge move is zero to the solver's rounding (+2e-12 N seen on an AMD EPYC host),
+        # so "not ahead" is within 1e-6 N
+        assert du[0] <= 1e-6 and du[1] < 0.0
         got = alloc.allocate(0.1, *(u_prev + du), prev=prev, dt_s=0.1)
         results[coupled] = (a * abs(du[0]) + b * abs(du[1]), got.tau_u_N - (u_prev + du)[0],
                             got.tau_r_Nm - (u_prev + du)[1])
