@@ -34,6 +34,7 @@ from the plan.
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import math
 import time
@@ -50,7 +51,6 @@ from sitl.environment import EnvironmentToggles
 from sitl.oracle import (
     _KN,
     PERIOD_S,
-    DisturbanceRecord,
     _model_functions,
     _require_casadi,
     _steady_thrust_N,
@@ -344,20 +344,19 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     table = side_force_table(alloc, lim)
     toggles = EnvironmentToggles(current=True, wind=True, waves=True)
     dist = record_disturbance(cfg, seed, toggles, n, float(reference.t_s[0]))
-    plant, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s, table, 1)
-    ctrl_dist = dist if knows_waves else DisturbanceRecord(**{**dist.__dict__,
-                                                              "waves_on": False})
-    model, _ = _model_functions(hull, ctrl_dist, cfg.thrusters.time_constant_s, table, 1,
+    lag = cfg.thrusters.time_constant_s
+    plant, _ = _model_functions(hull, dist, lag, table, 1)
+    calm_dist = dataclasses.replace(dist, waves_on=False)
+    model, _ = _model_functions(hull, dist if knows_waves else calm_dist, lag, table, 1,
                                 body_load=holds_wave_load)
-    # the controller's estimate of the waves' load: the plant's mean env load over the last
-    # period less the wave-free model's, from the same state and move (N, N, N·m; body frame)
     P = H if preview_steps is None else preview_steps
-    calm_dist = DisturbanceRecord(**{**dist.__dict__, "waves_on": False})
-    calm_model = _model_functions(hull, calm_dist, cfg.thrusters.time_constant_s, table, 1)[0] \
+    # the wave-free model: with it the waves' load is the plant's (or the forecast's) mean env
+    # load over a period less this model's, from the same state and move (N, N, N·m; body
+    # frame); past the forecast's reach, the same with the last forecast load held
+    calm_model = _model_functions(hull, calm_dist, lag, table, 1)[0] \
         if holds_wave_load or P < H else None
-    # past the forecast's reach: the wave-free model with the last forecast load held
-    beyond = _model_functions(hull, calm_dist, cfg.thrusters.time_constant_s, table, 1,
-                              body_load=True)[0] if P < H else None
+    beyond = _model_functions(hull, calm_dist, lag, table, 1, body_load=True)[0] \
+        if P < H else None
     # the reference padded past its end (the plan's last point held) for the last horizons
     ref = np.hstack([reference.ref, np.repeat(reference.ref[:, -1:], H, axis=1)])
     t_all = reference.t_s[0] + np.arange(n + H + 1) * PERIOD_S
@@ -369,7 +368,7 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     p_t = opti.parameter(1, H)
     p_flow = opti.parameter(4)
     p_u0 = opti.parameter(2)
-    p_load = opti.parameter(3)
+    p_load = opti.parameter(3) if holds_wave_load else None
     F = model.map(P, "serial")
     args = [X[:, :P], U[:, :P], p_t[:, :P], ca.repmat(p_flow, 1, P)]
     if holds_wave_load:
@@ -410,8 +409,9 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     t_start = time.perf_counter()
     for k in range(n):
         opti.set_value(p_x0, s)
-        opti.set_value(p_load, wave_load)
-        held_loads.append(wave_load.copy())
+        if holds_wave_load:
+            opti.set_value(p_load, wave_load)
+            held_loads.append(wave_load.copy())
         opti.set_value(p_ref, ref[:, k + 1:k + 1 + H])
         opti.set_value(p_t, t_all[k:k + H].reshape(1, -1))
         opti.set_value(p_flow, dist.flow[k])
