@@ -29,9 +29,15 @@ def _straight_north(speed_m_s: float) -> Trajectory:
                           "u_dot_m_s2": z, "r_dot_rad_s2": z})
 
 
-def _controller(cfg) -> MpcMissionController:
+def _controller(cfg, **mission_mpc) -> MpcMissionController:
+    """The mission controller, with config/guidance.yaml's ``mission_mpc`` changed as given."""
+    from autopilot.guidance.config import load_guidance_config
+
+    g = load_guidance_config()
+    g = g.model_copy(update={"mission_mpc": g.mission_mpc.model_copy(update=mission_mpc)})
     h = cfg.vehicle.home
-    return MpcMissionController(cfg, None, GeoOrigin(h.latitude_deg, h.longitude_deg))
+    return MpcMissionController(cfg, None, GeoOrigin(h.latitude_deg, h.longitude_deg),
+                                guidance_cfg=g)
 
 
 def _yaw_step_in(after_s: float, accel_rad_s2: float):
@@ -45,10 +51,11 @@ def _yaw_step_in(after_s: float, accel_rad_s2: float):
     return forecast
 
 
-def _tau_r_after_steps(cfg, forecast, speed_m_s: float = SPEED_M_S, steps: int = 4):
+def _tau_r_after_steps(cfg, forecast, speed_m_s: float = SPEED_M_S, steps: int = 4,
+                       **mission_mpc):
     """τ_r (N·m) and the status of the MPC's last step, the boat exactly on a straight
     reference; the forecast is given on the last step only."""
-    mpc = _controller(cfg).mpc
+    mpc = _controller(cfg, **mission_mpc).mpc
     ref = _straight_north(speed_m_s)
     out = None
     for k in range(steps):
@@ -72,13 +79,46 @@ def test_a_forecast_yaw_moment_is_met_before_it_arrives(cfg):
     assert st0["disturbance_forecast"] is False and st1["disturbance_forecast"] is True
 
 
-def test_only_the_forecasts_change_is_used_not_its_level(cfg):
-    """The incremental model already carries today's disturbance in ΔX_k: a forecast that
-    stays at one value over the horizon changes nothing."""
-    base, _ = _tau_r_after_steps(cfg, None)
-    flat, st = _tau_r_after_steps(cfg, _yaw_step_in(0.0, 0.05))
+def test_with_the_papers_increments_only_the_forecasts_change_is_used(cfg):
+    """The paper's incremental model carries today's disturbance in the measured ΔX_k: a
+    forecast that stays at one value over the horizon changes nothing."""
+    base, _ = _tau_r_after_steps(cfg, None, model_increments=False)
+    flat, st = _tau_r_after_steps(cfg, _yaw_step_in(0.0, 0.05), model_increments=False)
     assert st["disturbance_forecast"] is True
     assert flat == pytest.approx(base, abs=1e-6)
+
+
+def test_with_model_increments_the_forecasts_load_enters_the_models_step(cfg):
+    """``mission_mpc.model_increments`` (the product's) replaces the measured ΔX_k by the
+    model's step plus a residual low-passed over 0.5 s, which would bring today's load in
+    only slowly while the forecast's trend already changes it: the model's step carries the
+    forecast's mean load over the period. On the first step with a steady yaw acceleration
+    c forecast, the increment's yaw-rate row is T_s c higher, less the residual's share
+    a_r = T_s / (τ + T_s) of it; the residual then takes back a load the fed motion does not
+    show, by (1 − a_r) per step (with the hull's own step taken out of the model)."""
+    ts, c = 0.1, 0.02  # s, rad/s²
+    tau = _controller(cfg).mpc.cs.increment_residual_time_constant_s
+    a_r = ts / (tau + ts)
+    ref = _straight_north(SPEED_M_S)
+
+    def increments(forecast):
+        mpc = _controller(cfg).mpc
+        # the hull's own step taken out (zero), so the runs' different moves do not enter it
+        mpc._model_step = lambda *a: np.zeros(6)
+        mpc.disturbance_forecast = forecast
+        out = []
+        for k in range(4):
+            t = ts * k
+            mpc.step(t, VesselState(t, SPEED_M_S * t, 0.0, 0.0, SPEED_M_S, 0.0, 0.0), ref,
+                     None)
+            out.append(mpc._dx_used.copy())
+        return np.array(out)
+
+    base, told = increments(None), increments(_yaw_step_in(0.0, c))
+    diff = told - base
+    for k in (1, 2, 3):
+        assert diff[k, 5] == pytest.approx(ts * c * (1.0 - a_r) ** k, rel=1e-6)
+    assert np.allclose(diff[:, :5], 0.0, atol=1e-12)
 
 
 def test_the_forecast_is_not_used_while_holding_a_point(cfg):

@@ -76,10 +76,9 @@ class DisturbanceForecast(Protocol):
     def __call__(self, t_s: float, times_s: np.ndarray) -> np.ndarray: ...
 
 
-def forecast_trend(forecast: DisturbanceForecast, t_s: float, period_s: float,
-                   horizon_np: int) -> np.ndarray:
-    """The MPC's ``d_accel_rate`` (N_p, 6) from ``forecast``: the change per step of the
-    forecast acceleration, in the rows of u, v, r (the kinematic rows stay 0).
+def forecast_accelerations(forecast: DisturbanceForecast, t_s: float, period_s: float,
+                           horizon_np: int) -> np.ndarray:
+    """(N_p + 1, 3) ``forecast``'s (u̇, v̇, ṙ) at t_s + i T_s, i = 0 … N_p, checked.
 
     Raises ``ValueError`` if the forecast is not a finite (N_p + 1, 3) array.
     """
@@ -91,7 +90,21 @@ def forecast_trend(forecast: DisturbanceForecast, t_s: float, period_s: float,
     if not np.isfinite(d).all():
         raise ValueError("disturbance forecast must be finite (m/s², m/s², rad/s²), "
                          f"got {d[~np.isfinite(d).all(axis=1)][:1].tolist()} among its rows")
-    out = np.zeros((horizon_np, 6))
+    return d
+
+
+def forecast_trend(forecast: DisturbanceForecast, t_s: float, period_s: float,
+                   horizon_np: int) -> np.ndarray:
+    """The MPC's ``d_accel_rate`` (N_p, 6) from ``forecast``: the change per step of the
+    forecast acceleration, in the rows of u, v, r (the kinematic rows stay 0).
+
+    Raises ``ValueError`` if the forecast is not a finite (N_p + 1, 3) array.
+    """
+    return _trend(forecast_accelerations(forecast, t_s, period_s, horizon_np))
+
+
+def _trend(d: np.ndarray) -> np.ndarray:
+    out = np.zeros((d.shape[0] - 1, 6))
     out[:, 3:] = np.diff(d, axis=0)
     return out
 
@@ -268,6 +281,11 @@ class RdoMpcController:
         return self.period_s * out
 
     @property
+    def horizon_np(self) -> int:
+        """N_p, the MPC's prediction horizon in periods (a forecast covers N_p + 1 times)."""
+        return self._mpc.s.horizon_np
+
+    @property
     def observer(self) -> RbfDisturbanceObserver | None:
         return self._obs
 
@@ -357,6 +375,10 @@ class RdoMpcController:
         tracking = float(window[3, 0]) >= self.cs.tracking_options_min_speed_m_s
         # this period's rate bounds (compensation step, reconstruction, projection)
         self._du = self._du_track if tracking else self._du_hold
+        # the forecast disturbance (a diagnostic), while tracking
+        accel = None
+        if self.disturbance_forecast is not None and tracking:
+            accel = forecast_accelerations(self.disturbance_forecast, t_s, ts, npred)
         if self.cs.model_increments:
             # the model's step from this sample under the last period's input, plus the
             # low-passed residual of the measured increment against the model's step (the
@@ -367,6 +389,10 @@ class RdoMpcController:
                 if tracking:
                     dx_meas = self._model_step(x, self._input_prev, window[:, 0], current,
                                                state.psi_rad) + self._inc_resid
+                    if accel is not None:
+                        # the model's step knows the forecast's load of this period, so the
+                        # increment carries today's disturbance and the trend only its change
+                        dx_meas[3:] += ts * 0.5 * (accel[0] + accel[1])
         tc = self.cs.residual_filter_time_constant_s
         if tc > 0.0 and self._last_model is not None:
             a, b = self._last_model
@@ -433,9 +459,7 @@ class RdoMpcController:
         self._mpc.set_catch_up(catching_up)
         status["catch_up"] = catching_up
         dx_mpc = dx_used if self._mpc.nx == 6 else np.concatenate([dx_used, dtau_a_mpc])
-        trend = None
-        if self.disturbance_forecast is not None and tracking:
-            trend = forecast_trend(self.disturbance_forecast, t_s, ts, npred)
+        trend = None if accel is None else _trend(accel)
         status["disturbance_forecast"] = trend is not None
         if self._mpc.nx == 6:
             sol = self._mpc.solve(x, dx_mpc, u_mpc_prev, window, bounds, d_accel_rate=trend,
@@ -462,6 +486,8 @@ class RdoMpcController:
             self._input_prev = (1.0 - beta) * self._tau_a_total + beta * u_total
             self._f_prev = self._model_step(x, self._input_prev, window[:, 0], current,
                                             state.psi_rad)
+            if accel is not None:  # with the forecast's load over the period, as above
+                self._f_prev[3:] += ts * 0.5 * (accel[0] + accel[1])
         self._x_prev = x
         self._current_prev = current
         self._psi_prev = state.psi_rad
