@@ -2,8 +2,9 @@
 (sitl/mission_oracle.py; docs/guidance.md, "The bound on the mission").
 
     .venv/bin/python scripts/mission_oracle_study.py [--cruise 3] [--seeds 1-3]
-        [--runs oracle,causal,held,preview,preview:20] [--horizon-steps 60] [--max] [--drive-rates]
-        [--reference FLIGHT_LOG] [--duration-s S] [--out results/mission_oracle] [--jobs J]
+        [--runs oracle,causal,held,preview,preview:20,motion,rdo-mpc,rdo-mpc-motion]
+        [--horizon-steps 60] [--max] [--drive-rates] [--reference FLIGHT_LOG] [--duration-s S]
+        [--out results/mission_oracle] [--jobs J]
 
 The plan is the calm-water plan at the cruise speed (``usv-demo --inprocess --calm --nav truth
 --cruise U``, made once into ``--out`` and reused; ``--reference`` gives another flight log).
@@ -16,7 +17,14 @@ Per seed, in the seed's default sea on the plant's clock from the plan's first t
 * ``held``: the same, its model given the waves' mean load of the last period, held over the
   horizon (a perfect disturbance observer, no forecast: the RDO-MPC's assumption);
 * ``preview``: the same, told the true waves over its horizon; ``preview:P`` over its first P
-  periods only, their last load then held (the reach a wave predictor would need).
+  periods only, their last load then held (the reach a wave predictor would need);
+* ``motion`` (``motion:P``): told the true waves over its horizon (its first P periods) but
+  evaluated where the hull would be holding its present heading and velocity over ground, as
+  a load in time only: what ``usv-demo --wave-preview`` gives the RDO-MPC (the model does not
+  learn how its own turning changes the waves' load);
+* ``rdo-mpc``: the product's RDO-MPC in the same loop (sitl.mission_oracle.rdo_mpc_run: the
+  same plant, the plan as a fixed reference, the true state); ``rdo-mpc-motion`` told the
+  waves as ``motion`` is. A whole plan takes seconds.
 
 One JSON per (run, seed) in ``--out`` (skipped when it exists: resumable), then a table of the
 lateral error from the plan and the distance from the mission's legs (RMS / max, m), and the
@@ -40,14 +48,16 @@ import numpy as np
 from scripts.loiter_study import parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 
-RUNS = ("oracle", "causal", "held", "preview")
+RUNS = ("oracle", "causal", "held", "preview", "motion", "rdo-mpc", "rdo-mpc-motion")
+FORECAST_RUNS = ("preview", "motion")  # runs told the waves, and so with a reach :P
 KEYS = ("rms_lateral_to_plan_m", "max_lateral_to_plan_m", "rms_path_error_m", "max_path_error_m")
 
 
 def preview_reach(run: str) -> int | None:
-    """The forecast's reach in periods of a ``preview:P`` run; None for every other run."""
+    """The forecast's reach in periods of a ``preview:P`` or ``motion:P`` run; None for every
+    other run."""
     head, _, tail = run.partition(":")
-    return int(tail) if head == "preview" and tail.isdigit() and int(tail) >= 1 else None
+    return int(tail) if head in FORECAST_RUNS and tail.isdigit() and int(tail) >= 1 else None
 
 
 def parse_runs(text: str) -> list[str]:
@@ -55,12 +65,13 @@ def parse_runs(text: str) -> list[str]:
     bad = [r for r in runs if r not in RUNS and preview_reach(r) is None]
     if not runs or bad:
         raise ValueError(f"runs {text!r}: expected a comma list of {', '.join(RUNS)} or "
-                         f"preview:P (the waves known P >= 1 periods ahead)")
+                         f"preview:P or motion:P (the waves known P >= 1 periods ahead)")
     return runs
 
 
 def run_file_stem(run: str) -> str:
-    """``preview:20`` → ``preview-p20`` (a file name without the colon)."""
+    """``preview:20`` → ``preview-p20``, ``motion:20`` → ``motion-p20`` (a file name without
+    the colon)."""
     return run.replace(":", "-p")
 
 
@@ -92,6 +103,7 @@ def one_job(job: tuple) -> dict:
     run's metrics (also written to ``out``)."""
     from autopilot.config import load_config
     from sitl.mission_oracle import (
+        rdo_mpc_run,
         receding_horizon_run,
         reference_from_flight_log,
         solve_mission_oracle,
@@ -111,14 +123,20 @@ def one_job(job: tuple) -> dict:
             np.savez_compressed(Path(out) / f"oracle-max_s{seed}.npz", states=m.pop("states"),
                                 U_N=m.pop("U_N"))
             res["max"] = m
+    elif run.startswith("rdo-mpc"):
+        o = rdo_mpc_run(cfg, ref, seed=seed, knows_waves=run == "rdo-mpc-motion")
+        states, u = o.pop("states"), o.pop("U_N")
+        res["rms"] = o
     else:
         reach = preview_reach(run)
-        o = receding_horizon_run(cfg, ref, seed=seed,
-                                 knows_waves=run == "preview" or reach is not None,
+        head = run.partition(":")[0]
+        o = receding_horizon_run(cfg, ref, seed=seed, knows_waves=head in FORECAST_RUNS,
                                  holds_wave_load=run == "held", preview_steps=reach,
-                                 horizon_steps=horizon)
+                                 forecast_along="present-motion" if head == "motion"
+                                 else "prediction", horizon_steps=horizon)
         states, u = o.pop("states"), o.pop("U_N")
         o.pop("wave_load_held", None)
+        o.pop("wave_forecast_first", None)
         res["rms"] = o
     stem = run_file_stem(run)
     np.savez_compressed(Path(out) / f"{stem}_s{seed}.npz", states=states, U_N=u)
@@ -136,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="1-3")
     ap.add_argument("--runs", default=",".join(RUNS))
     ap.add_argument("--horizon-steps", type=int, default=60,
-                    help="causal / held / preview: periods of 0.1 s ahead "
+                    help="causal / held / preview / motion: periods of 0.1 s ahead "
                          "(default 60, the RDO-MPC's)")
     ap.add_argument("--max", action="store_true",
                     help="oracle: also the least max lateral error")

@@ -57,9 +57,11 @@ from sitl.oracle import (
     record_disturbance,
     side_force_table,
     solve_with_ipopt,
+    wave_load_function,
 )
 
 OBJECTIVES = ("rms", "max")
+FORECAST_ALONG = ("prediction", "present-motion")  # where a forecast's waves are evaluated
 ALONG_WEIGHT = 0.1  # weight of e_al² against e_lat² in the "rms" objective
 STEP_REGULARISER = 1e-6  # weight of (ΔU in N or N·m)² against e_lat² in m²
 MAX_TIE_BREAK = 1e-2  # weight of the mean "rms" objective (m²) beside z (m) in "max"
@@ -73,10 +75,12 @@ RECEDING_HEADING_WEIGHT = 1.0
 @dataclass(frozen=True)
 class MissionReference:
     """The plan on the 0.1 s control grid: t_s (n + 1,) on the plant's clock and ref (3, n + 1)
-    rows x_d (m, north), y_d (m, east), ψ_d (rad)."""
+    rows x_d (m, north), y_d (m, east), ψ_d (rad); ``motion`` (2, n + 1) rows u_d (m/s), r_d
+    (rad/s) where known (a flight log's; :func:`rdo_mpc_run` needs it), else None."""
 
     t_s: np.ndarray
     ref: np.ndarray
+    motion: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -114,7 +118,11 @@ def reference_from_flight_log(path: str | Path, *, duration_s: float | None = No
         i1 = i0 + m
     ref = np.vstack([c["x_ref_m"][i0:i1], c["y_ref_m"][i0:i1],
                      np.unwrap(c["psi_ref_rad"][i0:i1])])
-    return MissionReference(t_s=np.array(t, dtype=float), ref=ref)
+    motion = np.vstack([c["u_ref_m_s"][i0:i1], c["r_ref_rad_s"][i0:i1]])
+    if not np.isfinite(motion).all():
+        raise ValueError(f"flight log {path}: u_ref_m_s and r_ref_rad_s must be on every tick "
+                         "that has a reference")
+    return MissionReference(t_s=np.array(t, dtype=float), ref=ref, motion=motion)
 
 
 def oracle_limits(cfg: ExplorerConfig, *, tau_u_rate_N_s: float | None = None,
@@ -293,7 +301,8 @@ def score_mission(x: np.ndarray, y: np.ndarray, ref: np.ndarray, mission_ne_m=No
 
 def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
                          knows_waves: bool = False, holds_wave_load: bool = False,
-                         preview_steps: int | None = None, horizon_steps: int = 60,
+                         preview_steps: int | None = None, forecast_along: str = "prediction",
+                         horizon_steps: int = 60,
                          limits: InputLimits | None = None, max_iter: int = 100,
                          progress=None) -> dict:
     """A causal nonlinear MPC on the oracle's own model, in closed loop with that model: what
@@ -308,7 +317,13 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     waves; with ``knows_waves=True`` the true waves over its horizon (a perfect wave predictor
     of that reach), or with ``preview_steps`` = P < ``horizon_steps`` over its first P periods
     only, the waves' load of the last of them then held in the body frame (a perfect predictor
-    of P periods' reach). With ``holds_wave_load=True`` (and ``knows_waves=False``) its model
+    of P periods' reach). ``forecast_along`` says where the told waves are evaluated:
+    ``"prediction"``, on the model's own predicted path and heading (the forecast knows how the
+    hull's turning changes the load); ``"present-motion"``, once per step at the places the
+    hull would reach holding its present heading and velocity over ground, at the present
+    heading, then entered as a body-frame load that depends on time only — what
+    :class:`sitl.wave_forecast.WaveLoadForecast` gives the RDO-MPC (``usv-demo --wave-preview``).
+    With ``holds_wave_load=True`` (and ``knows_waves=False``) its model
     has, in place of the waves, the waves' mean load of the last period in the body frame,
     held over the horizon: what a perfect disturbance observer gives a controller that assumes
     today's disturbance lasts, as the RDO-MPC's incremental model does. The along-track bound
@@ -327,6 +342,12 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     if knows_waves and holds_wave_load:
         raise ValueError("knows_waves and holds_wave_load exclude each other: a controller told "
                          "the waves over its horizon has no need to hold the last period's load")
+    if forecast_along not in FORECAST_ALONG:
+        raise ValueError(f"forecast_along must be one of {', '.join(FORECAST_ALONG)}, got "
+                         f"{forecast_along!r}")
+    if forecast_along != "prediction" and not knows_waves:
+        raise ValueError("forecast_along says where the forecast's waves are evaluated: it "
+                         "needs knows_waves=True")
     if not (isinstance(horizon_steps, int) and 5 <= horizon_steps <= 600):
         raise ValueError(f"horizon_steps must be an integer in [5, 600], got {horizon_steps!r}")
     if preview_steps is not None:
@@ -347,16 +368,19 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     lag = cfg.thrusters.time_constant_s
     plant, _ = _model_functions(hull, dist, lag, table, 1)
     calm_dist = dataclasses.replace(dist, waves_on=False)
-    model, _ = _model_functions(hull, dist if knows_waves else calm_dist, lag, table, 1,
-                                body_load=holds_wave_load)
+    # the forecast along the present motion enters as a body-frame load (3, H), a parameter
+    present = forecast_along == "present-motion"
+    model, _ = _model_functions(hull, dist if knows_waves and not present else calm_dist, lag,
+                                table, 1, body_load=holds_wave_load or present)
+    wave_fn = wave_load_function(dist).map(H) if present else None
     P = H if preview_steps is None else preview_steps
     # the wave-free model: with it the waves' load is the plant's (or the forecast's) mean env
     # load over a period less this model's, from the same state and move (N, N, N·m; body
     # frame); past the forecast's reach, the same with the last forecast load held
     calm_model = _model_functions(hull, calm_dist, lag, table, 1)[0] \
-        if holds_wave_load or P < H else None
+        if holds_wave_load or (P < H and not present) else None
     beyond = _model_functions(hull, calm_dist, lag, table, 1, body_load=True)[0] \
-        if P < H else None
+        if P < H and not present else None
     # the reference padded past its end (the plan's last point held) for the last horizons
     ref = np.hstack([reference.ref, np.repeat(reference.ref[:, -1:], H, axis=1)])
     t_all = reference.t_s[0] + np.arange(n + H + 1) * PERIOD_S
@@ -369,12 +393,20 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     p_flow = opti.parameter(4)
     p_u0 = opti.parameter(2)
     p_load = opti.parameter(3) if holds_wave_load else None
-    F = model.map(P, "serial")
-    args = [X[:, :P], U[:, :P], p_t[:, :P], ca.repmat(p_flow, 1, P)]
-    if holds_wave_load:
-        args.append(ca.repmat(p_load, 1, P))
-    opti.subject_to(X[:, 1:P + 1] == F(*args)[0])
-    if P < H:
+    p_forecast = opti.parameter(3, H) if present else None
+    # the forecast's times: each period's middle, from the present state's time
+    mid_s = (np.arange(H) + 0.5) * PERIOD_S
+    if present:
+        F = model.map(H, "serial")
+        opti.subject_to(X[:, 1:] == F(X[:, :-1], U, p_t, ca.repmat(p_flow, 1, H),
+                                      p_forecast)[0])
+    else:
+        F = model.map(P, "serial")
+        args = [X[:, :P], U[:, :P], p_t[:, :P], ca.repmat(p_flow, 1, P)]
+        if holds_wave_load:
+            args.append(ca.repmat(p_load, 1, P))
+        opti.subject_to(X[:, 1:P + 1] == F(*args)[0])
+    if P < H and not present:
         xl, ul, tl = X[:, P - 1], U[:, P - 1], p_t[:, P - 1]
         last = (model(xl, ul, tl, p_flow)[1] - calm_model(xl, ul, tl, p_flow)[1])
         G = beyond.map(H - P, "serial")
@@ -405,13 +437,17 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     Uw = np.zeros((2, H))
     failures = 0
     wave_load = np.zeros(3)
-    held_loads = []
+    held_loads, forecasts = [], []
     t_start = time.perf_counter()
     for k in range(n):
         opti.set_value(p_x0, s)
         if holds_wave_load:
             opti.set_value(p_load, wave_load)
             held_loads.append(wave_load.copy())
+        if present:
+            fc = present_motion_forecast(wave_fn, s, t_all[k] + mid_s, P)
+            opti.set_value(p_forecast, fc)
+            forecasts.append(fc[:, 0])
         opti.set_value(p_ref, ref[:, k + 1:k + 1 + H])
         opti.set_value(p_t, t_all[k:k + H].reshape(1, -1))
         opti.set_value(p_flow, dist.flow[k])
@@ -440,7 +476,9 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     Xs = np.array(xs).T
     out = score_mission(Xs[0], Xs[1], reference.ref)
     out.update(seed=seed, knows_waves=knows_waves, holds_wave_load=holds_wave_load,
-               preview_steps=P if knows_waves else 0, horizon_steps=H, solver_failures=failures,
+               preview_steps=P if knows_waves else 0,
+               forecast_along=forecast_along if knows_waves else None, horizon_steps=H,
+               solver_failures=failures,
                run_s=time.perf_counter() - t_start, t0_s=float(reference.t_s[0]),
                duration_s=n * PERIOD_S, tau_u_rate_N_s=lim.tau_u_rate_N_s,
                tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
@@ -450,4 +488,128 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
     out["U_N"] = np.array(us) * _KN
     if holds_wave_load:
         out["wave_load_held"] = np.array(held_loads)
+    if present:
+        out["wave_forecast_first"] = np.array(forecasts)
+    return out
+
+
+def present_motion_forecast(wave_fn, s: np.ndarray, times_s: np.ndarray,
+                            reach: int) -> np.ndarray:
+    """(3, H) the waves' body-frame load (N, N, N·m) at ``times_s`` (H,) on the hull that
+    holds the state ``s``'s heading and velocity over ground from ``s``'s position at
+    ``times_s[0]`` − half a period (as :class:`sitl.wave_forecast.WaveLoadForecast`); past
+    ``reach`` periods the last load is held. ``wave_fn``: :func:`sitl.oracle.wave_load_function`
+    mapped over H."""
+    x, y, psi, u, v = (float(q) for q in s[:5])
+    c, sn = math.cos(psi), math.sin(psi)
+    dt = times_s - times_s[0] + 0.5 * PERIOD_S
+    xs, ys = x + (u * c - v * sn) * dt, y + (u * sn + v * c) * dt
+    load = np.array(wave_fn(times_s.reshape(1, -1), xs.reshape(1, -1), ys.reshape(1, -1),
+                            np.full((1, times_s.size), psi)))
+    load[:, reach:] = load[:, reach - 1:reach]
+    return load
+
+
+def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
+                knows_waves: bool = False, waves: bool = True, flow: bool = True,
+                controller_cfg=None, guidance_cfg=None, progress=None) -> dict:
+    """The product's RDO-MPC in the loop of :func:`receding_horizon_run`: the same plant (the
+    oracle's model with the seed's sea), the same plan, the same information, so its figures
+    compare with the nonlinear MPC's like for like, and a whole plan takes seconds.
+
+    The controller is the mission controller's (:func:`autopilot.mission_mpc.build_mission_mpc`
+    with config/controller.yaml's ``ours`` and config/guidance.yaml's ``mission_mpc``, or the
+    ``controller_cfg`` / ``guidance_cfg`` given). Every 0.1 s it gets the plant's true state
+    (with the present current as a perfect filter's estimate), the plan as a fixed
+    time-parametrised reference (x_d, y_d, ψ_d, u_d, r_d, v_d = 0; u̇_d, ṙ_d by differences)
+    and the wrench it asked for the period before as the allocation's realised wrench (the
+    plant takes the wrench; its allocation side force comes from the table, as the bound's).
+    Guidance is not in the loop: a boat that falls behind or loses its heading is not given a
+    new reference, as the nonlinear MPC is not. With ``knows_waves`` it is given the seed's
+    true wave loads over its horizon along its present motion (``forecast_along=
+    "present-motion"``: what ``usv-demo --wave-preview`` gives it, from the same wave
+    function as the plant), as its disturbance forecast. ``waves`` / ``flow`` = False take the
+    waves / the current and wind out of the plant (calm-water ladders). Returns
+    :func:`score_mission`'s metrics, ``qp_unsolved`` (steps whose QP fell back), ``states`` and
+    ``U_N`` as :func:`receding_horizon_run`'s.
+    """
+    from autopilot.control.params import load_controller_config
+    from autopilot.gnc import wrap_pi
+    from autopilot.guidance.config import load_guidance_config
+    from autopilot.messages import VesselState, WrenchDemand
+    from autopilot.mission_mpc import build_mission_mpc, mission_input_limits
+    from autopilot.trajectory import Trajectory
+
+    for name, v in (("knows_waves", knows_waves), ("waves", waves), ("flow", flow)):
+        if not isinstance(v, bool):
+            raise ValueError(f"{name} must be True or False, got {v!r}")
+    if knows_waves and not waves:
+        raise ValueError("knows_waves tells the controller the plant's waves: it needs "
+                         "waves=True")
+    if reference.motion is None:
+        raise ValueError("the RDO-MPC needs the plan's speed and yaw rate (u_d, r_d): give a "
+                         "reference read from a flight log (reference_from_flight_log)")
+    n = reference.n
+    hull = HullParams.from_config(cfg.vessel)
+    alloc = Allocator(ThrusterGeometry.from_config(cfg.thrusters))
+    limits = mission_input_limits(cfg, alloc)
+    ctl = build_mission_mpc(controller_cfg or load_controller_config(),
+                            guidance_cfg or load_guidance_config(), hull, limits,
+                            cfg.thrusters.time_constant_s, thrusters=cfg.thrusters)
+    table = side_force_table(alloc, oracle_limits(cfg))
+    toggles = EnvironmentToggles(current=flow, wind=flow, waves=waves)
+    dist = record_disturbance(cfg, seed, toggles, n, float(reference.t_s[0]))
+    plant, _ = _model_functions(hull, dist, cfg.thrusters.time_constant_s, table, 1)
+    t = reference.t_s
+    u_d, r_d = reference.motion
+    traj = Trajectory(t, {"x_m": reference.ref[0], "y_m": reference.ref[1],
+                          "psi_rad": reference.ref[2], "u_m_s": u_d, "v_m_s": 0.0 * u_d,
+                          "r_rad_s": r_d, "u_dot_m_s2": np.gradient(u_d, PERIOD_S),
+                          "r_dot_rad_s2": np.gradient(r_d, PERIOD_S)}, "plan")
+    s = np.array([reference.ref[0, 0], reference.ref[1, 0], reference.ref[2, 0], 0, 0, 0, 0, 0],
+                 dtype=float)
+    if knows_waves:
+        wave_fn = wave_load_function(dist).map(ctl.horizon_np + 1)
+        inv_m = np.array([1.0 / hull.m11, 1.0 / hull.m22, 1.0 / hull.m33])
+
+        def forecast(t_s: float, times_s: np.ndarray) -> np.ndarray:
+            # the wave load at the horizon's times, where the hull would be holding its present
+            # heading and velocity over ground (sitl.wave_forecast.WaveLoadForecast's rule)
+            x, y, psi, u, v = (float(q) for q in s[:5])
+            c, sn = math.cos(psi), math.sin(psi)
+            dt = np.asarray(times_s, dtype=float) - t_s
+            xs, ys = x + (u * c - v * sn) * dt, y + (u * sn + v * c) * dt
+            load = np.array(wave_fn(t_s + dt[None], xs[None], ys[None],
+                                    np.full((1, dt.size), psi)))
+            return load.T * inv_m
+
+        ctl.disturbance_forecast = forecast
+    applied = None
+    xs, us = [s.copy()], []
+    unsolved = 0
+    t_start = time.perf_counter()
+    for k in range(n):
+        tk = float(t[k])
+        cur = (float(dist.flow[k][0]), float(dist.flow[k][1]))
+        state = VesselState(tk, float(s[0]), float(s[1]), float(wrap_pi(s[2])), float(s[3]),
+                            float(s[4]), float(s[5]), *cur)
+        out = ctl.step(tk, state, traj, applied)
+        unsolved += not bool(out.status.get("qp_solved", True))
+        u = np.array([out.demand.tau_u_N, out.demand.tau_r_Nm])
+        applied = WrenchDemand(tk, float(u[0]), float(u[1]))
+        s = np.array(plant(s, u / _KN, t[k], dist.flow[k])[0]).ravel()
+        xs.append(s.copy())
+        us.append(u)
+        if progress is not None:
+            progress(k + 1, n)
+    Xs = np.array(xs).T
+    out = score_mission(Xs[0], Xs[1], reference.ref)
+    out.update(seed=seed, controller="rdo-mpc", knows_waves=knows_waves,
+               forecast_along="present-motion" if knows_waves else None, waves=waves,
+               flow=flow, qp_unsolved=unsolved, run_s=time.perf_counter() - t_start,
+               t0_s=float(t[0]), duration_s=n * PERIOD_S)
+    st = Xs.T.copy()
+    st[:, 6:] *= _KN
+    out["states"] = st
+    out["U_N"] = np.array(us)
     return out

@@ -131,6 +131,35 @@ def side_force_table(alloc: Allocator, limits: InputLimits, n_u: int = 29, n_r: 
     return us, rs, tv
 
 
+def _wave_load(ca, dist: DisturbanceRecord, t, x, y, psi):
+    """The waves' load (X N, Y N, N N·m; body frame: first order and Newman drift) on a hull
+    at (x, y) m NED heading ψ at time t, as the plant's :class:`Environment` computes it."""
+    chi = dist.wave_chi_rad
+    sp = x * math.cos(chi) + y * math.sin(chi)
+    th = dist.wave_phase_rad + dist.wave_omega_rad_s * t - dist.wave_number_rad_m * sp
+    sn, cs = ca.sin(th), ca.cos(th)
+    W = dist.wave_w
+    sx = ca.dot(ca.DM(W[0]), sn)
+    sy = ca.dot(ca.DM(W[1]), sn)
+    sn_ = ca.dot(ca.DM(W[2]), cs)
+    ec, es = ca.dot(ca.DM(W[3]), cs), ca.dot(ca.DM(W[3]), sn)
+    beta = chi - psi
+    cb, sb = ca.cos(beta), ca.sin(beta)
+    env2 = ec * ec + es * es
+    ddx, ddy, ddn = dist.wave_drift
+    return (-cb * sx + ddx * cb * env2, -sb * sy + ddy * sb * env2,
+            2.0 * sb * cb * sn_ + ddn * 2.0 * sb * cb * env2)
+
+
+def wave_load_function(dist: DisturbanceRecord):
+    """A CasADi function (t s, x m, y m, ψ rad) → the waves' body-frame load (3,) in N, N,
+    N·m (:func:`_wave_load`); zero when the record's waves are off."""
+    ca = _require_casadi()
+    t, x, y, psi = (ca.SX.sym(n) for n in ("t", "x", "y", "psi"))
+    load = _wave_load(ca, dist, t, x, y, psi) if dist.waves_on else (0, 0, 0)
+    return ca.Function("wave_load", [t, x, y, psi], [ca.vertcat(*load)])
+
+
 def _model_functions(hull: HullParams, dist: DisturbanceRecord, lag_s: float,
                      table: tuple, substeps: int, *, body_load: bool = False):
     """CasADi functions of one period: step(s, U, t0, flow) -> (s_next, mean env load).
@@ -173,22 +202,8 @@ def _model_functions(hull: HullParams, dist: DisturbanceRecord, lag_s: float,
             fy += p.y_v_kg_s * vc + p.y_vv_kg_m * (absq(v) - absq(vr)) + dm * r * uc
             fn += -dm * (u * v - ur * vr) + p.n_v_kg_m_s * vc
         if dist.waves_on:
-            chi = dist.wave_chi_rad
-            sp = x * math.cos(chi) + y * math.sin(chi)
-            th = dist.wave_phase_rad + dist.wave_omega_rad_s * t - dist.wave_number_rad_m * sp
-            sn, cs = ca.sin(th), ca.cos(th)
-            W = dist.wave_w
-            sx = ca.dot(ca.DM(W[0]), sn)
-            sy = ca.dot(ca.DM(W[1]), sn)
-            sn_ = ca.dot(ca.DM(W[2]), cs)
-            ec, es = ca.dot(ca.DM(W[3]), cs), ca.dot(ca.DM(W[3]), sn)
-            beta = chi - psi
-            cb, sb = ca.cos(beta), ca.sin(beta)
-            env2 = ec * ec + es * es
-            ddx, ddy, ddn = dist.wave_drift
-            fx += -cb * sx + ddx * cb * env2
-            fy += -sb * sy + ddy * sb * env2
-            fn += 2.0 * sb * cb * sn_ + ddn * 2.0 * sb * cb * env2
+            wx_, wy_, wn_ = _wave_load(ca, dist, t, x, y, psi)
+            fx, fy, fn = fx + wx_, fy + wy_, fn + wn_
         return fx, fy, fn
 
     def rhs(t, st, U, flow, held):

@@ -33,17 +33,20 @@ from sitl.mission_oracle import (
 CFG = load_config()
 
 
-def _log(path, n: int, *, t0: float = 0.45, ref_from: int = 2, step: float = 0.1):
-    """A flight log of ``n`` ticks whose reference (x = 2 t north) starts at tick ``ref_from``."""
+def _log(path, n: int, *, t0: float = 0.45, ref_from: int = 2, step: float = 0.1,
+         speed_from: int | None = None):
+    """A flight log of ``n`` ticks whose reference (x = 2 t north) starts at tick ``ref_from``
+    (its speed and yaw rate at ``speed_from``, default the same tick)."""
     nan = math.nan
     with FlightLogWriter(path, chunk_rows=7) as w:
         for k in range(n):
             vals = {f.name: 0.0 for f in dataclasses.fields(FlightLogRecord)}
             t = t0 + step * k
             has = k >= ref_from
+            moves = k >= (ref_from if speed_from is None else speed_from)
             vals.update(t_s=t, qp_status="solved", x_ref_m=2.0 * t if has else nan,
                         y_ref_m=0.0 if has else nan, psi_ref_rad=0.0 if has else nan,
-                        u_ref_m_s=2.0 if has else nan, r_ref_rad_s=0.0 if has else nan)
+                        u_ref_m_s=2.0 if moves else nan, r_ref_rad_s=0.0 if moves else nan)
             w.write(FlightLogRecord(**vals))
     return path
 
@@ -52,6 +55,8 @@ def test_the_reference_is_the_logs_from_its_first_tick_with_one(tmp_path):
     ref = reference_from_flight_log(_log(tmp_path / "a.log", 40))
     assert ref.n == 37 and ref.t_s[0] == pytest.approx(0.65)
     assert np.allclose(ref.ref[0], 2.0 * ref.t_s) and np.allclose(ref.ref[1:], 0.0)
+    assert ref.motion.shape == (2, 38)
+    assert np.allclose(ref.motion[0], 2.0) and np.allclose(ref.motion[1], 0.0)
     short = reference_from_flight_log(tmp_path / "a.log", duration_s=1.0)
     assert short.n == 10 and short.t_s[-1] == pytest.approx(1.65)
 
@@ -61,6 +66,8 @@ def test_a_log_without_a_usable_reference_is_refused_with_the_reason(tmp_path):
         reference_from_flight_log(_log(tmp_path / "none.log", 10, ref_from=10))
     with pytest.raises(ValueError, match=r"0\.1 s apart"):
         reference_from_flight_log(_log(tmp_path / "fast.log", 10, step=0.05))
+    with pytest.raises(ValueError, match="u_ref_m_s and r_ref_rad_s must be on every tick"):
+        reference_from_flight_log(_log(tmp_path / "still.log", 10, speed_from=4))
     for bad in (0.0, -1.0, math.nan, 100.0, "3"):
         with pytest.raises(ValueError, match="duration_s must be a number of seconds in"):
             reference_from_flight_log(_log(tmp_path / f"d{bad}.log", 20), duration_s=bad)
@@ -177,7 +184,8 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     log = _log(tmp_path / "plan.log", 20)
     out = tmp_path / "out"
     args = ["--reference", str(log), "--duration-s", "1.0", "--seeds", "1", "--runs",
-            "oracle,causal,held,preview:3", "--horizon-steps", "5", "--out", str(out)]
+            "oracle,causal,held,preview:3,motion:2,rdo-mpc,rdo-mpc-motion", "--horizon-steps",
+            "5", "--out", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "oracle" in text and "causal" in text and "the plan itself from the legs" in text
@@ -188,6 +196,12 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     assert held["holds_wave_load"] is True and held["knows_waves"] is False
     reach = json.loads((out / "preview-p3_s1.json").read_text())["rms"]
     assert reach["knows_waves"] is True and reach["preview_steps"] == 3
+    motion = json.loads((out / "motion-p2_s1.json").read_text())["rms"]
+    assert motion["forecast_along"] == "present-motion" and motion["preview_steps"] == 2
+    rdo = json.loads((out / "rdo-mpc_s1.json").read_text())["rms"]
+    told = json.loads((out / "rdo-mpc-motion_s1.json").read_text())["rms"]
+    assert rdo["controller"] == "rdo-mpc" and not rdo["knows_waves"] and told["knows_waves"]
+    assert "rdo-mpc-motion" in text
     assert (out / "oracle_s1.npz").exists() and (out / "summary.json").exists()
     mtime = (out / "oracle_s1.json").stat().st_mtime_ns
     assert main(args) == 0  # resumed: nothing solved again
@@ -348,3 +362,106 @@ def test_the_forecasts_reach_ends_where_it_is_asked_to():
                                  horizon_steps=10)
     with pytest.raises(ValueError, match="preview_steps is the reach of the wave forecast"):
         receding_horizon_run(CFG, ref, preview_steps=3, horizon_steps=10)
+
+
+def test_the_wave_load_function_is_the_plants():
+    """sitl.oracle.wave_load_function: the seed's first-order and drift wave load, as the
+    plant's Environment computes it, anywhere and at any heading; zero without waves."""
+    from sitl.environment import Environment
+    from sitl.oracle import wave_load_function
+
+    toggles = EnvironmentToggles(current=True, wind=True, waves=True)
+    sea = record_disturbance(CFG, 4, toggles, 3)
+    env = Environment(CFG.environment, CFG.vessel, seed=4,
+                      step_s=CFG.simulation.integration_step_s, toggles=toggles)
+    f = wave_load_function(sea)
+    for t, x, y, psi in ((0.0, 0.0, 0.0, 0.0), (37.3, 120.0, -45.0, 2.1), (150.0, -8.0, 60.0,
+                                                                              -1.3)):
+        w = env.wave_forces(t, x, y, psi)
+        want = np.array([w[0] + w[3], w[1] + w[4], w[2] + w[5]])
+        got = np.array(f(t, x, y, psi)).ravel()
+        assert np.max(np.abs(want)) > 50.0
+        assert np.allclose(got, want, rtol=1e-9, atol=1e-6)
+    calm = wave_load_function(dataclasses.replace(sea, waves_on=False))
+    assert np.all(np.array(calm(3.0, 1.0, 2.0, 0.5)) == 0.0)
+
+
+def test_a_forecast_along_the_present_motion_is_the_waves_where_the_hull_would_be():
+    """``forecast_along="present-motion"``: the waves over the horizon where the hull would be
+    holding its present heading and velocity over ground, a load in time only (what the
+    RDO-MPC's ``--wave-preview`` gets). Its first period's load is the waves' at the middle of
+    the period, half a period along the present motion; it plans near the forecast along the
+    prediction (measured 0.64 N RMS from it, blind 6.1) but not as it."""
+    from sitl.mission_oracle import FORECAST_ALONG, receding_horizon_run
+    from sitl.oracle import wave_load_function
+
+    ref = _straight(3.0)
+
+    def run(**kw):
+        return receding_horizon_run(CFG, ref, seed=2, horizon_steps=10, **kw)
+
+    told = run(knows_waves=True)
+    along = run(knows_waves=True, forecast_along="present-motion")
+    blind = run()
+    assert along["solver_failures"] == 0 and along["forecast_along"] == "present-motion"
+    assert told["forecast_along"] == "prediction" and blind["forecast_along"] is None
+
+    def off(r):
+        return float(np.sqrt(np.mean((r["U_N"] - told["U_N"]) ** 2)))
+
+    assert 0.01 < off(along) < 0.3 * off(blind)
+    sea = record_disturbance(CFG, 2, EnvironmentToggles(current=True, wind=True, waves=True),
+                             ref.n, float(ref.t_s[0]))
+    f = wave_load_function(sea)
+    first = along["wave_forecast_first"]
+    assert first.shape == (ref.n, 3)
+    for k in (0, ref.n // 2, ref.n - 1):
+        x, y, psi, u, v = along["states"][k, :5]
+        half = 0.05
+        xn = x + (u * math.cos(psi) - v * math.sin(psi)) * half
+        yn = y + (u * math.sin(psi) + v * math.cos(psi)) * half
+        want = np.array(f(float(ref.t_s[0]) + 0.1 * k + half, xn, yn, psi)).ravel()
+        assert np.allclose(first[k], want, rtol=1e-9, atol=1e-6)
+    assert FORECAST_ALONG == ("prediction", "present-motion")
+    with pytest.raises(ValueError, match="forecast_along must be one of prediction, "):
+        run(knows_waves=True, forecast_along="path")
+    with pytest.raises(ValueError, match="forecast_along says where the forecast's waves"):
+        run(forecast_along="present-motion")
+
+
+def _straight_with_motion(duration_s: float, accel_m_s2: float = 0.2) -> MissionReference:
+    ref = _straight(duration_s, accel_m_s2=accel_m_s2)
+    tau = ref.t_s - ref.t_s[0]
+    return MissionReference(t_s=ref.t_s, ref=ref.ref,
+                            motion=np.vstack([accel_m_s2 * tau, 0.0 * tau]))
+
+
+def test_the_rdo_mpc_in_the_oracles_loop_tracks_in_calm_water_and_uses_the_forecast():
+    """sitl.mission_oracle.rdo_mpc_run: the product's RDO-MPC on the oracle's plant and plan.
+    In calm water (no waves, current or wind) it gathers way along a straight plan within
+    centimetres; in the sea it drifts off it, and the forecast changes its moves."""
+    from sitl.mission_oracle import rdo_mpc_run
+
+    ref = _straight_with_motion(8.0)
+    calm = rdo_mpc_run(CFG, ref, seed=2, waves=False, flow=False)
+    assert calm["qp_unsolved"] == 0 and calm["controller"] == "rdo-mpc"
+    assert calm["max_lateral_to_plan_m"] < 0.01 and calm["max_along_to_plan_m"] < 0.3
+    assert calm["states"].shape == (ref.n + 1, 8) and calm["U_N"].shape == (ref.n, 2)
+    sea = rdo_mpc_run(CFG, ref, seed=2)
+    told = rdo_mpc_run(CFG, ref, seed=2, knows_waves=True)
+    assert sea["max_lateral_to_plan_m"] > 0.05
+    assert told["knows_waves"] is True and told["forecast_along"] == "present-motion"
+    assert np.max(np.abs(told["U_N"][:, 1] - sea["U_N"][:, 1])) > 100.0
+
+
+def test_the_rdo_mpc_run_names_bad_arguments():
+    from sitl.mission_oracle import rdo_mpc_run
+
+    ref = _straight_with_motion(1.0)
+    with pytest.raises(ValueError, match="knows_waves tells the controller the plant's waves"):
+        rdo_mpc_run(CFG, ref, knows_waves=True, waves=False)
+    for name in ("knows_waves", "waves", "flow"):
+        with pytest.raises(ValueError, match=f"{name} must be True or False"):
+            rdo_mpc_run(CFG, ref, **{name: 1})
+    with pytest.raises(ValueError, match="the RDO-MPC needs the plan's speed and yaw rate"):
+        rdo_mpc_run(CFG, _straight(1.0))
