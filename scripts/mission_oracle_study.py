@@ -2,7 +2,8 @@
 (sitl/mission_oracle.py; docs/guidance.md, "The bound on the mission").
 
     .venv/bin/python scripts/mission_oracle_study.py [--cruise 3] [--seeds 1-3]
-        [--runs oracle,causal,held,preview,preview:20,motion,rdo-mpc,rdo-mpc-motion]
+        [--runs oracle,causal,held,preview,preview:20,motion,rdo-mpc,rdo-mpc-motion,
+                rdo-mpc-no-waves,rdo-mpc-calm]
         [--horizon-steps 60] [--max] [--drive-rates] [--reference FLIGHT_LOG] [--duration-s S]
         [--out results/mission_oracle] [--jobs J]
 
@@ -24,7 +25,11 @@ Per seed, in the seed's default sea on the plant's clock from the plan's first t
   learn how its own turning changes the waves' load);
 * ``rdo-mpc``: the product's RDO-MPC in the same loop (sitl.mission_oracle.rdo_mpc_run: the
   same plant, the plan as a fixed reference, the true state); ``rdo-mpc-motion`` told the
-  waves as ``motion`` is. A whole plan takes seconds.
+  waves as ``motion`` is; ``rdo-mpc-no-waves`` with only the current and wind in the plant,
+  ``rdo-mpc-calm`` with none of the sea (calm-water rungs of the ladder). A whole plan takes
+  seconds. Each also checks the MPC's prediction:
+  the plant run over the horizon under the wrench it planned, against what it predicted
+  (the table's last lines: the heading error's median / 95th percentile, 1 to 6 s ahead).
 
 One JSON per (run, seed) in ``--out`` (skipped when it exists: resumable), then a table of the
 lateral error from the plan and the distance from the mission's legs (RMS / max, m), and the
@@ -48,7 +53,11 @@ import numpy as np
 from scripts.loiter_study import parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 
-RUNS = ("oracle", "causal", "held", "preview", "motion", "rdo-mpc", "rdo-mpc-motion")
+# the RDO-MPC's runs: (told the waves along its present motion, waves in the plant, current
+# and wind in the plant)
+RDO_RUNS = {"rdo-mpc": (False, True, True), "rdo-mpc-motion": (True, True, True),
+            "rdo-mpc-no-waves": (False, False, True), "rdo-mpc-calm": (False, False, False)}
+RUNS = ("oracle", "causal", "held", "preview", "motion", *RDO_RUNS)
 FORECAST_RUNS = ("preview", "motion")  # runs told the waves, and so with a reach :P
 KEYS = ("rms_lateral_to_plan_m", "max_lateral_to_plan_m", "rms_path_error_m", "max_path_error_m")
 
@@ -123,9 +132,13 @@ def one_job(job: tuple) -> dict:
             np.savez_compressed(Path(out) / f"oracle-max_s{seed}.npz", states=m.pop("states"),
                                 U_N=m.pop("U_N"))
             res["max"] = m
-    elif run.startswith("rdo-mpc"):
-        o = rdo_mpc_run(cfg, ref, seed=seed, knows_waves=run == "rdo-mpc-motion")
+    elif run in RDO_RUNS:
+        told, waves, flow = RDO_RUNS[run]
+        o = rdo_mpc_run(cfg, ref, seed=seed, knows_waves=told, waves=waves, flow=flow,
+                        check_prediction=True)
         states, u = o.pop("states"), o.pop("U_N")
+        o.pop("prediction_heading_error_deg")
+        o.pop("prediction_cross_error_m")
         res["rms"] = o
     else:
         reach = preview_reach(run)
@@ -228,6 +241,13 @@ def main(argv: list[str] | None = None) -> int:
                 rows.append({"run": label, "seeds": seeds, **med})
                 print(f"{label:14s} med.  {_f(med[KEYS[0]]):>6s} / {_f(med[KEYS[1]]):<6s}"
                       f"               {_f(med[KEYS[2]]):>6s} / {_f(med[KEYS[3]])}")
+    for run in runs:
+        for s in seeds:
+            p = done[(run, s)]["rms"].get("prediction_summary")
+            if p:
+                cells = "  ".join(f"{k.split('_')[-1]} {_f(v[0])} / {_f(v[1])}"
+                                  for k, v in p.items() if k.startswith("heading") and v)
+                print(f"{run:14s} {s:4d}  its prediction's heading error (deg): {cells}")
     any_r = next(iter(done.values()))["rms"]
     print(f"the plan itself from the legs: RMS {_f(any_r['plan_rms_path_error_m'])} / max "
           f"{_f(any_r['plan_max_path_error_m'])} m")

@@ -512,7 +512,8 @@ def present_motion_forecast(wave_fn, s: np.ndarray, times_s: np.ndarray,
 
 def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
                 knows_waves: bool = False, waves: bool = True, flow: bool = True,
-                controller_cfg=None, guidance_cfg=None, progress=None) -> dict:
+                check_prediction: bool = False, controller_cfg=None, guidance_cfg=None,
+                progress=None) -> dict:
     """The product's RDO-MPC in the loop of :func:`receding_horizon_run`: the same plant (the
     oracle's model with the seed's sea), the same plan, the same information, so its figures
     compare with the nonlinear MPC's like for like, and a whole plan takes seconds.
@@ -529,9 +530,16 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
     true wave loads over its horizon along its present motion (``forecast_along=
     "present-motion"``: what ``usv-demo --wave-preview`` gives it, from the same wave
     function as the plant), as its disturbance forecast. ``waves`` / ``flow`` = False take the
-    waves / the current and wind out of the plant (calm-water ladders). Returns
-    :func:`score_mission`'s metrics, ``qp_unsolved`` (steps whose QP fell back), ``states`` and
-    ``U_N`` as :func:`receding_horizon_run`'s.
+    waves / the current and wind out of the plant (calm-water ladders). With
+    ``check_prediction`` every step also runs the plant over the horizon under the wrench the
+    MPC planned (:meth:`~autopilot.control.rdo_mpc.RdoMpcController.planned_wrench`) and
+    compares the tracking errors it reaches with those the MPC predicted: what its linear
+    prediction gets wrong about its own moves. Returns :func:`score_mission`'s metrics,
+    ``qp_unsolved`` (steps whose QP fell back), ``states`` and ``U_N`` as
+    :func:`receding_horizon_run`'s and, with ``check_prediction``,
+    ``prediction_heading_error_deg`` and ``prediction_cross_error_m`` (n, N_p): predicted less
+    reached ψ_e and y_e at t_k + i T_s, i = 1 … N_p, and ``prediction_summary``: their median
+    and 95th-percentile magnitudes at 1, 2, 3 and N_p T_s ahead.
     """
     from autopilot.control.params import load_controller_config
     from autopilot.gnc import wrap_pi
@@ -540,7 +548,8 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
     from autopilot.mission_mpc import build_mission_mpc, mission_input_limits
     from autopilot.trajectory import Trajectory
 
-    for name, v in (("knows_waves", knows_waves), ("waves", waves), ("flow", flow)):
+    for name, v in (("knows_waves", knows_waves), ("waves", waves), ("flow", flow),
+                    ("check_prediction", check_prediction)):
         if not isinstance(v, bool):
             raise ValueError(f"{name} must be True or False, got {v!r}")
     if knows_waves and not waves:
@@ -584,6 +593,13 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
             return load.T * inv_m
 
         ctl.disturbance_forecast = forecast
+    H = ctl.horizon_np
+    if check_prediction:
+        ahead = plant.mapaccum(H)
+        t_pad = t[0] + np.arange(n + H) * PERIOD_S
+        flow_pad = np.vstack([dist.flow, np.repeat(dist.flow[-1:], H, axis=0)])
+        ref_pad = traj.sample_many(t_pad + PERIOD_S)  # the reference at t_k + i T_s, i ≥ 1
+        err_psi, err_y = np.full((n, H), np.nan), np.full((n, H), np.nan)
     applied = None
     xs, us = [s.copy()], []
     unsolved = 0
@@ -595,6 +611,16 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
                             float(s[4]), float(s[5]), *cur)
         out = ctl.step(tk, state, traj, applied)
         unsolved += not bool(out.status.get("qp_solved", True))
+        plan = ctl.planned_wrench() if check_prediction else None
+        if plan is not None:
+            reach = np.array(ahead(s, plan.T / _KN, t_pad[k:k + H].reshape(1, -1),
+                                   flow_pad[k:k + H].T)[0])
+            rf = ref_pad[:, k:k + H]
+            dx, dy = reach[0] - rf[0], reach[1] - rf[1]
+            y_e = -np.sin(reach[2]) * dx + np.cos(reach[2]) * dy
+            pred = ctl.predicted_errors()
+            err_psi[k] = np.degrees(wrap_pi(pred[:, 2] - (reach[2] - rf[2])))
+            err_y[k] = pred[:, 1] - y_e
         u = np.array([out.demand.tau_u_N, out.demand.tau_r_Nm])
         applied = WrenchDemand(tk, float(u[0]), float(u[1]))
         s = np.array(plant(s, u / _KN, t[k], dist.flow[k])[0]).ravel()
@@ -612,4 +638,15 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
     st[:, 6:] *= _KN
     out["states"] = st
     out["U_N"] = np.array(us)
+    if check_prediction:
+        out["prediction_heading_error_deg"] = err_psi
+        out["prediction_cross_error_m"] = err_y
+        summary = {}
+        for ahead_s in sorted({1.0, 2.0, 3.0, H * PERIOD_S}):
+            i = min(round(ahead_s / PERIOD_S), H) - 1
+            for key, e in (("heading_deg", err_psi), ("cross_m", err_y)):
+                a = np.abs(e[:, i][np.isfinite(e[:, i])])
+                summary[f"{key}_{ahead_s:g}s"] = (
+                    [float(np.median(a)), float(np.percentile(a, 95))] if a.size else None)
+        out["prediction_summary"] = summary
     return out

@@ -465,3 +465,29 @@ def test_the_rdo_mpc_run_names_bad_arguments():
             rdo_mpc_run(CFG, ref, **{name: 1})
     with pytest.raises(ValueError, match="the RDO-MPC needs the plan's speed and yaw rate"):
         rdo_mpc_run(CFG, _straight(1.0))
+
+
+def test_the_rdo_mpc_runs_prediction_check_compares_its_plan_with_the_plant():
+    """``check_prediction``: the plant run over the horizon under the wrench the MPC planned,
+    against what the MPC predicted. In a current and wind (no waves) a straight plan's heading
+    is predicted within a quarter of a degree 1 s ahead, and the error grows with the reach
+    (measured 0.25, 1.4, 3.7, 18° at 1, 2, 3, 6 s); in the sea the forecast halves the 3 s
+    error (measured 18° against 35°)."""
+    from sitl.mission_oracle import rdo_mpc_run
+
+    ref = _straight_with_motion(8.0)
+    flow = rdo_mpc_run(CFG, ref, seed=2, waves=False, check_prediction=True)
+    e = flow["prediction_heading_error_deg"]
+    assert e.shape == (ref.n, 60) and np.isfinite(e).all()
+    assert flow["prediction_cross_error_m"].shape == (ref.n, 60)
+    med = {k: v[0] for k, v in flow["prediction_summary"].items()}
+    assert med["heading_deg_1s"] < 0.5
+    assert med["heading_deg_1s"] < med["heading_deg_2s"] < med["heading_deg_3s"] \
+        < med["heading_deg_6s"]
+    blind = rdo_mpc_run(CFG, ref, seed=2, check_prediction=True)["prediction_summary"]
+    told = rdo_mpc_run(CFG, ref, seed=2, knows_waves=True,
+                       check_prediction=True)["prediction_summary"]
+    assert told["heading_deg_3s"][0] < 0.7 * blind["heading_deg_3s"][0]
+    assert "prediction_summary" not in rdo_mpc_run(CFG, _straight_with_motion(0.5), seed=2)
+    with pytest.raises(ValueError, match="check_prediction must be True or False"):
+        rdo_mpc_run(CFG, ref, check_prediction="yes")

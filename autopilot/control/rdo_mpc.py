@@ -246,6 +246,7 @@ class RdoMpcController:
         self._u_total_prev = np.zeros(2)
         self._u_mpc_prev = np.zeros(2)
         self._last_model: tuple[np.ndarray, np.ndarray] | None = None
+        self._last_solution = None  # the MPC's last solution (planned_wrench, predicted_errors)
         # the drives' lag (MpcSettings.actuator_lag_s): the delivered total and the delivered
         # share of the MPC's own input, each a first-order lag of what was commanded
         self._lag_alpha, self._lag_beta = lag_coefficients(ts, mpc.actuator_lag_s)
@@ -279,6 +280,30 @@ class RdoMpcController:
         out[2] = r - r_d
         out[3:] = nu_dot_decoupled(self.hull, x[3:], np.array([tau[0], 0.0, tau[1]]))
         return self.period_s * out
+
+    def planned_wrench(self) -> np.ndarray | None:
+        """(N_p, 2) the wrench (τ_u N, τ_r N·m) the last step planned over its horizon, period
+        by period from its own: the MPC's moves (the input held after the last block) plus that
+        step's compensation, held. ``None`` before the first step, and with the pre-stabilised
+        MPC (its moves are corrections to a feedback on the predicted state). A diagnostic: set
+        beside :meth:`predicted_errors`, what the MPC expects its moves to do."""
+        sol = self._last_solution
+        if sol is None or not isinstance(self._mpc, IncrementalMpc):
+            return None
+        npred = self._mpc.s.horizon_np
+        steps = np.repeat(sol.plan, np.asarray(self._mpc.s.move_blocks), axis=0)[:npred]
+        u_prev = sol.u_mpc - sol.delta_u
+        u = u_prev + np.cumsum(steps, axis=0)
+        if u.shape[0] < npred:
+            u = np.vstack([u, np.repeat(u[-1:], npred - u.shape[0], axis=0)])
+        return u + self._u_comp
+
+    def predicted_errors(self) -> np.ndarray | None:
+        """(N_p, 3) the last step's predicted tracking errors (x_e m, y_e m, ψ_e rad) at t_k +
+        i T_s, i = 1 … N_p (the reference's body frame), under :meth:`planned_wrench`; None
+        before the first step."""
+        sol = self._last_solution
+        return None if sol is None else sol.predicted_y.copy()
 
     @property
     def horizon_np(self) -> int:
@@ -496,6 +521,7 @@ class RdoMpcController:
         self._u_total_prev = u_total
         self._u_mpc_prev = u_mpc_prev
         self._last_model = self._mpc.last_model
+        self._last_solution = sol
         status.update(
             qp_solve_ms=sol.qp_solve_ms,
             refine_ms=sol.refine_ms,
