@@ -12,8 +12,13 @@ Simulation time, deterministic per seed (no wall-clock figures).
 
 from __future__ import annotations
 
+import sys
 import tempfile
 from pathlib import Path
+
+# run as a file (python scripts/NAME.py): the checkout's root on the path, for its own packages
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from autopilot.config import load_config
 from autopilot.vehicle.modes import Mode

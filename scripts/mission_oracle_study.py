@@ -50,6 +50,10 @@ from pathlib import Path
 
 import numpy as np
 
+# run as a file (python scripts/NAME.py): the checkout's root on the path, for its own packages
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 from scripts.loiter_study import parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 

@@ -30,6 +30,10 @@ import sys
 import tempfile
 from pathlib import Path
 
+# run as a file (python scripts/NAME.py): the checkout's root on the path, for its own packages
+if __package__ in (None, ""):
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
 from scripts.loiter_study import _fmt, parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 
