@@ -49,6 +49,7 @@ from autopilot.control.mpc import (
     IncrementalMpc,
     MpcBounds,
     MpcSettings,
+    MpcSolution,
     current_in_body,
     lag_augment,
     lag_coefficients,
@@ -69,8 +70,11 @@ class DisturbanceForecast(Protocol):
     Called once per MPC step with the controller's time ``t_s`` and the horizon's sample
     times ``times_s`` (``t_s + i T_s``, i = 0 … N_p); returns a (len(times_s), 3) array of
     (u̇ m/s², v̇ m/s², ṙ rad/s²): the acceleration the disturbance gives the hull at each
-    time (force over the MPC hull's m11, m22, m33). Only its change along the horizon is
-    used: the incremental model already carries today's value in ΔX_k.
+    time (force over the MPC hull's m11, m22, m33). With the paper's increments only its
+    change along the horizon is used (the measured ΔX_k already carries today's value); with
+    the model-based increments (``model_increments``) the model's step also takes its mean
+    over the first period, so that ΔX_k carries it at once rather than through the residual's
+    low-pass.
     """
 
     def __call__(self, t_s: float, times_s: np.ndarray) -> np.ndarray: ...
@@ -246,7 +250,8 @@ class RdoMpcController:
         self._u_total_prev = np.zeros(2)
         self._u_mpc_prev = np.zeros(2)
         self._last_model: tuple[np.ndarray, np.ndarray] | None = None
-        self._last_solution = None  # the MPC's last solution (planned_wrench, predicted_errors)
+        # the MPC's last solution (planned_wrench, predicted_errors)
+        self._last_solution: MpcSolution | None = None
         # the drives' lag (MpcSettings.actuator_lag_s): the delivered total and the delivered
         # share of the MPC's own input, each a first-order lag of what was commanded
         self._lag_alpha, self._lag_beta = lag_coefficients(ts, mpc.actuator_lag_s)
@@ -300,8 +305,8 @@ class RdoMpcController:
 
     def predicted_errors(self) -> np.ndarray | None:
         """(N_p, 3) the last step's predicted tracking errors (x_e m, y_e m, ψ_e rad) at t_k +
-        i T_s, i = 1 … N_p (the reference's body frame), under :meth:`planned_wrench`; None
-        before the first step."""
+        i T_s, i = 1 … N_p (Eq. 18: in the vessel's body axes), under :meth:`planned_wrench`;
+        None before the first step."""
         sol = self._last_solution
         return None if sol is None else sol.predicted_y.copy()
 
