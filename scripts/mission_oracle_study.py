@@ -3,7 +3,7 @@
 
     .venv/bin/python scripts/mission_oracle_study.py [--cruise 3] [--seeds 1-3]
         [--runs oracle,causal,held,preview,preview:20,motion,rdo-mpc,rdo-mpc-motion,
-                rdo-mpc-no-waves,rdo-mpc-calm]
+                rdo-mpc-no-waves,rdo-mpc-calm,rti,rti-motion]
         [--horizon-steps 60] [--max] [--drive-rates] [--reference FLIGHT_LOG] [--duration-s S]
         [--out results/mission_oracle] [--jobs J]
 
@@ -27,7 +27,10 @@ Per seed, in the seed's default sea on the plant's clock from the plan's first t
   same plant, the plan as a fixed reference, the true state); ``rdo-mpc-motion`` told the
   waves as ``motion`` is; ``rdo-mpc-no-waves`` with only the current and wind in the plant,
   ``rdo-mpc-calm`` with none of the sea (calm-water rungs of the ladder). A whole plan takes
-  seconds. Each also checks the MPC's prediction:
+  seconds;
+* ``rti`` / ``rti-motion``: a linear MPC that re-linearises along its own plan, one QP per
+  step (sitl.mission_oracle.rti_mpc_run), on ``causal``'s / ``motion``'s model, objective
+  and information (2–3 min per plan). Each also checks the MPC's prediction:
   the plant run over the horizon under the wrench it planned, against what it predicted
   (the table's last lines: the heading error's median / 95th percentile, 1 to 6 s ahead).
 
@@ -61,7 +64,7 @@ from sitl.control_cli import _run_jobs
 # and wind in the plant)
 RDO_RUNS = {"rdo-mpc": (False, True, True), "rdo-mpc-motion": (True, True, True),
             "rdo-mpc-no-waves": (False, False, True), "rdo-mpc-calm": (False, False, False)}
-RUNS = ("oracle", "causal", "held", "preview", "motion", *RDO_RUNS)
+RUNS = ("oracle", "causal", "held", "preview", "motion", *RDO_RUNS, "rti", "rti-motion")
 FORECAST_RUNS = ("preview", "motion")  # runs told the waves, and so with a reach :P
 KEYS = ("rms_lateral_to_plan_m", "max_lateral_to_plan_m", "rms_path_error_m", "max_path_error_m")
 
@@ -119,6 +122,7 @@ def one_job(job: tuple) -> dict:
         rdo_mpc_run,
         receding_horizon_run,
         reference_from_flight_log,
+        rti_mpc_run,
         solve_mission_oracle,
     )
 
@@ -136,6 +140,11 @@ def one_job(job: tuple) -> dict:
             np.savez_compressed(Path(out) / f"oracle-max_s{seed}.npz", states=m.pop("states"),
                                 U_N=m.pop("U_N"))
             res["max"] = m
+    elif run in ("rti", "rti-motion"):
+        o = rti_mpc_run(cfg, ref, seed=seed, knows_waves=run == "rti-motion",
+                        horizon_steps=horizon)
+        states, u = o.pop("states"), o.pop("U_N")
+        res["rms"] = o
     elif run in RDO_RUNS:
         told, waves, flow = RDO_RUNS[run]
         o = rdo_mpc_run(cfg, ref, seed=seed, knows_waves=told, waves=waves, flow=flow,
@@ -171,7 +180,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seeds", default="1-3")
     ap.add_argument("--runs", default=",".join(RUNS))
     ap.add_argument("--horizon-steps", type=int, default=60,
-                    help="causal / held / preview / motion: periods of 0.1 s ahead "
+                    help="causal / held / preview / motion / rti: periods of 0.1 s ahead "
                          "(default 60, the RDO-MPC's)")
     ap.add_argument("--max", action="store_true",
                     help="oracle: also the least max lateral error")

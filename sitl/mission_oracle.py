@@ -650,3 +650,142 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
                     [float(np.median(a)), float(np.percentile(a, 95))] if a.size else None)
         out["prediction_summary"] = summary
     return out
+
+
+def rti_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int = 1,
+                knows_waves: bool = False, horizon_steps: int = 60,
+                limits: InputLimits | None = None, progress=None) -> dict:
+    """A linear MPC that re-linearises along its own plan (a real-time iteration: one QP per
+    step), in the loop of :func:`receding_horizon_run`, on the same model, objective, box and
+    information: what a QP-based controller gives when its prediction follows the trajectory
+    it plans, where the RDO-MPC's is linearised once about the reference.
+
+    Every 0.1 s the last plan's moves, shifted by one period, are run through the model from
+    the plant's true state (the nominal trajectory); the model is linearised about that
+    trajectory period by period (A_i, B_i, CasADi's exact Jacobians), and one QP in the moves'
+    corrections (OSQP) minimises the Gauss–Newton form of :func:`receding_horizon_run`'s
+    objective: the lateral error, :data:`ALONG_WEIGHT` × the along-track error, the 15 m
+    along-track penalty, :data:`RECEDING_HEADING_WEIGHT` × 2 (1 − cos ψ_e) and the step
+    regulariser, with the box and its rates hard. Its first move is applied. The model has the
+    present current and wind held, no waves, and with ``knows_waves`` the waves' load along the
+    present motion (:func:`present_motion_forecast`, as ``forecast_along="present-motion"``).
+    Returns :func:`score_mission`'s metrics, ``qp_failures`` (steps whose QP was not solved;
+    the shifted plan is used), ``states`` and ``U_N`` as :func:`receding_horizon_run`'s.
+    """
+    import osqp
+    import scipy.sparse as sps
+
+    ca = _require_casadi()
+    if not isinstance(knows_waves, bool):
+        raise ValueError(f"knows_waves must be True or False, got {knows_waves!r}")
+    if not (isinstance(horizon_steps, int) and not isinstance(horizon_steps, bool)
+            and 5 <= horizon_steps <= 600):
+        raise ValueError(f"horizon_steps must be an integer in [5, 600], got {horizon_steps!r}")
+    lim = limits or oracle_limits(cfg)
+    n, H = reference.n, horizon_steps
+    hull = HullParams.from_config(cfg.vessel)
+    table = side_force_table(Allocator(ThrusterGeometry.from_config(cfg.thrusters)), lim)
+    dist = record_disturbance(cfg, seed, EnvironmentToggles(current=True, wind=True,
+                                                            waves=True),
+                              n, float(reference.t_s[0]))
+    lag = cfg.thrusters.time_constant_s
+    plant, _ = _model_functions(hull, dist, lag, table, 1)
+    model, _ = _model_functions(hull, dataclasses.replace(dist, waves_on=False), lag, table, 1,
+                                body_load=True)
+    sym = [ca.SX.sym(name, dim) for name, dim in (("s", 8), ("u", 2), ("t", 1), ("flow", 4),
+                                                  ("load", 3))]
+    nxt = model(*sym)[0]
+    lin = ca.Function("rti_linearisation", sym,
+                      [ca.jacobian(nxt, sym[0]), ca.jacobian(nxt, sym[1])]).map(H)
+    rollout = model.mapaccum(H)
+    wave_fn = wave_load_function(dist).map(H) if knows_waves else None
+    ref = np.hstack([reference.ref, np.repeat(reference.ref[:, -1:], H, axis=1)])
+    t_all = reference.t_s[0] + np.arange(n + H + 1) * PERIOD_S
+    u_lo = np.array([lim.tau_u_min_N, -lim.tau_r_max_Nm]) / _KN
+    u_hi = np.array([lim.tau_u_max_N, lim.tau_r_max_Nm]) / _KN
+    du_hi = np.array([lim.tau_u_rate_N_s, lim.tau_r_rate_Nm_s]) * PERIOD_S / _KN
+    nu = 2 * H
+    diff = np.eye(nu) - np.eye(nu, k=-2)  # ΔU_j = U_j − U_{j−1} (U_{−1} the last move)
+    a_con = sps.csc_matrix(np.vstack([np.eye(nu), diff]))
+    reg = STEP_REGULARISER * _KN**2
+    p_reg = reg * diff.T @ diff
+    # P's upper triangle, dense, in CSC order (by column, then row): the same pattern every step
+    rows, cols = np.triu_indices(nu)
+    order = np.lexsort((rows, cols))
+    rows, cols = rows[order], cols[order]
+    qp = osqp.OSQP()
+    qp_ready = False
+    s = np.array([ref[0, 0], ref[1, 0], ref[2, 0], 0, 0, 0, 0, 0], dtype=float)
+    u_prev = np.zeros(2)
+    u_bar = np.zeros((H, 2))
+    xs, us = [s.copy()], []
+    failures = 0
+    t_start = time.perf_counter()
+    for k in range(n):
+        times = t_all[k:k + H].reshape(1, -1)
+        flow = np.repeat(dist.flow[k][:, None], H, axis=1)
+        load = (present_motion_forecast(wave_fn, s, t_all[k:k + H] + 0.5 * PERIOD_S, H)
+                if knows_waves else np.zeros((3, H)))
+        x_bar = np.array(rollout(s, u_bar.T, times, flow, load)[0])  # states 1 … H
+        x_from = np.hstack([s[:, None], x_bar[:, :-1]])
+        a_i, b_i = lin(x_from, u_bar.T, times, flow, load)
+        a_i = np.array(a_i).reshape(8, H, 8).transpose(1, 0, 2)
+        b_i = np.array(b_i).reshape(8, H, 2).transpose(1, 0, 2)
+        sens = np.zeros((H, 8, nu))  # ∂ state i + 1 / ∂ corrections
+        cur = np.zeros((8, nu))
+        for i in range(H):
+            cur = a_i[i] @ cur
+            cur[:, 2 * i:2 * i + 2] += b_i[i]
+            sens[i] = cur
+        rf = ref[:, k + 1:k + 1 + H]
+        c, sn = np.cos(rf[2]), np.sin(rf[2])
+        dx, dy = x_bar[0] - rf[0], x_bar[1] - rf[1]
+        e_al, e_lat = c * dx + sn * dy, -sn * dx + c * dy
+        g_al = c[:, None] * sens[:, 0] + sn[:, None] * sens[:, 1]
+        g_lat = -sn[:, None] * sens[:, 0] + c[:, None] * sens[:, 1]
+        e_psi = np.angle(np.exp(1j * (x_bar[2] - rf[2])))
+        r_psi = 2.0 * np.sin(e_psi / 2.0)  # r² = 2 (1 − cos ψ_e)
+        g_psi = np.cos(e_psi / 2.0)[:, None] * sens[:, 2]
+        over = np.abs(e_al) > 15.0
+        r_over = 10.0 * (e_al - 15.0 * np.sign(e_al)) * over
+        g_over = 10.0 * g_al * over[:, None]
+        p = (g_lat.T @ g_lat + ALONG_WEIGHT * g_al.T @ g_al + g_over.T @ g_over
+             + RECEDING_HEADING_WEIGHT * g_psi.T @ g_psi + p_reg) / H
+        ub = u_bar.ravel()
+        du_bar = diff @ ub - np.concatenate([u_prev, np.zeros(nu - 2)])
+        q = (g_lat.T @ e_lat + ALONG_WEIGHT * g_al.T @ e_al + g_over.T @ r_over
+             + RECEDING_HEADING_WEIGHT * g_psi.T @ r_psi + reg * diff.T @ du_bar) / H
+        lo = np.concatenate([np.tile(u_lo, H) - ub, -np.tile(du_hi, H) - du_bar])
+        hi = np.concatenate([np.tile(u_hi, H) - ub, np.tile(du_hi, H) - du_bar])
+        if not qp_ready:
+            p_csc = sps.csc_matrix((p[rows, cols], (rows, cols)), shape=(nu, nu))
+            qp.setup(p_csc, q, a_con, lo, hi, verbose=False, eps_abs=1e-6, eps_rel=1e-6,
+                     max_iter=20000, polishing=False)
+            qp_ready = True
+        else:
+            qp.update(Px=p[rows, cols], q=q, l=lo, u=hi)
+        res = qp.solve(raise_error=False)
+        if res.info.status == "solved" and np.isfinite(res.x).all():
+            u_bar = u_bar + res.x.reshape(H, 2)
+        else:
+            failures += 1
+        u = np.clip(u_bar[0], np.maximum(u_lo, u_prev - du_hi), np.minimum(u_hi, u_prev + du_hi))
+        s = np.array(plant(s, u, t_all[k], dist.flow[k])[0]).ravel()
+        xs.append(s.copy())
+        us.append(u.copy())
+        u_prev = u
+        u_bar = np.vstack([u_bar[1:], u_bar[-1:]])
+        if progress is not None:
+            progress(k + 1, n)
+    Xs = np.array(xs).T
+    out = score_mission(Xs[0], Xs[1], reference.ref)
+    out.update(seed=seed, controller="rti-mpc", knows_waves=knows_waves,
+               forecast_along="present-motion" if knows_waves else None, horizon_steps=H,
+               qp_failures=failures, run_s=time.perf_counter() - t_start,
+               t0_s=float(reference.t_s[0]), duration_s=n * PERIOD_S,
+               tau_u_rate_N_s=lim.tau_u_rate_N_s, tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
+    st = Xs.T.copy()
+    st[:, 6:] *= _KN
+    out["states"] = st
+    out["U_N"] = np.array(us) * _KN
+    return out

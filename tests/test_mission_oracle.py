@@ -184,8 +184,8 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     log = _log(tmp_path / "plan.log", 20)
     out = tmp_path / "out"
     args = ["--reference", str(log), "--duration-s", "1.0", "--seeds", "1", "--runs",
-            "oracle,causal,held,preview:3,motion:2,rdo-mpc,rdo-mpc-motion", "--horizon-steps",
-            "5", "--out", str(out)]
+            "oracle,causal,held,preview:3,motion:2,rdo-mpc,rdo-mpc-motion,rti-motion",
+            "--horizon-steps", "5", "--out", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
     assert "oracle" in text and "causal" in text and "the plan itself from the legs" in text
@@ -202,6 +202,8 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     told = json.loads((out / "rdo-mpc-motion_s1.json").read_text())["rms"]
     assert rdo["controller"] == "rdo-mpc" and not rdo["knows_waves"] and told["knows_waves"]
     assert "rdo-mpc-motion" in text
+    rti = json.loads((out / "rti-motion_s1.json").read_text())["rms"]
+    assert rti["controller"] == "rti-mpc" and rti["knows_waves"] and rti["horizon_steps"] == 5
     assert (out / "oracle_s1.npz").exists() and (out / "summary.json").exists()
     mtime = (out / "oracle_s1.json").stat().st_mtime_ns
     assert main(args) == 0  # resumed: nothing solved again
@@ -491,3 +493,35 @@ def test_the_rdo_mpc_runs_prediction_check_compares_its_plan_with_the_plant():
     assert "prediction_summary" not in rdo_mpc_run(CFG, _straight_with_motion(0.5), seed=2)
     with pytest.raises(ValueError, match="check_prediction must be True or False"):
         rdo_mpc_run(CFG, ref, check_prediction="yes")
+
+
+def test_the_rti_mpc_plans_as_the_nonlinear_mpc_on_the_same_problem():
+    """sitl.mission_oracle.rti_mpc_run: one QP per step, linearised along its own plan, on the
+    nonlinear MPC's model, objective and box. On a short straight plan in the sea its moves
+    are the nonlinear MPC's within a few per cent of what the forecast changes in them
+    (measured: 0.14 N RMS told the waves along the present motion, 0.46 N blind, against 6.4 N
+    between told and blind)."""
+    from sitl.mission_oracle import receding_horizon_run, rti_mpc_run
+
+    ref = _straight(3.0)
+
+    def off(a, b):
+        return float(np.sqrt(np.mean((a["U_N"] - b["U_N"]) ** 2)))
+
+    nl_told = receding_horizon_run(CFG, ref, seed=2, knows_waves=True,
+                                   forecast_along="present-motion", horizon_steps=10)
+    nl_blind = receding_horizon_run(CFG, ref, seed=2, horizon_steps=10)
+    told = rti_mpc_run(CFG, ref, seed=2, knows_waves=True, horizon_steps=10)
+    blind = rti_mpc_run(CFG, ref, seed=2, horizon_steps=10)
+    assert told["qp_failures"] == 0 and blind["qp_failures"] == 0
+    assert told["controller"] == "rti-mpc" and told["forecast_along"] == "present-motion"
+    assert blind["knows_waves"] is False and blind["forecast_along"] is None
+    gap = off(nl_told, nl_blind)
+    assert gap > 1.0
+    assert off(told, nl_told) < 0.1 * gap and off(blind, nl_blind) < 0.2 * gap
+    assert told["states"].shape == (ref.n + 1, 8) and told["U_N"].shape == (ref.n, 2)
+    with pytest.raises(ValueError, match="knows_waves must be True or False"):
+        rti_mpc_run(CFG, ref, knows_waves=1)
+    for bad in (4, 601, 10.0, True):
+        with pytest.raises(ValueError, match=r"horizon_steps must be an integer in \[5, 600\]"):
+            rti_mpc_run(CFG, ref, horizon_steps=bad)
