@@ -473,23 +473,31 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
         Uw = np.hstack([Uv[:, 1:], Uv[:, -1:]])
         if progress is not None:
             progress(k + 1, n)
-    Xs = np.array(xs).T
-    out = score_mission(Xs[0], Xs[1], reference.ref)
-    out.update(seed=seed, knows_waves=knows_waves, holds_wave_load=holds_wave_load,
-               preview_steps=P if knows_waves else 0,
-               forecast_along=forecast_along if knows_waves else None, horizon_steps=H,
-               solver_failures=failures,
-               run_s=time.perf_counter() - t_start, t0_s=float(reference.t_s[0]),
-               duration_s=n * PERIOD_S, tau_u_rate_N_s=lim.tau_u_rate_N_s,
-               tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
-    st = Xs.T.copy()
-    st[:, 6:] *= _KN
-    out["states"] = st
-    out["U_N"] = np.array(us) * _KN
+    out = _closed_loop_result(
+        xs, np.array(us) * _KN, reference, seed=seed, knows_waves=knows_waves,
+        holds_wave_load=holds_wave_load, preview_steps=P if knows_waves else 0,
+        forecast_along=forecast_along if knows_waves else None, horizon_steps=H,
+        solver_failures=failures, run_s=time.perf_counter() - t_start,
+        t0_s=float(reference.t_s[0]), duration_s=n * PERIOD_S,
+        tau_u_rate_N_s=lim.tau_u_rate_N_s, tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
     if holds_wave_load:
         out["wave_load_held"] = np.array(held_loads)
     if present:
         out["wave_forecast_first"] = np.array(forecasts)
+    return out
+
+
+def _closed_loop_result(xs: list, u_N: np.ndarray, reference: MissionReference,
+                        **fields) -> dict:
+    """A closed-loop run's output: :func:`score_mission` of the states ``xs`` (the model's,
+    forces in kN) against ``reference``, the ``fields`` given, ``states`` (n + 1, 8; forces
+    in N) and ``U_N`` (n, 2)."""
+    states = np.array(xs)
+    out = score_mission(states[:, 0], states[:, 1], reference.ref)
+    out.update(fields)
+    states[:, 6:] *= _KN
+    out["states"] = states
+    out["U_N"] = np.asarray(u_N, dtype=float)
     return out
 
 
@@ -628,16 +636,11 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
         us.append(u)
         if progress is not None:
             progress(k + 1, n)
-    Xs = np.array(xs).T
-    out = score_mission(Xs[0], Xs[1], reference.ref)
-    out.update(seed=seed, controller="rdo-mpc", knows_waves=knows_waves,
-               forecast_along="present-motion" if knows_waves else None, waves=waves,
-               flow=flow, qp_unsolved=unsolved, run_s=time.perf_counter() - t_start,
-               t0_s=float(t[0]), duration_s=n * PERIOD_S)
-    st = Xs.T.copy()
-    st[:, 6:] *= _KN
-    out["states"] = st
-    out["U_N"] = np.array(us)
+    out = _closed_loop_result(
+        xs, np.array(us), reference, seed=seed, controller="rdo-mpc", knows_waves=knows_waves,
+        forecast_along="present-motion" if knows_waves else None, waves=waves, flow=flow,
+        qp_unsolved=unsolved, run_s=time.perf_counter() - t_start, t0_s=float(t[0]),
+        duration_s=n * PERIOD_S)
     if check_prediction:
         out["prediction_heading_error_deg"] = err_psi
         out["prediction_cross_error_m"] = err_y
@@ -777,15 +780,9 @@ def rti_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
         u_bar = np.vstack([u_bar[1:], u_bar[-1:]])
         if progress is not None:
             progress(k + 1, n)
-    Xs = np.array(xs).T
-    out = score_mission(Xs[0], Xs[1], reference.ref)
-    out.update(seed=seed, controller="rti-mpc", knows_waves=knows_waves,
-               forecast_along="present-motion" if knows_waves else None, horizon_steps=H,
-               qp_failures=failures, run_s=time.perf_counter() - t_start,
-               t0_s=float(reference.t_s[0]), duration_s=n * PERIOD_S,
-               tau_u_rate_N_s=lim.tau_u_rate_N_s, tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
-    st = Xs.T.copy()
-    st[:, 6:] *= _KN
-    out["states"] = st
-    out["U_N"] = np.array(us) * _KN
-    return out
+    return _closed_loop_result(
+        xs, np.array(us) * _KN, reference, seed=seed, controller="rti-mpc",
+        knows_waves=knows_waves, forecast_along="present-motion" if knows_waves else None,
+        horizon_steps=H, qp_failures=failures, run_s=time.perf_counter() - t_start,
+        t0_s=float(reference.t_s[0]), duration_s=n * PERIOD_S,
+        tau_u_rate_N_s=lim.tau_u_rate_N_s, tau_r_rate_Nm_s=lim.tau_r_rate_Nm_s)
