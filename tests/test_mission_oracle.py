@@ -438,6 +438,23 @@ def _straight_with_motion(duration_s: float, accel_m_s2: float = 0.2) -> Mission
                             motion=np.vstack([accel_m_s2 * tau, 0.0 * tau]))
 
 
+def _turning_with_motion(duration_s: float = 20.0) -> MissionReference:
+    """Gathering way at 0.4 m/s² to 3 m/s, then a 30° turn to starboard (r_d a sin² pulse
+    peaking at 10°/s, 9–15 s), integrated into (x_d, y_d, ψ_d)."""
+    t = 10.0 + np.arange(round(duration_s / 0.1) + 1) * 0.1
+    tau = t - t[0]
+    u = np.minimum(0.4 * tau, 3.0)
+    r = np.where((tau > 9.0) & (tau < 15.0),
+                 math.radians(10.0) * np.sin(math.pi * (tau - 9.0) / 6.0) ** 2, 0.0)
+
+    def integrate(rate):
+        return np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * 0.1)])
+
+    psi = integrate(r)
+    x, y = integrate(u * np.cos(psi)), integrate(u * np.sin(psi))
+    return MissionReference(t_s=t, ref=np.vstack([x, y, psi]), motion=np.vstack([u, r]))
+
+
 def test_the_rdo_mpc_in_the_oracles_loop_tracks_in_calm_water_and_uses_the_forecast():
     """sitl.mission_oracle.rdo_mpc_run: the product's RDO-MPC on the oracle's plant and plan.
     In calm water (no waves, current or wind) it gathers way along a straight plan within
@@ -491,6 +508,12 @@ def test_the_rdo_mpc_runs_prediction_check_compares_its_plan_with_the_plant():
                        check_prediction=True)["prediction_summary"]
     assert told["heading_deg_3s"][0] < 0.7 * blind["heading_deg_3s"][0]
     assert "prediction_summary" not in rdo_mpc_run(CFG, _straight_with_motion(0.5), seed=2)
+    # one period ahead, in calm water through a 30° turn, the prediction is the plant's to a
+    # small fraction of the turn's 1° per period (measured 0.07° at most): the comparison
+    # is made at the right time (one period late it read 0.96°)
+    turn = rdo_mpc_run(CFG, _turning_with_motion(), seed=2, waves=False, flow=False,
+                       check_prediction=True)
+    assert np.max(np.abs(turn["prediction_heading_error_deg"][:, 0])) < 0.2
     with pytest.raises(ValueError, match="check_prediction must be True or False"):
         rdo_mpc_run(CFG, ref, check_prediction="yes")
 
