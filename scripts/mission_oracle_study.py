@@ -27,12 +27,12 @@ Per seed, in the seed's default sea on the plant's clock from the plan's first t
   same plant, the plan as a fixed reference, the true state); ``rdo-mpc-motion`` told the
   waves as ``motion`` is; ``rdo-mpc-no-waves`` with only the current and wind in the plant,
   ``rdo-mpc-calm`` with none of the sea (calm-water rungs of the ladder). A whole plan takes
-  seconds;
+  seconds. Each also checks the MPC's prediction: the plant run over the horizon under the
+  wrench it planned, against what it predicted (the table's last lines: the heading error's
+  median / 95th percentile, 1 to 6 s ahead);
 * ``rti`` / ``rti-motion``: a linear MPC that re-linearises along its own plan, one QP per
   step (sitl.mission_oracle.rti_mpc_run), on ``causal``'s / ``motion``'s model, objective
-  and information (2–3 min per plan). Each also checks the MPC's prediction:
-  the plant run over the horizon under the wrench it planned, against what it predicted
-  (the table's last lines: the heading error's median / 95th percentile, 1 to 6 s ahead).
+  and information (½–4 min per plan).
 
 One JSON per (run, seed) in ``--out`` (skipped when it exists: resumable), then a table of the
 lateral error from the plan and the distance from the mission's legs (RMS / max, m), and the

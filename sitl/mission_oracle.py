@@ -445,7 +445,7 @@ def receding_horizon_run(cfg: ExplorerConfig, reference: MissionReference, *, se
             opti.set_value(p_load, wave_load)
             held_loads.append(wave_load.copy())
         if present:
-            fc = present_motion_forecast(wave_fn, s, t_all[k] + mid_s, P)
+            fc = present_motion_forecast(wave_fn, s, t_all[k], mid_s, P)
             opti.set_value(p_forecast, fc)
             forecasts.append(fc[:, 0])
         opti.set_value(p_ref, ref[:, k + 1:k + 1 + H])
@@ -501,20 +501,20 @@ def _closed_loop_result(xs: list, u_N: np.ndarray, reference: MissionReference,
     return out
 
 
-def present_motion_forecast(wave_fn, s: np.ndarray, times_s: np.ndarray,
-                            reach: int) -> np.ndarray:
-    """(3, H) the waves' body-frame load (N, N, N·m) at ``times_s`` (H,) on the hull that
-    holds the state ``s``'s heading and velocity over ground from ``s``'s position at
-    ``times_s[0]`` − half a period (as :class:`sitl.wave_forecast.WaveLoadForecast`); past
-    ``reach`` periods the last load is held. ``wave_fn``: :func:`sitl.oracle.wave_load_function`
+def present_motion_forecast(wave_fn, s: np.ndarray, t0_s: float, ahead_s: np.ndarray,
+                            reach: int | None = None) -> np.ndarray:
+    """(3, H) the waves' body-frame load (N, N, N·m) at t0_s + ``ahead_s`` (H,) on a hull
+    that leaves the state ``s``'s position at ``t0_s`` holding its heading and velocity over
+    ground (the rule of :class:`sitl.wave_forecast.WaveLoadForecast`); past ``reach`` of them
+    the last load is held (None: all known). ``wave_fn``: :func:`sitl.oracle.wave_load_function`
     mapped over H."""
     x, y, psi, u, v = (float(q) for q in s[:5])
     c, sn = math.cos(psi), math.sin(psi)
-    dt = times_s - times_s[0] + 0.5 * PERIOD_S
+    dt = np.asarray(ahead_s, dtype=float)
     xs, ys = x + (u * c - v * sn) * dt, y + (u * sn + v * c) * dt
-    load = np.array(wave_fn(times_s.reshape(1, -1), xs.reshape(1, -1), ys.reshape(1, -1),
-                            np.full((1, times_s.size), psi)))
-    load[:, reach:] = load[:, reach - 1:reach]
+    load = np.array(wave_fn((t0_s + dt)[None], xs[None], ys[None], np.full((1, dt.size), psi)))
+    if reach is not None:
+        load[:, reach:] = load[:, reach - 1:reach]
     return load
 
 
@@ -590,15 +590,9 @@ def rdo_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
         inv_m = np.array([1.0 / hull.m11, 1.0 / hull.m22, 1.0 / hull.m33])
 
         def forecast(t_s: float, times_s: np.ndarray) -> np.ndarray:
-            # the wave load at the horizon's times, where the hull would be holding its present
-            # heading and velocity over ground (sitl.wave_forecast.WaveLoadForecast's rule)
-            x, y, psi, u, v = (float(q) for q in s[:5])
-            c, sn = math.cos(psi), math.sin(psi)
-            dt = np.asarray(times_s, dtype=float) - t_s
-            xs, ys = x + (u * c - v * sn) * dt, y + (u * sn + v * c) * dt
-            load = np.array(wave_fn(t_s + dt[None], xs[None], ys[None],
-                                    np.full((1, dt.size), psi)))
-            return load.T * inv_m
+            # at the horizon's sample times, from the loop's present state ``s``
+            ahead = np.asarray(times_s, dtype=float) - t_s
+            return present_motion_forecast(wave_fn, s, t_s, ahead).T * inv_m
 
         ctl.disturbance_forecast = forecast
     H = ctl.horizon_np
@@ -702,6 +696,7 @@ def rti_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
                       [ca.jacobian(nxt, sym[0]), ca.jacobian(nxt, sym[1])]).map(H)
     rollout = model.mapaccum(H)
     wave_fn = wave_load_function(dist).map(H) if knows_waves else None
+    mid_s = (np.arange(H) + 0.5) * PERIOD_S  # each period's middle, from the present state
     ref = np.hstack([reference.ref, np.repeat(reference.ref[:, -1:], H, axis=1)])
     t_all = reference.t_s[0] + np.arange(n + H + 1) * PERIOD_S
     u_lo = np.array([lim.tau_u_min_N, -lim.tau_r_max_Nm]) / _KN
@@ -727,7 +722,7 @@ def rti_mpc_run(cfg: ExplorerConfig, reference: MissionReference, *, seed: int =
     for k in range(n):
         times = t_all[k:k + H].reshape(1, -1)
         flow = np.repeat(dist.flow[k][:, None], H, axis=1)
-        load = (present_motion_forecast(wave_fn, s, t_all[k:k + H] + 0.5 * PERIOD_S, H)
+        load = (present_motion_forecast(wave_fn, s, t_all[k], mid_s)
                 if knows_waves else np.zeros((3, H)))
         x_bar = np.array(rollout(s, u_bar.T, times, flow, load)[0])  # states 1 … H
         x_from = np.hstack([s[:, None], x_bar[:, :-1]])
