@@ -109,6 +109,7 @@ def build_mission_mpc(
         increment_residual_time_constant_s=mm.increment_residual_time_constant_s,
         tracking_options_min_speed_m_s=mm.tracking_options_min_speed_m_s,
         thrust_rate_coupling=coupling,
+        prediction=mm.prediction,
     )
 
 

@@ -274,3 +274,11 @@ mission_mpc:
   # 2.38 / 6.60, 5.23 / 15.1, 7.01 / 19.6 m), and LOITER entered from AUTO holds a little
   # worse (after the first minute 2.88 / 2.66 m at 2 / 3 m/s against 2.45 / 2.60). So off.
   coupled_thrust_rates: false
+  # The MPC's prediction (ours, an option): "incremental" is the paper's (Section 3.1, Eq. 27:
+  # the model linearised once per step, about the reference, and that one (A, B) used over the
+  # whole horizon); "rti" re-linearises it period by period along the shifted last plan, run
+  # through the nonlinear model from the present state (a real-time iteration: still one QP per
+  # step, the same QP; autopilot/control/rti_mpc.py). Measured in the oracle's loop
+  # (docs/guidance.md, "The RDO-MPC on the oracle's plant"), the incremental prediction is off
+  # by 8.6 deg of heading (median) 3 s ahead in the default sea.
+  prediction: incremental

@@ -3,7 +3,7 @@
 
     .venv/bin/python scripts/mission_oracle_study.py [--cruise 3] [--seeds 1-3]
         [--runs oracle,causal,held,preview,preview:20,motion,rdo-mpc,rdo-mpc-motion,
-                rdo-mpc-no-waves,rdo-mpc-calm,rti,rti-motion]
+                rdo-mpc-no-waves,rdo-mpc-calm,rdo-mpc-motion+rti+current,rti,rti-motion]
         [--horizon-steps 60] [--max] [--drive-rates] [--reference FLIGHT_LOG] [--duration-s S]
         [--out results/mission_oracle] [--jobs J]
 
@@ -29,7 +29,9 @@ Per seed, in the seed's default sea on the plant's clock from the plan's first t
   ``rdo-mpc-calm`` with none of the sea (calm-water rungs of the ladder). A whole plan takes
   seconds. Each also checks the MPC's prediction: the plant run over the horizon under the
   wrench it planned, against what it predicted (the table's last lines: the heading error's
-  median / 95th percentile, 1 to 6 s ahead);
+  median / 95th percentile, 1 to 6 s ahead). Modifiers: ``+rti`` its prediction re-linearised
+  along its plan (autopilot/control/rti_mpc.py), ``+current`` its current-aware model, given
+  the plant's present current (``rdo-mpc-motion+rti+current``);
 * ``rti`` / ``rti-motion``: a linear MPC that re-linearises along its own plan, one QP per
   step (sitl.mission_oracle.rti_mpc_run), on ``causal``'s / ``motion``'s model, objective
   and information (½–4 min per plan).
@@ -64,6 +66,10 @@ from sitl.control_cli import _run_jobs
 # and wind in the plant)
 RDO_RUNS = {"rdo-mpc": (False, True, True), "rdo-mpc-motion": (True, True, True),
             "rdo-mpc-no-waves": (False, False, True), "rdo-mpc-calm": (False, False, False)}
+# modifiers of an RDO-MPC run (``rdo-mpc-motion+rti+current``): the prediction re-linearised
+# along its plan (config/guidance.yaml mission_mpc.prediction: rti); the current-aware model
+# (config/controller.yaml ours.composite.current_aware), given the plant's present current
+RDO_MODIFIERS = ("rti", "current")
 RUNS = ("oracle", "causal", "held", "preview", "motion", *RDO_RUNS, "rti", "rti-motion")
 FORECAST_RUNS = ("preview", "motion")  # runs told the waves, and so with a reach :P
 KEYS = ("rms_lateral_to_plan_m", "max_lateral_to_plan_m", "rms_path_error_m", "max_path_error_m")
@@ -76,19 +82,47 @@ def preview_reach(run: str) -> int | None:
     return int(tail) if head in FORECAST_RUNS and tail.isdigit() and int(tail) >= 1 else None
 
 
+def rdo_run(run: str) -> tuple[str, tuple[str, ...]] | None:
+    """(the RDO-MPC run, its modifiers) of ``rdo-mpc…[+rti][+current]``, each modifier once;
+    None for every other run."""
+    head, *mods = run.split("+")
+    if head not in RDO_RUNS or len(set(mods)) != len(mods) or not set(mods) <= set(
+            RDO_MODIFIERS):
+        return None
+    return head, tuple(mods)
+
+
 def parse_runs(text: str) -> list[str]:
     runs = [r.strip() for r in text.split(",") if r.strip()]
-    bad = [r for r in runs if r not in RUNS and preview_reach(r) is None]
+    bad = [r for r in runs if r not in RUNS and preview_reach(r) is None and rdo_run(r) is None]
     if not runs or bad:
         raise ValueError(f"runs {text!r}: expected a comma list of {', '.join(RUNS)} or "
-                         f"preview:P or motion:P (the waves known P >= 1 periods ahead)")
+                         f"preview:P or motion:P (the waves known P >= 1 periods ahead), an "
+                         f"rdo-mpc run optionally with +{' +'.join(RDO_MODIFIERS)}")
     return runs
 
 
 def run_file_stem(run: str) -> str:
-    """``preview:20`` → ``preview-p20``, ``motion:20`` → ``motion-p20`` (a file name without
-    the colon)."""
-    return run.replace(":", "-p")
+    """``preview:20`` → ``preview-p20``, ``motion:20`` → ``motion-p20``, ``rdo-mpc+rti`` →
+    ``rdo-mpc-rti`` (a file name without the colon or plus)."""
+    return run.replace(":", "-p").replace("+", "-")
+
+
+def rdo_configs(mods: tuple[str, ...]):
+    """(controller config, guidance config) of an RDO-MPC run's modifiers (the shipped ones
+    changed as :data:`RDO_MODIFIERS` says)."""
+    from autopilot.control.params import load_controller_config
+    from autopilot.guidance.config import load_guidance_config
+
+    ccfg, gcfg = load_controller_config(), load_guidance_config()
+    if "rti" in mods:
+        gcfg = gcfg.model_copy(update={"mission_mpc": gcfg.mission_mpc.model_copy(
+            update={"prediction": "rti"})})
+    if "current" in mods:
+        o = ccfg.ours
+        ccfg = ccfg.model_copy(update={"ours": o.model_copy(update={
+            "composite": o.composite.model_copy(update={"current_aware": True})})})
+    return ccfg, gcfg
 
 
 def make_plan(out: Path, cruise_m_s: float) -> Path:
@@ -145,10 +179,13 @@ def one_job(job: tuple) -> dict:
                         horizon_steps=horizon)
         states, u = o.pop("states"), o.pop("U_N")
         res["rms"] = o
-    elif run in RDO_RUNS:
-        told, waves, flow = RDO_RUNS[run]
+    elif rdo_run(run) is not None:
+        head, mods = rdo_run(run)
+        told, waves, flow = RDO_RUNS[head]
+        ccfg, gcfg = rdo_configs(mods)
         o = rdo_mpc_run(cfg, ref, seed=seed, knows_waves=told, waves=waves, flow=flow,
-                        check_prediction=True)
+                        check_prediction=True, controller_cfg=ccfg, guidance_cfg=gcfg)
+        o["modifiers"] = list(mods)
         states, u = o.pop("states"), o.pop("U_N")
         o.pop("prediction_heading_error_deg")
         o.pop("prediction_cross_error_m")
@@ -236,7 +273,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in _run_jobs(jobs, a.jobs, "mission oracle", fn=one_job):
         done[(r["run"], r["seed"])] = r
     print(f"plan: {ref_path}")
-    print("run            seed  lateral to plan RMS / max (m)  from the legs RMS / max (m)")
+    print(f"{'run':28s} seed  lateral to plan RMS / max (m)  from the legs RMS / max (m)")
     rows = []
     for run in runs:
         for part in ("rms", "max") if run == "oracle" and a.max else ("rms",):
@@ -247,12 +284,12 @@ def main(argv: list[str] | None = None) -> int:
                 if r is None:
                     continue
                 vals.append(r)
-                print(f"{label:14s} {s:4d}  {_f(r[KEYS[0]]):>6s} / {_f(r[KEYS[1]]):<6s}"
+                print(f"{label:28s} {s:4d}  {_f(r[KEYS[0]]):>6s} / {_f(r[KEYS[1]]):<6s}"
                       f"               {_f(r[KEYS[2]]):>6s} / {_f(r[KEYS[3]])}")
             if vals:
                 med = {k: statistics.median(v[k] for v in vals) for k in KEYS}
                 rows.append({"run": label, "seeds": seeds, **med})
-                print(f"{label:14s} med.  {_f(med[KEYS[0]]):>6s} / {_f(med[KEYS[1]]):<6s}"
+                print(f"{label:28s} med.  {_f(med[KEYS[0]]):>6s} / {_f(med[KEYS[1]]):<6s}"
                       f"               {_f(med[KEYS[2]]):>6s} / {_f(med[KEYS[3]])}")
     for run in runs:
         for s in seeds:
@@ -260,7 +297,7 @@ def main(argv: list[str] | None = None) -> int:
             if p:
                 cells = "  ".join(f"{k.split('_')[-1]} {_f(v[0])} / {_f(v[1])}"
                                   for k, v in p.items() if k.startswith("heading") and v)
-                print(f"{run:14s} {s:4d}  its prediction's heading error (deg): {cells}")
+                print(f"{run:28s} {s:4d}  its prediction's heading error (deg): {cells}")
     any_r = next(iter(done.values()))["rms"]
     print(f"the plan itself from the legs: RMS {_f(any_r['plan_rms_path_error_m'])} / max "
           f"{_f(any_r['plan_max_path_error_m'])} m")

@@ -184,7 +184,8 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     log = _log(tmp_path / "plan.log", 20)
     out = tmp_path / "out"
     args = ["--reference", str(log), "--duration-s", "1.0", "--seeds", "1", "--runs",
-            "oracle,causal,held,preview:3,motion:2,rdo-mpc,rdo-mpc-motion,rti-motion",
+            "oracle,causal,held,preview:3,motion:2,rdo-mpc,rdo-mpc-motion,rti-motion,"
+            "rdo-mpc-motion+rti+current",
             "--horizon-steps", "5", "--out", str(out)]
     assert main(args) == 0
     text = capsys.readouterr().out
@@ -202,6 +203,13 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
     told = json.loads((out / "rdo-mpc-motion_s1.json").read_text())["rms"]
     assert rdo["controller"] == "rdo-mpc" and not rdo["knows_waves"] and told["knows_waves"]
     assert "rdo-mpc-motion" in text
+    both = json.loads((out / "rdo-mpc-motion-rti-current_s1.json").read_text())["rms"]
+    assert both["modifiers"] == ["rti", "current"] and both["knows_waves"]
+    assert "rdo-mpc-motion+rti+current" in text
+    # the modifiers change the controller: its moves differ from the unmodified run's
+    moves = [np.load(out / f"{stem}_s1.npz")["U_N"] for stem in
+             ("rdo-mpc-motion", "rdo-mpc-motion-rti-current")]
+    assert np.max(np.abs(moves[0] - moves[1])) > 1.0
     rti = json.loads((out / "rti-motion_s1.json").read_text())["rms"]
     assert rti["controller"] == "rti-mpc" and rti["knows_waves"] and rti["horizon_steps"] == 5
     assert (out / "oracle_s1.npz").exists() and (out / "summary.json").exists()
@@ -214,6 +222,9 @@ def test_the_study_runs_resumes_and_names_bad_arguments(tmp_path, capsys):
                         (["--runs", "motion:0"], "preview:P or motion:P"),
                         (["--runs", "rti:3"], "expected a comma list of"),
                         (["--runs", "rdo-mpc-sea"], "expected a comma list of"),
+                        (["--runs", "rdo-mpc+rti+rti"], "optionally with +rti +current"),
+                        (["--runs", "rdo-mpc+nmpc"], "optionally with +rti +current"),
+                        (["--runs", "rti+current"], "optionally with +rti +current"),
                         (["--runs", "motion:9", "--horizon-steps", "5"],
                          "motion:9: the forecast's reach must be within --horizon-steps"),
                         (["--runs", "preview:9", "--horizon-steps", "5"],

@@ -104,6 +104,11 @@ class MpcSettings:
     # takes both thrusters' whole rate) and a surge change at once; the yaw-first allocation
     # then leaves the surge where it was. None = the box only (the paper).
     thrust_rate_coupling: tuple[float, float] | None = None
+    # The prediction (ours, option: the mission controller's ``mission_mpc.prediction``):
+    # "incremental", the paper's, linearised once per step (``linearize_about``); "rti",
+    # re-linearised period by period along the shifted last plan
+    # (autopilot/control/rti_mpc.py). The QP is the same.
+    prediction: str = "incremental"
 
     @property
     def r_diag_catch_up(self) -> tuple[float, float]:
@@ -136,6 +141,13 @@ class MpcSettings:
         if self.actuator_lag_s > 0.0 and self.prestabilise:
             raise ValueError("actuator_lag_s > 0 is not supported with prestabilise (the "
                              "pre-stabilised prediction has no drive-lag states); "
+                             "set one of them off")
+        if self.prediction not in ("incremental", "rti"):
+            raise ValueError(
+                f"prediction must be 'incremental' or 'rti', got {self.prediction!r}")
+        if self.prediction == "rti" and self.prestabilise:
+            raise ValueError("prediction 'rti' is not supported with prestabilise (its "
+                             "prediction carries a feedback on the predicted state); "
                              "set one of them off")
         if self.qp_solver not in ("osqp", "daqp"):
             raise ValueError(f"qp_solver must be 'osqp' or 'daqp', got {self.qp_solver!r}")
@@ -767,11 +779,26 @@ class IncrementalMpc:
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
         """The condensed QP of Eq. 38 in plain numpy, the reference of :meth:`_condense_fast`:
         (Y_free (N_p, ny), Θ (ny N_p, 2 N_c), P (n_z, n_z), q (n_z,)), P and q normalised."""
-        s = self.s
         y_free, theta, dxn_free, phi = self._prediction(a, b, dx, x[self._out], dc)
         for col, row in self._extra_out:
             y_free[:, col] -= ref_window[row, 1:]  # r − r_d, u − u_d
+        p_full, q = self._qp_from_prediction(y_free, theta, dxn_free, phi, a, b, first)
+        return y_free, theta, p_full, q
 
+    def _qp_from_prediction(
+        self,
+        y_free: np.ndarray,
+        theta: np.ndarray,
+        dxn_free: np.ndarray,
+        phi: np.ndarray,
+        a: np.ndarray,
+        b: np.ndarray,
+        first: bool,
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """The condensed QP's (P (n_z, n_z), q (n_z,)), normalised, from a prediction: Y_free
+        (N_p, ny) and Θ (ny N_p, 2 N_c) of the outputs, the last increment's free value and
+        sensitivity (ΔX_N, Φ) and the model (A, B) of the terminal cost's Riccati steps."""
+        s = self.s
         sfull = self._sfull
         theta_s = theta * sfull[None, :]
         h = theta_s.T @ (theta_s * self._qbar[:, None])
@@ -800,8 +827,7 @@ class IncrementalMpc:
             self._obj_scale = 1.0 / max(float(np.max(np.abs(np.diag(h)))), 1e-12)
         p_full *= self._obj_scale
         q *= self._obj_scale
-
-        return y_free, theta, p_full, q
+        return p_full, q
 
     def _condense_fast(
         self,

@@ -429,3 +429,180 @@ def rbf_observer(w_u, w_r, hu_prev, hr_prev, have_hprev, hu, hr, centres, inv_sc
         d_u += w_u[j] * hu[j]
         d_r += w_r[j] * hr[j]
     return u_hat, r_hat, d_u, d_r
+
+
+@njit(cache=True)
+def rti_prediction(hull, x0, tau_a0, tau_a_prev, u_prev, u_nom, dx0, extra, ref, ts, alpha,
+                   beta, lagged, current, use_current, n_blk, out, y_free, theta, dxn_free, phi,
+                   a_last, b_last, x_nom):
+    """The real-time-iteration prediction of :class:`~autopilot.control.rti_mpc.RtiMpc`: the
+    model run along the nominal inputs ``u_nom`` (N_p, 2) and linearised period by period
+    along that run, into the preallocated outputs.
+
+    The model is ``RdoMpcController._model_step``'s (the error kinematics of Eqs. 19–22 and
+    the hull of Eq. 17 with its cross damping, Euler at ts) with the reference's column i for
+    period i, plus, when ``lagged``, the drives' first-order lag: the delivered input τ_a
+    moves by α of the way to the command per period and the hull sees (1 − β) τ_a + β U.
+    Every period also gains d, the part of the last increment ``dx0`` the model does not
+    explain from x0 (d = ΔX_k − T_s f(X_k, the last period's input): the disturbance, held),
+    and ``extra[i]`` (a forecast's change of it). hull as in :func:`linearise`; x0 (6,) the
+    error state; tau_a0 / tau_a_prev (2,) the delivered input now and one period ago (ignored
+    unless ``lagged``); u_prev (2,) U(k−1); current (2,) NED, used when ``use_current``;
+    n_blk (N_p, N_c): how many of block b's per-step moves U_i includes; out (ny,): the state
+    index of each output.
+
+    Fills y_free (N_p, ny): the outputs at i = 1 … N_p with every move zero (U_i = u_prev),
+    to first order about the run; theta (ny N_p, 2 N_c): their sensitivity to the block moves;
+    dxn_free (nx,), phi (nx, 2 N_c): the last increment ΔX_N and its sensitivity (the
+    terminal cost's); a_last, b_last: the last period's linearisation (nx = 8 when lagged:
+    [X; τ_a], else 6); x_nom (N_p + 1, nx): the run itself."""
+    m11, m22, m33 = hull[0], hull[1], hull[2]
+    x_u, x_uu, y_v, y_vv, y_r, n_v, n_r, n_rr = (
+        hull[3], hull[4], hull[5], hull[6], hull[7], hull[8], hull[9], hull[10]
+    )
+    npred, nc = u_nom.shape[0], n_blk.shape[1]
+    nx = 8 if lagged else 6
+    ny = out.shape[0]
+    f = np.empty(6)
+    ac = np.zeros((6, 6))
+    a = np.zeros((nx, nx))
+    bm = np.zeros((nx, 2))
+    z = np.zeros(nx)
+    dz = np.zeros(nx)  # deviation of the run under U_i = u_prev (the free response)
+    sens = np.zeros((nx, 2 * nc))
+    z_new = np.empty(nx)
+    dz_new = np.empty(nx)
+    sens_new = np.empty((nx, 2 * nc))
+    prev_free = np.empty(nx)
+    prev_sens = np.empty((nx, 2 * nc))
+
+    def model(xs, tu, tr, col, f, ac, want_jac):
+        # f = Ẋ at xs under (τ_u, τ_r) with the reference's column col; ac = ∂f/∂X
+        xe, ye, pe, u, v, r = xs[0], xs[1], xs[2], xs[3], xs[4], xs[5]
+        ud, vd, rd = ref[3, col], ref[4, col], ref[5, col]
+        cp, sp_ = np.cos(pe), np.sin(pe)
+        uc = vc = 0.0
+        if use_current:
+            psi = ref[2, col] + pe
+            c, s_ = np.cos(psi), np.sin(psi)
+            uc = current[0] * c + current[1] * s_
+            vc = -current[0] * s_ + current[1] * c
+        f[0] = u + uc - ud * cp - vd * sp_ + r * ye
+        f[1] = v + vc + ud * sp_ - vd * cp - r * xe
+        f[2] = r - rd
+        f[3] = (tu + m22 * v * r - x_u * u - x_uu * abs(u) * u) / m11
+        f[4] = (-m11 * u * r - y_v * v - y_vv * abs(v) * v - y_r * r) / m22
+        f[5] = (tr + (m11 - m22) * u * v - n_r * r - n_rr * abs(r) * r - n_v * v) / m33
+        if want_jac:
+            ac[0, 1] = r
+            ac[0, 2] = ud * sp_ - vd * cp + vc
+            ac[0, 3] = 1.0
+            ac[0, 5] = ye
+            ac[1, 0] = -r
+            ac[1, 2] = ud * cp + vd * sp_ - uc
+            ac[1, 4] = 1.0
+            ac[1, 5] = -xe
+            ac[2, 5] = 1.0
+            ac[3, 3] = -(x_u + 2.0 * x_uu * abs(u)) / m11
+            ac[3, 4] = m22 * r / m11
+            ac[3, 5] = m22 * v / m11
+            ac[4, 3] = -m11 * r / m22
+            ac[4, 4] = -(y_v + 2.0 * y_vv * abs(v)) / m22
+            ac[4, 5] = -(m11 * u + y_r) / m22
+            ac[5, 3] = (m11 - m22) * v / m33
+            ac[5, 4] = ((m11 - m22) * u - n_v) / m33
+            ac[5, 5] = -(n_r + 2.0 * n_rr * abs(r)) / m33
+
+    # d: what the last increment holds beyond the model's step from x0 under the last input
+    if lagged:
+        tu0 = (1.0 - beta) * tau_a_prev[0] + beta * u_prev[0]
+        tr0 = (1.0 - beta) * tau_a_prev[1] + beta * u_prev[1]
+    else:
+        tu0, tr0 = u_prev[0], u_prev[1]
+    model(x0, tu0, tr0, 0, f, ac, False)
+    d = np.empty(6)
+    for j in range(6):
+        d[j] = dx0[j] - ts * f[j]
+    for j in range(6):
+        z[j] = x0[j]
+    if lagged:
+        z[6], z[7] = tau_a0[0], tau_a0[1]
+    for j in range(nx):
+        x_nom[0, j] = z[j]
+    bu = 1.0 / m11
+    br = 1.0 / m33
+    for i in range(npred):
+        un0, un1 = u_nom[i, 0], u_nom[i, 1]
+        if lagged:
+            tu = (1.0 - beta) * z[6] + beta * un0
+            tr = (1.0 - beta) * z[7] + beta * un1
+        else:
+            tu, tr = un0, un1
+        model(z, tu, tr, i, f, ac, True)
+        # A = ∂z_{i+1}/∂z_i, B = ∂z_{i+1}/∂U_i
+        for r_ in range(6):
+            for c_ in range(6):
+                a[r_, c_] = (1.0 if r_ == c_ else 0.0) + ts * ac[r_, c_]
+            bm[r_, 0] = 0.0
+            bm[r_, 1] = 0.0
+        gain = beta if lagged else 1.0
+        bm[3, 0] = ts * gain * bu
+        bm[5, 1] = ts * gain * br
+        if lagged:
+            for r_ in range(6):
+                a[r_, 6] = 0.0
+                a[r_, 7] = 0.0
+            a[3, 6] = ts * (1.0 - beta) * bu
+            a[5, 7] = ts * (1.0 - beta) * br
+            for r_ in range(6, 8):
+                for c_ in range(8):
+                    a[r_, c_] = 0.0
+            a[6, 6] = 1.0 - alpha
+            a[7, 7] = 1.0 - alpha
+            bm[6, 0] = alpha
+            bm[6, 1] = 0.0
+            bm[7, 0] = 0.0
+            bm[7, 1] = alpha
+        for j in range(6):
+            z_new[j] = z[j] + ts * f[j] + d[j] + extra[i, j]
+        if lagged:
+            z_new[6] = z[6] + alpha * (un0 - z[6])
+            z_new[7] = z[7] + alpha * (un1 - z[7])
+        du0, du1 = u_prev[0] - un0, u_prev[1] - un1
+        for r_ in range(nx):
+            acc = bm[r_, 0] * du0 + bm[r_, 1] * du1
+            for c_ in range(nx):
+                acc += a[r_, c_] * dz[c_]
+            dz_new[r_] = acc
+            for k in range(2 * nc):
+                acc = 0.0
+                for c_ in range(nx):
+                    acc += a[r_, c_] * sens[c_, k]
+                sens_new[r_, k] = acc
+            for b_ in range(nc):
+                nb = n_blk[i, b_]
+                sens_new[r_, 2 * b_] += bm[r_, 0] * nb
+                sens_new[r_, 2 * b_ + 1] += bm[r_, 1] * nb
+        if i == npred - 1:
+            for r_ in range(nx):
+                prev_free[r_] = z[r_] + dz[r_]
+                for k in range(2 * nc):
+                    prev_sens[r_, k] = sens[r_, k]
+                for c_ in range(nx):
+                    a_last[r_, c_] = a[r_, c_]
+                b_last[r_, 0] = bm[r_, 0]
+                b_last[r_, 1] = bm[r_, 1]
+        for r_ in range(nx):
+            z[r_] = z_new[r_]
+            dz[r_] = dz_new[r_]
+            x_nom[i + 1, r_] = z[r_]
+            for k in range(2 * nc):
+                sens[r_, k] = sens_new[r_, k]
+        for o in range(ny):
+            y_free[i, o] = z[out[o]] + dz[out[o]]
+            for k in range(2 * nc):
+                theta[i * ny + o, k] = sens[out[o], k]
+    for r_ in range(nx):
+        dxn_free[r_] = z[r_] + dz[r_] - prev_free[r_]
+        for k in range(2 * nc):
+            phi[r_, k] = sens[r_, k] - prev_sens[r_, k]

@@ -216,6 +216,7 @@ def build_mpc_family(
     tracking_options_min_speed_m_s: float = 0.0,
     tracking_rate_limits: tuple[float, float] | None = None,
     thrust_rate_coupling: tuple[float, float] | None = None,
+    prediction: str = "incremental",
 ) -> RdoMpcController:
     """``rdo-mpc`` uses the whole set; ``mpc`` drops observer, compensation, reconstruction and
     the wave filter; ``mpc-wf`` is ``mpc`` with the observer's low-pass applied to its model
@@ -225,8 +226,10 @@ def build_mpc_family(
     lag_augment`) and ``model_increments`` (ΔX_k from the model's step, :class:`~autopilot.
     control.rdo_mpc.CompositeSettings`) are the mission controller's options
     (config/guidance.yaml ``mission_mpc``), like ``tracking_rate_limits`` (the rates the MPC
-    plans with while tracking) and ``thrust_rate_coupling`` (the drives' shared thrust rate,
-    :class:`~autopilot.control.mpc.MpcSettings`); the lockstep scenarios' sets leave them off."""
+    plans with while tracking), ``thrust_rate_coupling`` (the drives' shared thrust rate,
+    :class:`~autopilot.control.mpc.MpcSettings`) and ``prediction`` ("rti": re-linearised
+    along the plan, :mod:`autopilot.control.rti_mpc`); the lockstep scenarios' sets leave
+    them off."""
     if name not in MPC_FAMILY:
         raise ValueError(f"unknown MPC-family controller {name!r}; allowed: {MPC_FAMILY}")
     c = cset.composite
@@ -263,5 +266,5 @@ def build_mpc_family(
         tracking_rate_limits=tracking_rate_limits,
     )
     ms = dataclasses.replace(mpc_settings(cset.mpc, rho_zeta), actuator_lag_s=actuator_lag_s,
-                             thrust_rate_coupling=thrust_rate_coupling)
+                             thrust_rate_coupling=thrust_rate_coupling, prediction=prediction)
     return RdoMpcController(name, hull, limits, ms, comp, obs)

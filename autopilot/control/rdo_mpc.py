@@ -57,6 +57,7 @@ from autopilot.control.mpc import (
 )
 from autopilot.control.mpc_closed_loop import PrestabilisedMpc
 from autopilot.control.observer import ObserverSettings, RbfDisturbanceObserver
+from autopilot.control.rti_mpc import RtiMpc
 from autopilot.control.wave_filter import NotchWaveFilter
 from autopilot.gnc import wrap_pi
 from autopilot.messages import VesselState, WrenchDemand
@@ -186,13 +187,18 @@ def _warm_up(
     period (tests/test_mpc_fast.py checks that the periods then compile nothing)."""
     x = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])
     if not mpc.prestabilise:
-        m = IncrementalMpc(hull, mpc, du)
+        m = RtiMpc(hull, mpc, du) if mpc.prediction == "rti" else IncrementalMpc(hull, mpc, du)
         window = np.zeros((8, mpc.horizon_np + 1))
         window[3] = 1.0
         ref_window, a, b, dc = m._step_model_fast(x, window, None)
         if mpc.actuator_lag_s > 0.0:
             a, b, dc = lag_augment(a, b, dc, mpc.period_s, mpc.actuator_lag_s)
-        m._condense_fast(a, b, np.zeros(m.nx), x, dc, ref_window, True)
+        if isinstance(m, RtiMpc):
+            bounds = MpcBounds(u_min=-du, u_max=du, du_min=-du, du_max=du,
+                               slack_span=np.ones(2))
+            m.solve(x, np.zeros(m.nx), np.zeros(2), window, bounds)
+        else:
+            m._condense_fast(a, b, np.zeros(m.nx), x, dc, ref_window, True)
         one = np.ones((1, 1))
         refine_active_set(one, np.ones(1), one, -np.ones(1), np.ones(1), np.zeros(1),
                           np.zeros(1))
@@ -230,6 +236,8 @@ class RdoMpcController:
         self._mpc: IncrementalMpc | PrestabilisedMpc
         if mpc.prestabilise:
             self._mpc = PrestabilisedMpc(hull, mpc, self._du)
+        elif mpc.prediction == "rti":
+            self._mpc = RtiMpc(hull, mpc, self._du)
         else:
             self._mpc = IncrementalMpc(hull, mpc, self._du)
         self._obs = RbfDisturbanceObserver(hull, observer) if observer is not None else None

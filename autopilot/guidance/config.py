@@ -195,6 +195,9 @@ class MissionMpcParams(_S):
     # the MPC's moves share the drives' thrust rate: |Δτ_u|/2 + |Δτ_r|/B_d ≤ the thrusters'
     # rate per step (MpcSettings.thrust_rate_coupling); false: the rate box alone
     coupled_thrust_rates: bool = False
+    # the MPC's prediction: "incremental" (linearised once per step, the paper's) or "rti"
+    # (re-linearised along the shifted last plan, autopilot/control/rti_mpc.py)
+    prediction: Literal["incremental", "rti"] = "incremental"
 
 
 class GuidanceConfig(_S):
