@@ -326,11 +326,15 @@ class MpcMissionController:
 
 
 def make_mission_controller(
-    name: str, cfg: ExplorerConfig, mission: MissionView | None, frame: LocalFrame
+    name: str, cfg: ExplorerConfig, mission: MissionView | None, frame: LocalFrame, *,
+    controller_cfg: ControllerConfig | None = None, guidance_cfg: GuidanceConfig | None = None,
 ) -> MpcMissionController | WaypointNav:
-    """``rdo-mpc`` (guidance + RDO-MPC) or ``los-pid`` (the LOS + PID fallback)."""
+    """``rdo-mpc`` (guidance + RDO-MPC, on ``controller_cfg`` / ``guidance_cfg``, default the
+    shipped config/controller.yaml and config/guidance.yaml) or ``los-pid`` (the LOS + PID
+    fallback, which uses neither)."""
     if name == "rdo-mpc":
-        return MpcMissionController(cfg, mission, frame)
+        return MpcMissionController(cfg, mission, frame, controller_cfg=controller_cfg,
+                                    guidance_cfg=guidance_cfg)
     if name == "los-pid":
         return WaypointNav(cfg)
     raise ValueError(

@@ -3,6 +3,7 @@
 
     .venv/bin/python scripts/tracking_study.py [--seeds 1-10] [--controllers rdo-mpc,los-pid]
         [--cruise 2,3,4] [--calm | --no-waves] [--nav filter|truth] [--wave-preview]
+        [--current filter|truth] [--controller-config FILE] [--guidance-config FILE]
         [--jobs J] [--json FILE]
 
 Each run is `usv-demo --inprocess --controller C --cruise U --seed S` (the demonstration mission
@@ -43,7 +44,7 @@ CONTROLLERS = ("rdo-mpc", "los-pid")
 KEYS = ("waypoints_total", "waypoints_reached", "rms_cross_track_m", "max_cross_track_m",
         "rms_path_error_m", "max_path_error_m",
         "rms_cross_track_to_plan_m", "max_cross_track_to_plan_m", "worst_turn_overshoot_m",
-        "sim_time_s", "controller")
+        "sim_time_s", "controller", "mpc_prediction")
 
 
 def parse_speeds(text: str) -> list[float]:
@@ -57,16 +58,21 @@ def parse_speeds(text: str) -> list[float]:
     return speeds
 
 
-def one_run(job: tuple[str, float, int, bool, str, bool, bool]) -> dict:
+def one_run(job: tuple) -> dict:
     """One mission on the product path; the summary of `usv-demo --inprocess --json`.
-    ``job`` is (controller, cruise_m_s, seed, calm, nav, no_waves, wave_preview)."""
+    ``job`` is (controller, cruise_m_s, seed, calm, nav, no_waves, wave_preview, current,
+    controller_config, guidance_config)."""
     from sitl.usv_demo import run_inprocess
 
-    controller, cruise, seed, calm, nav, no_waves, wave_preview = job
+    (controller, cruise, seed, calm, nav, no_waves, wave_preview, current, ccfg,
+     gcfg) = job
     with tempfile.TemporaryDirectory(prefix="tracking-study-") as d:
         summary, ok = run_inprocess(Path(d) / "run", controller=controller, cruise_m_s=cruise,
                                     seed=seed, calm=calm, no_waves=no_waves, nav=nav,
-                                    wave_preview=wave_preview, log=lambda _m: None)
+                                    wave_preview=wave_preview, current=current,
+                                    controller_config=None if ccfg is None else Path(ccfg),
+                                    guidance_config=None if gcfg is None else Path(gcfg),
+                                    log=lambda _m: None)
     return {"controller_asked": controller, "cruise_m_s": cruise, "seed": seed,
             "completed": bool(ok), **{k: summary.get(k) for k in KEYS}}
 
@@ -127,6 +133,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--wave-preview", action="store_true",
                     help="a diagnostic: the RDO-MPC told the plant's true future wave loads "
                          "(usv-demo --inprocess --wave-preview); rdo-mpc only")
+    ap.add_argument("--current", choices=("filter", "truth"), default="filter",
+                    help="the water current in the controller's estimate: the filter's (the "
+                         "product; none) or, a diagnostic, the plant's (usv-demo --current)")
+    ap.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
+                    help="the autopilot's --controller-config (default the shipped one)")
+    ap.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
+                    help="the autopilot's --guidance-config (default the shipped one)")
     ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
     ap.add_argument("--json", default=None, help="write the runs and the summary here")
     a = ap.parse_args(argv)
@@ -142,10 +155,25 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
         if a.wave_preview and controllers != ["rdo-mpc"]:
             raise ValueError("--wave-preview needs --controllers rdo-mpc (it is the MPC's)")
+        from autopilot.config import ConfigError
+        from autopilot.control.params import load_controller_config
+        from autopilot.guidance.config import load_guidance_config
+
+        for flag, path, loader in (("--controller-config", a.controller_config,
+                                    load_controller_config),
+                                   ("--guidance-config", a.guidance_config,
+                                    load_guidance_config)):
+            if path is not None:
+                try:
+                    loader(path)
+                except (ConfigError, OSError) as exc:
+                    raise ValueError(f"{flag}: {exc}") from None
     except ValueError as exc:
         print(f"tracking_study: {exc}", file=sys.stderr)
         return 2
-    jobs = [(c, u, s, a.calm, a.nav, a.no_waves, a.wave_preview)
+    paths = [None if p is None else str(p.resolve())
+             for p in (a.controller_config, a.guidance_config)]
+    jobs = [(c, u, s, a.calm, a.nav, a.no_waves, a.wave_preview, a.current, *paths)
             for c in controllers for u in speeds for s in seeds]
     runs = _run_jobs(jobs, a.jobs, "tracking study", fn=one_run)
     table = summarise(runs, controllers, speeds)
@@ -168,7 +196,9 @@ def main(argv: list[str] | None = None) -> int:
         print(line)
     if a.json:
         write_json(a.json, {"calm": a.calm, "no_waves": a.no_waves, "nav": a.nav,
-                            "wave_preview": a.wave_preview, "runs": runs,
+                            "wave_preview": a.wave_preview, "current": a.current,
+                            "controller_config": paths[0], "guidance_config": paths[1],
+                            "runs": runs,
                             "summary": table})
     return 0
 

@@ -4,7 +4,9 @@
 
     usv-demo [--controller {rdo-mpc,los-pid}] [--cruise U] [--speedup K] [--report DIR]
              [--json FILE] [--seed N] [--calm | --no-waves] [--timeout-s S]
-             [--inprocess [--nav truth] [--wave-preview] [--flight-log FILE]]
+             [--controller-config FILE] [--guidance-config FILE]
+             [--inprocess [--nav truth] [--current truth] [--wave-preview]
+                          [--flight-log FILE]]
     usv-demo --serve [--serve-port PORT] [--controller ...] [--speedup K] [--seed N]
                      [--calm | --no-waves]
     usv-demo --bus socketcan:vcan0 [...]     # on SocketCAN instead of a local gateway
@@ -35,15 +37,18 @@ fresh ``runs/demo-YYYYmmdd-HHMMSS`` by default):
 Everything runs on the plant's clock, ``--speedup`` times faster than real time. Exit status 0:
 the mission was flown to its end and every process stopped cleanly. ``--controller`` chooses
 the autopilot's mission controller (default the config's: ``rdo-mpc``, guidance + the RDO-MPC;
-``los-pid`` is the LOS + PID fallback).
+``los-pid`` is the LOS + PID fallback); ``--controller-config`` / ``--guidance-config`` give
+it other controller sets / guidance and MPC options (the autopilot's own flags).
 
 ``--inprocess`` runs the same autopilot (its ``VehicleRunner`` and tick, CAN codecs, navigation
 filter, mission protocol) against the plant on a virtual CAN bus in this one process, in
 lockstep on the plant's clock (deterministic, as fast as the CPU allows, no ``--speedup``): the
 mission is uploaded and started through the vehicle's own MAVLink handler. The report is the
-same (the tlog and the autopilot's side of the bus as candump). Two diagnostics exist only
-there, because they read the plant: ``--nav truth`` (the controller on the true state) and
-``--wave-preview`` (the MPC told the plant's true future wave loads, ``sitl/wave_forecast.py``).
+same (the tlog and the autopilot's side of the bus as candump). Three diagnostics exist only
+there, because they read the plant: ``--nav truth`` (the controller on the true state),
+``--current truth`` (the plant's true water current in its estimate, for the current-aware MPC)
+and ``--wave-preview`` (the MPC told the plant's true future wave loads,
+``sitl/wave_forecast.py``).
 
 ``--serve`` brings the same system up without the demonstration client, the autopilot sending to
 a ground station at udp 127.0.0.1:14550 (QGroundControl, MAVProxy, MAVSDK connect there; another
@@ -68,8 +73,10 @@ from pathlib import Path
 
 from pymavlink import mavutil
 
-from autopilot.config import load_config
+from autopilot.config import ConfigError, load_config
+from autopilot.control.params import load_controller_config
 from autopilot.gnc import segment_distance_m
+from autopilot.guidance.config import load_guidance_config
 from autopilot.vehicle.geo import GeoOrigin
 from drivers.can_bus import BusConfigError, parse_bus_spec
 from sitl.environment import EnvironmentToggles
@@ -88,6 +95,7 @@ MISSION_NE_M = ((100.0, 0.0), (150.0, 86.6), (250.0, 86.6), (300.0, 0.0), (400.0
 ACCEPT_RADIUS_M = 8.0  # param2 of each item
 CONTROLLERS = ("rdo-mpc", "los-pid")
 NAV_SOURCES = ("filter", "truth")  # --nav: what the controller navigates on (--inprocess)
+CURRENT_SOURCES = ("filter", "truth")  # --current: the water current in its estimate
 
 
 # =============================================================================== ground station
@@ -266,7 +274,9 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   loiter_after_s: float = 0.0, loiter_from_auto_s: float = 0.0,
                   guided_to_ne_m: tuple[float, float] | None = None,
                   nav: str = "filter", flight_log: Path | None = None,
-                  wave_preview: bool = False, log=print) -> tuple[dict, bool]:
+                  wave_preview: bool = False, current: str = "filter",
+                  controller_config: Path | None = None, guidance_config: Path | None = None,
+                  log=print) -> tuple[dict, bool]:
     """The demonstration in one process, in lockstep (see the module docstring).
 
     With ``loiter_s`` there is no mission: the station arms and switches to LOITER where the
@@ -300,6 +310,15 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     (:class:`sitl.wave_forecast.WaveLoadForecast`), what a perfect wave predictor would give
     it; the summary records ``wave_preview``.
 
+    ``current="truth"`` (a diagnostic, the RDO-MPC's current-aware model,
+    config/controller.yaml ``ours.composite.current_aware``): the estimate given to the
+    controller carries the plant's true water current, which the navigation filter does not
+    estimate (config/explorer.yaml ``estimator.estimate_current``); the summary records it.
+
+    ``controller_config`` / ``guidance_config``: the autopilot's ``--controller-config`` /
+    ``--guidance-config`` (default the shipped files); the summary records them and the RDO-MPC's
+    prediction (``mpc_prediction``).
+
     Returns (summary, completed). The mission is ``mission_ne_m`` (default the demonstration's)
     metres north/east of home; the report (``path.png``, ``arrivals.csv``, ``summary.json``,
     ``flight.tlog``, ``autopilot.log`` candump, ``truth.csv``) is written into ``run_dir``.
@@ -322,6 +341,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
                          f"got {loiter_from_auto_s!r}")
     if nav not in NAV_SOURCES:
         raise ValueError(f"nav must be one of {NAV_SOURCES}, got {nav!r}")
+    if current not in CURRENT_SOURCES:
+        raise ValueError(f"current must be one of {CURRENT_SOURCES}, got {current!r}")
     if calm and no_waves:
         raise ValueError("calm and no_waves exclude each other (calm has no waves either)")
     if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
@@ -350,6 +371,10 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         argv += ["--controller", controller]
     if flight_log is not None:
         argv += ["--flight-log", str(flight_log)]
+    if controller_config is not None:
+        argv += ["--controller-config", str(controller_config)]
+    if guidance_config is not None:
+        argv += ["--guidance-config", str(guidance_config)]
     args = ap_parser().parse_args(argv)
     io = InProcessCanPlant(cfg, seed=seed, env_enabled=not calm,
                            toggles=EnvironmentToggles(waves=False) if no_waves else None,
@@ -358,8 +383,11 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     assert isinstance(wall, _WallOfSteps)
     wall.step_s = io.node.step_s
     lines: list[str] = []
-    nav_filter = _LastEstimate(NavigationFilter(cfg, origin),
-                               truth=(lambda: io.node.plant.state) if nav == "truth" else None)
+    nav_filter = _LastEstimate(
+        NavigationFilter(cfg, origin),
+        truth=(lambda: io.node.plant.state) if nav == "truth" else None,
+        current=((lambda: io.node.plant.environment.current_velocity_ned_m_s)
+                 if current == "truth" else None))
     runner = VehicleRunner(args, io=io, log=lines.append, estimator=nav_filter)
     truth = TruthCsv(run_dir / "truth.csv", origin)
     ap = runner.autopilot
@@ -369,6 +397,13 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
 
         ap.controller.disturbance_forecast = WaveLoadForecast(io.node.plant,
                                                               ap.controller.hull)
+    mpc = getattr(getattr(ap.controller, "mpc", None), "_mpc", None)
+    run_setup = {  # every summary records what the autopilot ran on
+        "current": current,
+        "controller_config": None if controller_config is None else str(controller_config),
+        "guidance_config": None if guidance_config is None else str(guidance_config),
+        "mpc_prediction": None if mpc is None else mpc.s.prediction,
+    }
     reached: dict[int, float] = {}
     t_auto = 0.0
     completed = False
@@ -406,13 +441,14 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         if guided_to_ne_m is not None:
             return _guided(run_dir, io, say, step, truth, name, seed, calm, loiter_s,
                            guided_to_ne_m, origin, cfg.vehicle.navigation.acceptance_radius_m,
-                           sim_limit_s, log, nav_filter), True
+                           sim_limit_s, log, nav_filter, setup=run_setup), True
         if loiter_s is not None and loiter_from_auto_s == 0.0:
             t_drift = io.node.t_s + loiter_after_s
             while io.node.t_s < t_drift - 1e-9:
                 step()
             return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log,
-                           nav_filter, loiter_after_s, vehicle=ap.vehicle), True
+                           nav_filter, loiter_after_s, vehicle=ap.vehicle,
+                           setup=run_setup), True
         # upload: MISSION_COUNT → MISSION_REQUEST_INT … → MISSION_ACK
         n = len(pts) + 1
         replies = say(mav2.MAVLink_mission_count_message(1, 1, n, 0))
@@ -452,7 +488,8 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
             while io.node.t_s < t_auto + loiter_from_auto_s - 1e-9:
                 step()
             return _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log,
-                           nav_filter, vehicle=ap.vehicle, from_auto_s=loiter_from_auto_s), True
+                           nav_filter, vehicle=ap.vehicle, from_auto_s=loiter_from_auto_s,
+                           setup=run_setup), True
         while io.node.t_s < t_auto + sim_limit_s:
             step()
             if len(pts) in reached:
@@ -473,6 +510,7 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
     summary["waves"] = io.node.plant.environment.waves_on
     summary["nav"] = nav
     summary["wave_preview"] = wave_preview
+    summary.update(run_setup)
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     (run_dir / "autopilot-stderr.log").write_text("\n".join(lines) + "\n")
     return summary, completed
@@ -499,11 +537,14 @@ class _LastEstimate:
 
     With ``truth`` (a callable giving the plant's true :class:`VesselState`), a valid estimate's
     pose and velocity are replaced by the truth (``--nav truth``); validity, variances and the
-    current estimate stay the filter's."""
+    current estimate stay the filter's. With ``current`` (a callable giving the plant's true
+    current, north and east m/s), a valid estimate's current is replaced by it (``--current
+    truth``)."""
 
-    def __init__(self, inner, truth=None) -> None:
+    def __init__(self, inner, truth=None, current=None) -> None:
         self.inner = inner
         self.truth = truth
+        self.current = current
         self.last = None
 
     def push(self, m) -> None:
@@ -516,6 +557,10 @@ class _LastEstimate:
             e = dataclasses.replace(e, state=dataclasses.replace(
                 e.state, x_m=s.x_m, y_m=s.y_m, psi_rad=s.psi_rad, u_m_s=s.u_m_s,
                 v_m_s=s.v_m_s, r_rad_s=s.r_rad_s))
+        if self.current is not None and e.xy_valid:
+            cn, ce = self.current()
+            e = dataclasses.replace(e, state=dataclasses.replace(
+                e.state, current_n_m_s=float(cn), current_e_m_s=float(ce)))
         self.last = e
         return e
 
@@ -569,7 +614,7 @@ def _sample_hold(io, step, nav_filter, hold_s: float, point_ne_m: tuple[float, f
 
 
 def _guided(run_dir, io, say, step, truth, name, seed, calm, hold_s, target, origin,
-            accept_m, limit_s, log, nav_filter) -> dict:
+            accept_m, limit_s, log, nav_filter, setup=None) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
 
     _arm(io, say, step)
@@ -617,13 +662,14 @@ def _guided(run_dir, io, say, step, truth, name, seed, calm, hold_s, target, ori
                                                                  if t >= 60.0)),
                "sim_time_s": io.node.t_s,
                "harness": "inprocess-lockstep", "seed": seed, "calm": calm,
-               "waves": io.node.plant.environment.waves_on}
+               "waves": io.node.plant.environment.waves_on, **(setup or {})}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
 
 def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_filter,
-            drift_before_s: float = 0.0, vehicle=None, from_auto_s: float = 0.0) -> dict:
+            drift_before_s: float = 0.0, vehicle=None, from_auto_s: float = 0.0,
+            setup=None) -> dict:
     from pymavlink.dialects.v20 import ardupilotmega as mav2
 
     if from_auto_s == 0.0:
@@ -667,7 +713,7 @@ def _loiter(run_dir, io, say, step, truth, name, seed, calm, loiter_s, log, nav_
                "p95_estimate_distance_after_60s_m": _p95(sorted(x for t, x in d_est if t >= 60.0)),
                "sim_time_s": io.node.t_s,
                "harness": "inprocess-lockstep", "seed": seed, "calm": calm,
-               "waves": io.node.plant.environment.waves_on}
+               "waves": io.node.plant.environment.waves_on, **(setup or {})}
     (run_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
 
@@ -876,6 +922,16 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--inprocess: what the controller navigates on: the navigation "
                         "filter's estimate (default, the product) or, as a diagnostic, the "
                         "plant's true state")
+    p.add_argument("--current", choices=CURRENT_SOURCES, default="filter",
+                   help="--inprocess: the water current in the controller's estimate: the "
+                        "filter's (default; it does not estimate one) or, as a diagnostic for "
+                        "the current-aware MPC, the plant's true current")
+    p.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
+                   help="the autopilot's --controller-config (its RDO-MPC's sets; default "
+                        "the shipped config/controller.yaml)")
+    p.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
+                   help="the autopilot's --guidance-config (guidance and the mission MPC's "
+                        "options; default the shipped config/guidance.yaml)")
     p.add_argument("--wave-preview", action="store_true",
                    help="--inprocess, the mission, rdo-mpc: a diagnostic: while tracking, the "
                         "MPC is told the plant's true wave loads over its horizon (what a "
@@ -934,6 +990,16 @@ def _check(a: argparse.Namespace) -> str | None:
         return "--calm and --no-waves exclude each other (--calm has no waves either)"
     if a.nav != "filter" and not a.inprocess:
         return "--nav truth needs --inprocess (the processes navigate on the filter only)"
+    if a.current != "filter" and not a.inprocess:
+        return "--current truth needs --inprocess (it reads the plant, which a process cannot)"
+    for flag, path, loader in (("--controller-config", a.controller_config,
+                                load_controller_config),
+                               ("--guidance-config", a.guidance_config, load_guidance_config)):
+        if path is not None:
+            try:  # checked before anything starts
+                loader(path)
+            except (ConfigError, OSError) as exc:
+                return f"{flag}: {exc}"
     if a.wave_preview:
         if not a.inprocess:
             return "--wave-preview needs --inprocess (it reads the plant, which a process cannot)"
@@ -968,7 +1034,9 @@ def main(argv: list[str] | None = None) -> int:
                                            guided_to_ne_m=(None if a.guided_to is None else
                                                            check_guided_target(a.guided_to)),
                                            nav=a.nav, flight_log=a.flight_log,
-                                           wave_preview=a.wave_preview)
+                                           wave_preview=a.wave_preview, current=a.current,
+                                           controller_config=a.controller_config,
+                                           guidance_config=a.guidance_config)
         print("usv-demo: " + json.dumps(summary))
         if a.json is not None:
             a.json.parent.mkdir(parents=True, exist_ok=True)
@@ -983,6 +1051,10 @@ def main(argv: list[str] | None = None) -> int:
     ap_args = ("--tlog", str(run_dir / "flight.tlog"))
     if a.controller is not None:
         ap_args += ("--controller", a.controller)
+    if a.controller_config is not None:
+        ap_args += ("--controller-config", str(a.controller_config.resolve()))
+    if a.guidance_config is not None:
+        ap_args += ("--guidance-config", str(a.guidance_config.resolve()))
     system = SitlSystem(run_dir, speedup=a.speedup, seed=a.seed, calm=a.calm,
                         no_waves=a.no_waves,
                         mavlink=mavlink, autopilot_args=ap_args, bus=a.bus)

@@ -4,6 +4,7 @@ mission; the flight itself: tests/test_usv_demo_e2e.py."""
 from __future__ import annotations
 
 import itertools
+import json
 import math
 
 import numpy as np
@@ -91,6 +92,11 @@ def test_usv_demo_mission_has_at_least_six_waypoints_and_distinct_legs():
      (["--bus", "socketcan:vcan0", "--inprocess"], "--bus and --inprocess exclude"),
      (["--seed", "-2"], "--seed must be >= 0"),
      (["--nav", "truth"], "--nav truth needs --inprocess"),
+     (["--current", "truth"], "--current truth needs --inprocess"),
+     (["--inprocess", "--guidance-config", "no-such-guidance.yaml"],
+      "--guidance-config: no-such-guidance.yaml: cannot read config file"),
+     (["--controller-config", "no-such-controller.yaml"],
+      "--controller-config: no-such-controller.yaml: cannot read config file"),
      (["--inprocess", "--calm", "--no-waves"], "--calm and --no-waves exclude each other"),
      (["--inprocess", "--loiter-s", "60", "--guided-to", "28"],
       "--guided-to '28': give two numbers, metres north and east of home"),
@@ -138,6 +144,7 @@ def test_run_inprocess_refuses_a_bad_drift_time_before_it_starts(tmp_path, bad):
     ({"loiter_s": 60.0, "loiter_after_s": 5.0, "loiter_from_auto_s": 30.0},
      "excludes loiter_after_s"),
     ({"nav": "gps"}, r"nav must be one of \('filter', 'truth'\), got 'gps'"),
+    ({"current": "adcp"}, r"current must be one of \('filter', 'truth'\), got 'adcp'"),
     ({"loiter_s": 60.0, "guided_to_ne_m": (28.0,)}, "GUIDED target .* give two numbers"),
     ({"loiter_s": 60.0, "guided_to_ne_m": (28.0, float("inf"))}, "must be finite and within"),
     ({"guided_to_ne_m": (28.0, 28.0)}, "guided_to_ne_m needs loiter_s"),
@@ -184,6 +191,12 @@ def test_nav_truth_gives_the_controller_the_true_state_once_the_filter_is_valid(
     assert (s.current_n_m_s, s.current_e_m_s, got.eph_m, got.xy_valid) == (0.2, -0.1, 1.5, True)
     assert _LastEstimate(_FixedFilter(est0), truth=lambda: truth).estimate(5.0) is est0
     assert _LastEstimate(_FixedFilter(valid)).estimate(5.0) is valid  # the product: untouched
+    # --current truth: the plant's current in a valid estimate, the rest the filter's
+    got = _LastEstimate(_FixedFilter(valid), current=lambda: (0.35, 0.35)).estimate(5.0)
+    assert (got.state.current_n_m_s, got.state.current_e_m_s) == (0.35, 0.35)
+    assert (got.state.x_m, got.state.u_m_s, got.eph_m) == (valid.state.x_m, valid.state.u_m_s,
+                                                            1.5)
+    assert _LastEstimate(_FixedFilter(est0), current=lambda: (0.3, 0.3)).estimate(5.0) is est0
 
 
 def test_no_waves_reaches_the_plant_in_process_and_as_a_process(tmp_path):
@@ -287,3 +300,24 @@ def test_the_demo_station_waits_past_boot_heartbeats(monkeypatch):
     with pytest.raises(RuntimeError, match=r"no HEARTBEAT from the autopilot within 0\.5 s"):
         st.wait_heartbeat(0.5)
     st.m.close()
+
+
+def test_the_in_process_demo_runs_the_autopilot_on_the_files_given(tmp_path):
+    """``usv-demo --inprocess --guidance-config FILE --current truth``: the autopilot's
+    mission controller is built from the file (the summary names the RDO-MPC's prediction
+    and the file), and the diagnostic is recorded; without them, the shipped defaults."""
+    from explorer_config import default_path
+    from sitl.usv_demo import run_inprocess
+
+    g = tmp_path / "guidance.yaml"
+    g.write_text(default_path("guidance.yaml").read_text().replace(
+        "\n  prediction: incremental\n", "\n  prediction: rti\n"))
+    m, _ok = run_inprocess(tmp_path / "a", controller="rdo-mpc", loiter_s=2.0,
+                           guidance_config=g, current="truth", log=lambda s: None)
+    assert m["mpc_prediction"] == "rti" and m["guidance_config"] == str(g)
+    assert m["current"] == "truth" and m["controller_config"] is None
+    assert json.loads((tmp_path / "a" / "summary.json").read_text())["mpc_prediction"] == "rti"
+    m, _ok = run_inprocess(tmp_path / "b", controller="rdo-mpc", loiter_s=2.0,
+                           log=lambda s: None)
+    assert m["mpc_prediction"] == "incremental" and m["current"] == "filter"
+    assert m["guidance_config"] is None

@@ -114,6 +114,43 @@ def test_usv_autopilot_takes_the_controller_option(tmp_path):
         build_parser().parse_args(["--controller", "pid"])
 
 
+def test_usv_autopilot_takes_its_controller_and_guidance_files(tmp_path, capsys):
+    """``--guidance-config`` / ``--controller-config``: the mission controller is built from
+    the files given (here the RTI prediction and another horizon); a missing file or an unknown
+    key stops the start with exit 2, the file and the key named."""
+    from autopilot.control.rti_mpc import RtiMpc
+    from autopilot.main import VehicleRunner, build_parser, main
+    from explorer_config import default_path
+
+    g = tmp_path / "guidance.yaml"
+    g.write_text(default_path("guidance.yaml").read_text().replace(
+        "\n  prediction: incremental\n", "\n  prediction: rti\n"))
+    c = tmp_path / "controller.yaml"
+    text = default_path("controller.yaml").read_text()
+    ours = text.index("\nours:")
+    assert text[ours:].count("horizon_np: 60") == 1
+    c.write_text(text[:ours] + text[ours:].replace("horizon_np: 60", "horizon_np: 59", 1)
+                 .replace("move_blocks: [1, 1, 1, 2, 4, 8, 13, 30]",
+                          "move_blocks: [1, 1, 1, 2, 4, 8, 13, 29]", 1))
+    args = build_parser().parse_args(["--mavlink", "udpin:127.0.0.1:0", "--state-dir",
+                                      str(tmp_path / "s"), "--guidance-config", str(g),
+                                      "--controller-config", str(c)])
+    r = VehicleRunner(args, log=lambda s: None)
+    try:
+        mpc = r.autopilot.controller.mpc
+        assert isinstance(mpc._mpc, RtiMpc) and mpc.horizon_np == 59
+    finally:
+        r.close()
+    base = ["--mavlink", "udpin:127.0.0.1:0", "--state-dir", str(tmp_path / "t")]
+    assert main([*base, "--guidance-config", str(tmp_path / "none.yaml")]) == 2
+    assert "none.yaml" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text(g.read_text().replace("\n  prediction: rti\n",
+                                         "\n  prediction: rti\n  predicton: rti\n"))
+    assert main([*base, "--guidance-config", str(bad)]) == 2
+    assert "predicton" in capsys.readouterr().err
+
+
 # =============================================================================== missions
 def _items(origin: GeoOrigin, home, pts, accept_m: float = 5.0):
     items = [make_item(0, mavlink2.MAV_CMD_NAV_WAYPOINT, lat_deg=home[0], lon_deg=home[1],

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 
 from scripts.tracking_study import main, parse_speeds, summarise
@@ -61,14 +63,18 @@ def test_no_waves_reaches_the_run_and_excludes_calm(monkeypatch, capsys):
         return {"rms_cross_track_m": 1.0}, True
 
     monkeypatch.setattr(sitl.usv_demo, "run_inprocess", fake)
-    r = one_run(("rdo-mpc", 3.0, 7, False, "filter", True, False))
+    r = one_run(("rdo-mpc", 3.0, 7, False, "filter", True, False, "filter", None, None))
     assert seen["no_waves"] is True and seen["calm"] is False and seen["seed"] == 7
-    assert seen["wave_preview"] is False
+    assert seen["wave_preview"] is False and seen["current"] == "filter"
+    assert seen["controller_config"] is None and seen["guidance_config"] is None
     assert r["rms_cross_track_m"] == 1.0 and r["completed"] is True
-    one_run(("los-pid", 2.0, 1, True, "truth", False, False))
+    one_run(("los-pid", 2.0, 1, True, "truth", False, False, "filter", None, None))
     assert seen["no_waves"] is False and seen["calm"] is True and seen["nav"] == "truth"
-    one_run(("rdo-mpc", 3.0, 2, False, "filter", False, True))
-    assert seen["wave_preview"] is True
+    one_run(("rdo-mpc", 3.0, 2, False, "filter", False, True, "truth", "/a/c.yaml",
+             "/a/g.yaml"))
+    assert seen["wave_preview"] is True and seen["current"] == "truth"
+    assert seen["controller_config"] == Path("/a/c.yaml")
+    assert seen["guidance_config"] == Path("/a/g.yaml")
     with pytest.raises(SystemExit) as exc:
         main(["--calm", "--no-waves"])
     assert exc.value.code == 2
@@ -91,3 +97,22 @@ def test_the_target_is_counted_on_the_path_error_too_when_every_run_has_it():
     # a run without the path figures (a summary from before they existed): none counted
     (r,) = summarise([*runs, _run("rdo-mpc", 3.0, 5, 1.0, 3.0)], ["rdo-mpc"], [3.0])
     assert r["target_met_path"] is None and r["median_path_rms_m"] is None
+
+
+def test_a_bad_config_file_is_named_before_any_run(tmp_path, capsys):
+    """--controller-config / --guidance-config are read and checked first: a missing file or an
+    unknown key exits 2 with the flag and the reason, before a single mission runs."""
+    from explorer_config import default_path
+
+    assert main(["--guidance-config", str(tmp_path / "none.yaml"), "--seeds", "1"]) == 2
+    assert "--guidance-config:" in capsys.readouterr().err
+    bad = tmp_path / "guidance.yaml"
+    bad.write_text(default_path("guidance.yaml").read_text().replace(
+        "\n  prediction: incremental\n", "\n  prediction: incremental\n  predicton: rti\n"))
+    assert main(["--guidance-config", str(bad), "--seeds", "1"]) == 2
+    err = capsys.readouterr().err
+    assert "--guidance-config:" in err and "predicton" in err
+    ctl = tmp_path / "controller.yaml"
+    ctl.write_text("ours: {}\n")
+    assert main(["--controller-config", str(ctl), "--seeds", "1"]) == 2
+    assert "--controller-config:" in capsys.readouterr().err
