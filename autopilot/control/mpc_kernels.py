@@ -312,31 +312,25 @@ def refine(p, q, a, lo, hi, x, y, max_changes, tol):
 
 
 @njit(cache=True)
-def linearise(hull, x_lin, psi_e, ref, current, use_current, cb, ts, a, b, dc):
-    """``step_model``'s model (autopilot/control/mpc.py), compiled: A = I + T_s A_c and
-    B = T_s B_c of ``error_jacobians`` at x_lin, and Δc (N_p, 6) = T_s × the change per step of
-    ``reference_drift`` along ref (8, N_p + 1). hull = (m11, m22, m33, X_u, X_uu, Y_v, Y_vv,
-    Y_r, N_v, N_r, N_rr); current = (north, east) NED, used when ``use_current``; cb = its body
-    components (u_c, v_c) for the Jacobian. Fills a, b, dc."""
+def error_jacobian(hull, xs, ud, vd, uc, vc, ac):
+    """``error_jacobians``' A_c (autopilot/control/mpc.py) at the error state xs (6,), the
+    reference's (u_d, v_d) and the current's body components (u_c, v_c), into ac (6, 6)
+    (entries it does not set are left as they are: zero in the callers)."""
     m11, m22, m33 = hull[0], hull[1], hull[2]
     x_u, x_uu, y_v, y_vv, y_r, n_v, n_r, n_rr = (
         hull[3], hull[4], hull[5], hull[6], hull[7], hull[8], hull[9], hull[10]
     )
-    u_d, v_d = ref[3, 0], ref[4, 0]
-    xe, ye, pe, u, v, r = x_lin[0], x_lin[1], x_lin[2], x_lin[3], x_lin[4], x_lin[5]
+    xe, ye, pe, u, v, r = xs[0], xs[1], xs[2], xs[3], xs[4], xs[5]
     cp, sp_ = np.cos(pe), np.sin(pe)
-    ac = np.zeros((6, 6))
     ac[0, 1] = r
-    ac[0, 2] = u_d * sp_ - v_d * cp
+    ac[0, 2] = ud * sp_ - vd * cp + vc
     ac[0, 3] = 1.0
     ac[0, 5] = ye
     ac[1, 0] = -r
-    ac[1, 2] = u_d * cp + v_d * sp_
+    ac[1, 2] = ud * cp + vd * sp_ - uc
     ac[1, 4] = 1.0
     ac[1, 5] = -xe
     ac[2, 5] = 1.0
-    ac[0, 2] += cb[1]
-    ac[1, 2] -= cb[0]
     ac[3, 3] = -(x_u + 2.0 * x_uu * abs(u)) / m11
     ac[3, 4] = m22 * r / m11
     ac[3, 5] = m22 * v / m11
@@ -346,6 +340,18 @@ def linearise(hull, x_lin, psi_e, ref, current, use_current, cb, ts, a, b, dc):
     ac[5, 3] = (m11 - m22) * v / m33
     ac[5, 4] = ((m11 - m22) * u - n_v) / m33
     ac[5, 5] = -(n_r + 2.0 * n_rr * abs(r)) / m33
+
+
+@njit(cache=True)
+def linearise(hull, x_lin, psi_e, ref, current, use_current, cb, ts, a, b, dc):
+    """``step_model``'s model (autopilot/control/mpc.py), compiled: A = I + T_s A_c and
+    B = T_s B_c of ``error_jacobians`` at x_lin, and Δc (N_p, 6) = T_s × the change per step of
+    ``reference_drift`` along ref (8, N_p + 1). hull = (m11, m22, m33, X_u, X_uu, Y_v, Y_vv,
+    Y_r, N_v, N_r, N_rr); current = (north, east) NED, used when ``use_current``; cb = its body
+    components (u_c, v_c) for the Jacobian. Fills a, b, dc."""
+    m11, m33 = hull[0], hull[2]
+    ac = np.zeros((6, 6))
+    error_jacobian(hull, x_lin, ref[3, 0], ref[4, 0], cb[0], cb[1], ac)
     for i in range(6):
         for j in range(6):
             a[i, j] = (1.0 if i == j else 0.0) + ts * ac[i, j]
@@ -494,24 +500,7 @@ def rti_prediction(hull, x0, tau_a0, tau_a_prev, u_prev, u_nom, dx0, extra, ref,
         f[4] = (-m11 * u * r - y_v * v - y_vv * abs(v) * v - y_r * r) / m22
         f[5] = (tr + (m11 - m22) * u * v - n_r * r - n_rr * abs(r) * r - n_v * v) / m33
         if want_jac:
-            ac[0, 1] = r
-            ac[0, 2] = ud * sp_ - vd * cp + vc
-            ac[0, 3] = 1.0
-            ac[0, 5] = ye
-            ac[1, 0] = -r
-            ac[1, 2] = ud * cp + vd * sp_ - uc
-            ac[1, 4] = 1.0
-            ac[1, 5] = -xe
-            ac[2, 5] = 1.0
-            ac[3, 3] = -(x_u + 2.0 * x_uu * abs(u)) / m11
-            ac[3, 4] = m22 * r / m11
-            ac[3, 5] = m22 * v / m11
-            ac[4, 3] = -m11 * r / m22
-            ac[4, 4] = -(y_v + 2.0 * y_vv * abs(v)) / m22
-            ac[4, 5] = -(m11 * u + y_r) / m22
-            ac[5, 3] = (m11 - m22) * v / m33
-            ac[5, 4] = ((m11 - m22) * u - n_v) / m33
-            ac[5, 5] = -(n_r + 2.0 * n_rr * abs(r)) / m33
+            error_jacobian(hull, xs, ud, vd, uc, vc, ac)
 
     # d: what the last increment holds beyond the model's step from x0 under the last input
     if lagged:
