@@ -278,7 +278,10 @@ mission_mpc:
   # the model linearised once per step, about the reference, and that one (A, B) used over the
   # whole horizon); "rti" re-linearises it period by period along the shifted last plan, run
   # through the nonlinear model from the present state (a real-time iteration: still one QP per
-  # step, the same QP; autopilot/control/rti_mpc.py). Measured in the oracle's loop
-  # (docs/guidance.md, "The RDO-MPC on the oracle's plant"), the incremental prediction is off
-  # by 8.6 deg of heading (median) 3 s ahead in the default sea.
+  # step, the same QP; autopilot/control/rti_mpc.py). Measured at 3 m/s in the default sea,
+  # seeds 1-10 (docs/guidance.md, "The prediction re-linearised along the plan"): told the true
+  # state, the true current (ours.composite.current_aware) and the waves over its horizon, "rti"
+  # tracks guidance's plan at 1.51 m median RMS against 3.51 m for "incremental"; told none of
+  # them, as Explorer's autopilot is (no current log, no wave predictor), it is worse: 6.14
+  # against the incremental's 4.83 m from the path (median RMS). So incremental.
   prediction: incremental
