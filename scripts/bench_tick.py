@@ -7,6 +7,10 @@ shared machine: compare the ratio, and run it where nothing else runs). What an 
 needs from it: the tick's share of its period on the boat's computer.
 
     .venv/bin/python scripts/bench_tick.py [--controllers rdo-mpc,los-pid] [--ticks 2000]
+        [--guidance-config FILE]
+
+``--guidance-config FILE`` adds a row: the RDO-MPC built from that guidance file (e.g. with
+``mission_mpc.prediction: rti``), timed in the same run as the others.
 """
 from __future__ import annotations
 
@@ -34,10 +38,12 @@ PERIOD_S = 1.0 / DEFAULT_RATE_HZ  # usv-autopilot's default tick
 TARGET_NED_M = (300.0, 200.0)
 
 
-def tick_times_s(name: str, ticks: int, seed: int = 1) -> tuple[list[float], float]:
+def tick_times_s(name: str, ticks: int, seed: int = 1,
+                 guidance_cfg=None) -> tuple[list[float], float]:
     """Wall-clock seconds of each of ``ticks`` calls of ``Autopilot.step`` with mission
-    controller ``name``, GUIDED to ``TARGET_NED_M`` from home in the default sea, and how many
-    metres the boat made good toward that point (so a controller that sat idle shows)."""
+    controller ``name`` (the RDO-MPC on ``guidance_cfg`` when given), GUIDED to
+    ``TARGET_NED_M`` from home in the default sea, and how many metres the boat made good
+    toward that point (so a controller that sat idle shows)."""
     cfg = load_config()
     holder: list[Vehicle] = []
     origin = home_origin(cfg)
@@ -47,7 +53,8 @@ def tick_times_s(name: str, ticks: int, seed: int = 1) -> tuple[list[float], flo
         v = Vehicle(cfg, mission=glue)
         holder.append(v)
         ap = Autopilot(cfg, vehicle=v, estimator=TruthPassthrough(),
-                       controller=make_mission_controller(name, cfg, glue.sequencer, origin),
+                       controller=make_mission_controller(name, cfg, glue.sequencer, origin,
+                                                          guidance_cfg=guidance_cfg),
                        period_s=PERIOD_S)
         plant = Plant(cfg, env_enabled=True, seed=seed)
         out = ap.step(0.0, [plant.state])
@@ -70,6 +77,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--controllers", default=",".join(MISSION_CONTROLLERS),
                     help=f"comma-separated, of {', '.join(MISSION_CONTROLLERS)} (default: all)")
     ap.add_argument("--ticks", type=int, default=2000, help="ticks per controller (>= 100)")
+    ap.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
+                    help="also time the RDO-MPC built from this guidance file")
     a = ap.parse_args(argv)
     names = [n.strip() for n in a.controllers.split(",") if n.strip()]
     bad = [n for n in names if n not in MISSION_CONTROLLERS]
@@ -81,20 +90,33 @@ def main(argv: list[str] | None = None) -> int:
         print(f"bench_tick: --ticks must be >= 100 (a p99 needs them), got {a.ticks}",
               file=sys.stderr)
         return 2
+    runs = [(n, n, None) for n in names]
+    if a.guidance_config is not None:
+        from autopilot.config import ConfigError
+        from autopilot.guidance.config import load_guidance_config
+
+        try:
+            gcfg = load_guidance_config(a.guidance_config)
+        except (ConfigError, OSError) as exc:
+            print(f"bench_tick: --guidance-config: {exc}", file=sys.stderr)
+            return 2
+        label = (f"rdo-mpc ({a.guidance_config.name}, prediction "
+                 f"{gcfg.mission_mpc.prediction})")
+        runs.insert(0, (label, "rdo-mpc", gcfg))
     medians = {}
-    for n in names:
-        ts, made_good = tick_times_s(n, a.ticks)
+    for label, n, gcfg in runs:
+        ts, made_good = tick_times_s(n, a.ticks, guidance_cfg=gcfg)
         ts.sort()
-        medians[n] = statistics.median(ts)
+        medians[label] = statistics.median(ts)
         p99 = ts[min(len(ts) - 1, int(0.99 * len(ts)))]
-        print(f"{n:>8}: Autopilot.step median {medians[n] * 1e3:.3f} ms, p99 {p99 * 1e3:.3f} ms, "
-              f"max {ts[-1] * 1e3:.3f} ms over {len(ts)} ticks "
-              f"(median {100 * medians[n] / PERIOD_S:.1f} % of the {PERIOD_S * 1e3:g} ms period; "
-              f"the boat made good {made_good:.0f} m toward its point)")
-    if len(names) > 1:
-        base = names[-1]
-        for n in names[:-1]:
-            print(f"median ratio {n} / {base}: {medians[n] / medians[base]:.1f}x")
+        print(f"{label:>8}: Autopilot.step median {medians[label] * 1e3:.3f} ms, p99 "
+              f"{p99 * 1e3:.3f} ms, max {ts[-1] * 1e3:.3f} ms over {len(ts)} ticks "
+              f"(median {100 * medians[label] / PERIOD_S:.1f} % of the {PERIOD_S * 1e3:g} ms "
+              f"period; the boat made good {made_good:.0f} m toward its point)")
+    if len(runs) > 1:
+        base = runs[-1][0]
+        for label, _, _ in runs[:-1]:
+            print(f"median ratio {label} / {base}: {medians[label] / medians[base]:.2f}x")
     return 0
 
 

@@ -9,6 +9,7 @@ from scripts import bench_tick
     (["--controllers", "mpc"], "give one or more of rdo-mpc, los-pid"),
     (["--controllers", ","], "give one or more of rdo-mpc, los-pid"),
     (["--ticks", "99"], "--ticks must be >= 100"),
+    (["--guidance-config", "no-such.yaml"], "--guidance-config: no-such.yaml: cannot read"),
 ])
 def test_bench_tick_rejects_bad_arguments(args, phrase, capsys):
     assert bench_tick.main(args) == 2
@@ -29,3 +30,16 @@ def test_bench_tick_reports_each_controller_and_the_ratio(capsys):
     out = capsys.readouterr().out
     assert "rdo-mpc: Autopilot.step median" in out and "los-pid: Autopilot.step median" in out
     assert "median ratio rdo-mpc / los-pid:" in out
+
+
+def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_path, capsys):
+    from explorer_config import default_path
+
+    g = tmp_path / "rti.yaml"
+    g.write_text(default_path("guidance.yaml").read_text().replace(
+        "\n  prediction: incremental\n", "\n  prediction: rti\n"))
+    assert bench_tick.main(["--ticks", "100", "--controllers", "rdo-mpc",
+                            "--guidance-config", str(g)]) == 0
+    out = capsys.readouterr().out
+    assert "rdo-mpc (rti.yaml, prediction rti): Autopilot.step median" in out
+    assert "median ratio rdo-mpc (rti.yaml, prediction rti) / rdo-mpc:" in out
