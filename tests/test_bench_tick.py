@@ -32,9 +32,22 @@ def test_bench_tick_reports_each_controller_and_the_ratio(capsys):
     assert "median ratio rdo-mpc / los-pid:" in out
 
 
-def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_path, capsys):
+def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_path, capsys,
+                                                                          monkeypatch):
+    """The extra row's controller is built from the file (its MPC has that prediction), the
+    others from the shipped one; both are timed in the same run."""
+    from autopilot.control.rti_mpc import RtiMpc
     from explorer_config import default_path
 
+    built = []
+    make = bench_tick.make_mission_controller
+
+    def spy(*a, **k):
+        c = make(*a, **k)
+        built.append(type(c.mpc._mpc).__name__)
+        return c
+
+    monkeypatch.setattr(bench_tick, "make_mission_controller", spy)
     g = tmp_path / "rti.yaml"
     g.write_text(default_path("guidance.yaml").read_text().replace(
         "\n  prediction: incremental\n", "\n  prediction: rti\n"))
@@ -43,3 +56,4 @@ def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_p
     out = capsys.readouterr().out
     assert "rdo-mpc (rti.yaml, prediction rti): Autopilot.step median" in out
     assert "median ratio rdo-mpc (rti.yaml, prediction rti) / rdo-mpc:" in out
+    assert built == [RtiMpc.__name__, "IncrementalMpc"]

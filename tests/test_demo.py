@@ -321,3 +321,36 @@ def test_the_in_process_demo_runs_the_autopilot_on_the_files_given(tmp_path):
                            log=lambda s: None)
     assert m["mpc_prediction"] == "incremental" and m["current"] == "filter"
     assert m["guidance_config"] is None
+
+
+def test_usv_demo_passes_the_controller_and_guidance_files_to_the_autopilot_process(
+        tmp_path, monkeypatch, capsys):
+    """As processes, ``--controller-config`` / ``--guidance-config`` reach usv-autopilot's
+    command line as absolute paths (the processes' working folder is not the caller's)."""
+    import types
+
+    import sitl.usv_demo as demo
+    from explorer_config import default_path
+
+    seen = {}
+
+    class FakeSystem:
+        def __init__(self, run_dir, **kw):
+            seen.update(kw)
+
+        def start(self):
+            raise RuntimeError("not started in this test")
+
+        def stop(self):
+            return types.SimpleNamespace(autopilot=0, sitl=0, gateway=0)
+
+    monkeypatch.setattr(demo, "SitlSystem", FakeSystem)
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "g.yaml").write_text(default_path("guidance.yaml").read_text())
+    (tmp_path / "c.yaml").write_text(default_path("controller.yaml").read_text())
+    assert demo.main(["--report", str(tmp_path / "r"), "--guidance-config", "g.yaml",
+                      "--controller-config", "c.yaml"]) == 1
+    args = list(seen["autopilot_args"])
+    assert args[args.index("--guidance-config") + 1] == str(tmp_path / "g.yaml")
+    assert args[args.index("--controller-config") + 1] == str(tmp_path / "c.yaml")
+    assert "not started in this test" in capsys.readouterr().err
