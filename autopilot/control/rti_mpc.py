@@ -124,7 +124,10 @@ class RtiMpc(IncrementalMpc):
         self._u_nom = np.vstack([u_plan[1:], u_plan[-1:]])
         return sol
 
-    def _rti(self, x: np.ndarray, dx: np.ndarray, ref_window: np.ndarray):
+    def _rti(self, x: np.ndarray, dx: np.ndarray, ref_window: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(Y_free, Θ, ΔX_N free, Φ, A_{N−1}, B_{N−1}) of this step's run (the kernel's
+        outputs; the weighted extra outputs less their reference rows)."""
         u_prev, u_nom, extra, alpha, beta, current_ned = self._step_args
         npred, nc, ny, nx = self._np, self._nc, self._ny, self.nx
         lagged = nx > 6
