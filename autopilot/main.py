@@ -38,14 +38,16 @@ from autopilot.autopilot import Autopilot, Estimator, MissionController, TickOut
 from autopilot.config import DEFAULT_CONFIG_PATH, ConfigError, ExplorerConfig, load_config
 from autopilot.control.mpc_kernels import KernelCacheReport
 from autopilot.control.mpc_kernels import cache_report as kernel_cache_report
-from autopilot.control.params import load_controller_config
 from autopilot.flight_log import FlightLogError, FlightLogWriter, record_from_tick_output
 from autopilot.gnc import sat
-from autopilot.guidance.config import load_guidance_config
 from autopilot.hardware import NoEstimate, NoHardware, VehicleIO
 from autopilot.logs import add_logging_options, configure_logging, level_from_args
 from autopilot.messages import ActuatorCommand
-from autopilot.mission_mpc import MISSION_CONTROLLERS, make_mission_controller
+from autopilot.mission_mpc import (
+    MISSION_CONTROLLERS,
+    load_mission_configs,
+    make_mission_controller,
+)
 from autopilot.startup_beacon import SEVERITY_INFO, StartupBeacon
 from autopilot.vehicle import reports
 from autopilot.vehicle.interfaces import DriveHealth
@@ -78,6 +80,19 @@ def default_state_dir() -> Path:
     return Path(base) / "explorer-usv"
 
 
+def add_mission_config_arguments(p: argparse.ArgumentParser) -> None:
+    """``--controller-config FILE`` and ``--guidance-config FILE``: the mission controller's own
+    files, as usv-autopilot and the tools that start it take them (read with
+    :func:`~autopilot.mission_mpc.load_mission_configs`)."""
+    p.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
+                   help="the RDO-MPC's controller sets (default: the shipped "
+                        "config/controller.yaml; `usv-sim show-config controller` prints it to "
+                        "start from)")
+    p.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
+                   help="guidance and the mission controller's MPC options (default: the "
+                        "shipped config/guidance.yaml; `usv-sim show-config guidance`)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="usv-autopilot",
@@ -99,13 +114,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--controller", choices=MISSION_CONTROLLERS, default=None,
                    help="mission controller: rdo-mpc (guidance + RDO-MPC) or los-pid (the LOS + "
                         "PID fallback); default vehicle.navigation.controller of the config")
-    p.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
-                   help="the RDO-MPC's controller sets (default: the shipped "
-                        "config/controller.yaml; `usv-sim show-config controller.yaml` prints "
-                        "it to start from)")
-    p.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
-                   help="guidance and the mission controller's MPC options (default: the "
-                        "shipped config/guidance.yaml)")
+    add_mission_config_arguments(p)
     p.add_argument("--rate-hz", type=float, default=DEFAULT_RATE_HZ,
                    help=f"control tick rate (default {DEFAULT_RATE_HZ:g} Hz)")
     p.add_argument("--can", type=Path, default=None, metavar="CAN_YAML",
@@ -162,11 +171,8 @@ class VehicleRunner:
         self.state_dir.mkdir(parents=True, exist_ok=True)
         cfg = load_config(args.config)
         # the mission controller's own files, read (and checked) before anything starts
-        ccfg_path = getattr(args, "controller_config", None)
-        gcfg_path = getattr(args, "guidance_config", None)
-        self.controller_cfg = (load_controller_config(ccfg_path) if ccfg_path is not None
-                               else None)
-        self.guidance_cfg = load_guidance_config(gcfg_path) if gcfg_path is not None else None
+        self.controller_cfg, self.guidance_cfg = load_mission_configs(
+            getattr(args, "controller_config", None), getattr(args, "guidance_config", None))
 
         # Parameters: YAML, then the stored overrides on top.
         self.param_table = ParamTable([explorer_source(cfg)])

@@ -30,11 +30,12 @@ when the tick is faster, the demand is held between MPC steps. Time is passed in
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 from autopilot.allocation import Allocator, ThrusterGeometry
 from autopilot.attainable_set import controller_limits
-from autopilot.config import ExplorerConfig, ThrusterConfig
+from autopilot.config import ConfigError, ExplorerConfig, ThrusterConfig
 from autopilot.control.base import InputLimits
 from autopilot.control.params import (
     ControllerConfig,
@@ -44,7 +45,7 @@ from autopilot.control.params import (
 )
 from autopilot.control.rdo_mpc import DisturbanceForecast, RdoMpcController
 from autopilot.guidance import Guidance, GuidanceMode, GuidanceRequest, LocalFrame, MissionView
-from autopilot.guidance.config import GuidanceConfig
+from autopilot.guidance.config import GuidanceConfig, load_guidance_config
 from autopilot.messages import VesselState, WrenchDemand
 from autopilot.vessel import HullParams
 from autopilot.waypoint_nav import NavKind, NavRequest, NavStatus, WaypointNav
@@ -323,6 +324,24 @@ class MpcMissionController:
         if self._active:
             self.guidance.reset()
         self._reset_loop()
+
+
+def load_mission_configs(
+    controller_config: str | Path | None = None, guidance_config: str | Path | None = None,
+) -> tuple[ControllerConfig | None, GuidanceConfig | None]:
+    """Read and check the mission controller's own files, the ``--controller-config`` and
+    ``--guidance-config`` of usv-autopilot and of the tools that start it; ``None`` for a file
+    not given (the shipped default, not read here). Raises :class:`ConfigError` that starts
+    with the flag and names the file and the key (a file that cannot be read included)."""
+    out: list = []
+    for flag, path, loader in (("--controller-config", controller_config,
+                                load_controller_config),
+                               ("--guidance-config", guidance_config, load_guidance_config)):
+        try:
+            out.append(None if path is None else loader(path))
+        except (ConfigError, OSError) as exc:
+            raise ConfigError(f"{flag}: {exc}") from None
+    return out[0], out[1]
 
 
 def make_mission_controller(

@@ -93,12 +93,12 @@ def main(argv: list[str] | None = None) -> int:
     runs = [(n, n, None) for n in names]
     if a.guidance_config is not None:
         from autopilot.config import ConfigError
-        from autopilot.guidance.config import load_guidance_config
+        from autopilot.mission_mpc import load_mission_configs
 
         try:
-            gcfg = load_guidance_config(a.guidance_config)
-        except (ConfigError, OSError) as exc:
-            print(f"bench_tick: --guidance-config: {exc}", file=sys.stderr)
+            _, gcfg = load_mission_configs(guidance_config=a.guidance_config)
+        except ConfigError as exc:
+            print(f"bench_tick: {exc}", file=sys.stderr)
             return 2
         label = (f"rdo-mpc ({a.guidance_config.name}, prediction "
                  f"{gcfg.mission_mpc.prediction})")

@@ -35,6 +35,9 @@ from pathlib import Path
 if __package__ in (None, ""):
     sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from autopilot.config import ConfigError
+from autopilot.main import add_mission_config_arguments
+from autopilot.mission_mpc import load_mission_configs
 from scripts.loiter_study import _fmt, parse_seeds, write_json
 from sitl.control_cli import _run_jobs
 
@@ -136,10 +139,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--current", choices=("filter", "truth"), default="filter",
                     help="the water current in the controller's estimate: the filter's (the "
                          "product; none) or, a diagnostic, the plant's (usv-demo --current)")
-    ap.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
-                    help="the autopilot's --controller-config (default the shipped one)")
-    ap.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
-                    help="the autopilot's --guidance-config (default the shipped one)")
+    add_mission_config_arguments(ap)  # the autopilot's own, passed on to each run
     ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
     ap.add_argument("--json", default=None, help="write the runs and the summary here")
     a = ap.parse_args(argv)
@@ -155,19 +155,10 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
         if a.wave_preview and controllers != ["rdo-mpc"]:
             raise ValueError("--wave-preview needs --controllers rdo-mpc (it is the MPC's)")
-        from autopilot.config import ConfigError
-        from autopilot.control.params import load_controller_config
-        from autopilot.guidance.config import load_guidance_config
-
-        for flag, path, loader in (("--controller-config", a.controller_config,
-                                    load_controller_config),
-                                   ("--guidance-config", a.guidance_config,
-                                    load_guidance_config)):
-            if path is not None:
-                try:
-                    loader(path)
-                except (ConfigError, OSError) as exc:
-                    raise ValueError(f"{flag}: {exc}") from None
+        try:  # before any run starts
+            load_mission_configs(a.controller_config, a.guidance_config)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
     except ValueError as exc:
         print(f"tracking_study: {exc}", file=sys.stderr)
         return 2

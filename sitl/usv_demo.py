@@ -74,9 +74,9 @@ from pathlib import Path
 from pymavlink import mavutil
 
 from autopilot.config import ConfigError, load_config
-from autopilot.control.params import load_controller_config
 from autopilot.gnc import segment_distance_m
-from autopilot.guidance.config import load_guidance_config
+from autopilot.main import add_mission_config_arguments
+from autopilot.mission_mpc import load_mission_configs
 from autopilot.vehicle.geo import GeoOrigin
 from drivers.can_bus import BusConfigError, parse_bus_spec
 from sitl.environment import EnvironmentToggles
@@ -267,6 +267,25 @@ def check_wave_preview_controller(controller: str | None, cfg) -> None:
                          "(give --controller rdo-mpc)")
 
 
+def check_current_truth_controller(controller: str | None, cfg, controller_cfg=None) -> None:
+    """``--current truth`` gives the current to the RDO-MPC's current-aware model: the controller
+    that flies must be the RDO-MPC, on a controller set with ``ours.composite.current_aware:
+    true`` (``controller_cfg``, else the shipped one, which has it off). Raises ``ValueError``
+    saying which is missing and what to give."""
+    from autopilot.control.params import load_controller_config
+
+    flies = controller or cfg.vehicle.navigation.controller
+    if flies != "rdo-mpc":
+        where = "" if controller else "the config's is "
+        raise ValueError(f"--current truth needs the rdo-mpc controller; {where}{flies} "
+                         "(give --controller rdo-mpc)")
+    ccfg = controller_cfg or load_controller_config()
+    if not ccfg.ours.composite.current_aware:
+        raise ValueError("--current truth needs the current-aware RDO-MPC, which would ignore "
+                         "it otherwise: give --controller-config with "
+                         "ours.composite.current_aware: true (the shipped set has it false)")
+
+
 def run_inprocess(run_dir: Path, *, controller: str | None = None,
                   cruise_m_s: float | None = None, seed: int = 1, calm: bool = False,
                   no_waves: bool = False,
@@ -343,6 +362,12 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         raise ValueError(f"nav must be one of {NAV_SOURCES}, got {nav!r}")
     if current not in CURRENT_SOURCES:
         raise ValueError(f"current must be one of {CURRENT_SOURCES}, got {current!r}")
+    try:
+        ccfg, _ = load_mission_configs(controller_config, guidance_config)
+    except ConfigError as exc:
+        raise ValueError(str(exc)) from None
+    if current == "truth":
+        check_current_truth_controller(controller, load_config(), ccfg)
     if calm and no_waves:
         raise ValueError("calm and no_waves exclude each other (calm has no waves either)")
     if loiter_from_auto_s > 0.0 and (loiter_s is None or loiter_after_s > 0.0):
@@ -397,12 +422,12 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
 
         ap.controller.disturbance_forecast = WaveLoadForecast(io.node.plant,
                                                               ap.controller.hull)
-    mpc = getattr(getattr(ap.controller, "mpc", None), "_mpc", None)
+    mpc = getattr(ap.controller, "mpc", None)  # the RDO-MPC (the LOS + PID has none)
     run_setup = {  # every summary records what the autopilot ran on
         "current": current,
         "controller_config": None if controller_config is None else str(controller_config),
         "guidance_config": None if guidance_config is None else str(guidance_config),
-        "mpc_prediction": None if mpc is None else mpc.s.prediction,
+        "mpc_prediction": None if mpc is None else mpc.prediction,
     }
     reached: dict[int, float] = {}
     t_auto = 0.0
@@ -926,12 +951,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="--inprocess: the water current in the controller's estimate: the "
                         "filter's (default; it does not estimate one) or, as a diagnostic for "
                         "the current-aware MPC, the plant's true current")
-    p.add_argument("--controller-config", type=Path, default=None, metavar="FILE",
-                   help="the autopilot's --controller-config (its RDO-MPC's sets; default "
-                        "the shipped config/controller.yaml)")
-    p.add_argument("--guidance-config", type=Path, default=None, metavar="FILE",
-                   help="the autopilot's --guidance-config (guidance and the mission MPC's "
-                        "options; default the shipped config/guidance.yaml)")
+    add_mission_config_arguments(p)  # the autopilot's own, passed on to it
     p.add_argument("--wave-preview", action="store_true",
                    help="--inprocess, the mission, rdo-mpc: a diagnostic: while tracking, the "
                         "MPC is told the plant's true wave loads over its horizon (what a "
@@ -992,14 +1012,15 @@ def _check(a: argparse.Namespace) -> str | None:
         return "--nav truth needs --inprocess (the processes navigate on the filter only)"
     if a.current != "filter" and not a.inprocess:
         return "--current truth needs --inprocess (it reads the plant, which a process cannot)"
-    for flag, path, loader in (("--controller-config", a.controller_config,
-                                load_controller_config),
-                               ("--guidance-config", a.guidance_config, load_guidance_config)):
-        if path is not None:
-            try:  # checked before anything starts
-                loader(path)
-            except (ConfigError, OSError) as exc:
-                return f"{flag}: {exc}"
+    try:  # checked before anything starts
+        ccfg, _ = load_mission_configs(a.controller_config, a.guidance_config)
+    except ConfigError as exc:
+        return str(exc)
+    if a.current != "filter":
+        try:
+            check_current_truth_controller(a.controller, load_config(), ccfg)
+        except ValueError as exc:
+            return str(exc)
     if a.wave_preview:
         if not a.inprocess:
             return "--wave-preview needs --inprocess (it reads the plant, which a process cannot)"

@@ -36,7 +36,6 @@ def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_p
                                                                           monkeypatch):
     """The extra row's controller is built from the file (its MPC has that prediction), the
     others from the shipped one; both are timed in the same run."""
-    from autopilot.control.rti_mpc import RtiMpc
     from explorer_config import default_path
 
     built = []
@@ -44,7 +43,7 @@ def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_p
 
     def spy(*a, **k):
         c = make(*a, **k)
-        built.append(type(c.mpc._mpc).__name__)
+        built.append(c.mpc.prediction)
         return c
 
     monkeypatch.setattr(bench_tick, "make_mission_controller", spy)
@@ -56,4 +55,4 @@ def test_bench_tick_times_the_rdo_mpc_of_a_guidance_file_beside_the_others(tmp_p
     out = capsys.readouterr().out
     assert "rdo-mpc (rti.yaml, prediction rti): Autopilot.step median" in out
     assert "median ratio rdo-mpc (rti.yaml, prediction rti) / rdo-mpc:" in out
-    assert built == [RtiMpc.__name__, "IncrementalMpc"]
+    assert built == ["rti", "incremental"]

@@ -302,6 +302,39 @@ def test_the_demo_station_waits_past_boot_heartbeats(monkeypatch):
     st.m.close()
 
 
+def _current_aware_controller_file(folder):
+    """A copy of the shipped controller.yaml with ``ours.composite.current_aware: true``."""
+    from explorer_config import default_path
+
+    text = default_path("controller.yaml").read_text()
+    ours = text.index("\nours:")
+    assert text[ours:].count("current_aware: false") == 1
+    path = folder / "controller_current.yaml"
+    path.write_text(text[:ours] + text[ours:].replace("current_aware: false",
+                                                      "current_aware: true"))
+    return path
+
+
+def test_current_truth_is_refused_where_no_controller_would_use_it(tmp_path, capsys):
+    """``--current truth`` feeds the current-aware RDO-MPC only: with the LOS + PID, or with the
+    shipped controller set (current_aware false), it would change nothing, so it is refused
+    before anything runs, saying what to give."""
+    from sitl.usv_demo import main as demo_main
+    from sitl.usv_demo import run_inprocess
+
+    assert demo_main(["--inprocess", "--current", "truth"]) == 2
+    assert "ours.composite.current_aware: true" in capsys.readouterr().err
+    assert demo_main(["--inprocess", "--current", "truth", "--controller", "los-pid",
+                      "--controller-config", str(_current_aware_controller_file(tmp_path))]) == 2
+    assert "--current truth needs the rdo-mpc controller" in capsys.readouterr().err
+    with pytest.raises(ValueError, match="needs the current-aware RDO-MPC"):
+        run_inprocess(tmp_path / "run", loiter_s=2.0, current="truth", log=lambda s: None)
+    with pytest.raises(ValueError, match=r"--guidance-config: .*none\.yaml"):
+        run_inprocess(tmp_path / "run", loiter_s=2.0, guidance_config=tmp_path / "none.yaml",
+                      log=lambda s: None)
+    assert not (tmp_path / "run").exists()
+
+
 def test_the_in_process_demo_runs_the_autopilot_on_the_files_given(tmp_path):
     """``usv-demo --inprocess --guidance-config FILE --current truth``: the autopilot's
     mission controller is built from the file (the summary names the RDO-MPC's prediction
@@ -312,10 +345,12 @@ def test_the_in_process_demo_runs_the_autopilot_on_the_files_given(tmp_path):
     g = tmp_path / "guidance.yaml"
     g.write_text(default_path("guidance.yaml").read_text().replace(
         "\n  prediction: incremental\n", "\n  prediction: rti\n"))
+    c = _current_aware_controller_file(tmp_path)
     m, _ok = run_inprocess(tmp_path / "a", controller="rdo-mpc", loiter_s=2.0,
-                           guidance_config=g, current="truth", log=lambda s: None)
+                           guidance_config=g, controller_config=c, current="truth",
+                           log=lambda s: None)
     assert m["mpc_prediction"] == "rti" and m["guidance_config"] == str(g)
-    assert m["current"] == "truth" and m["controller_config"] is None
+    assert m["current"] == "truth" and m["controller_config"] == str(c)
     assert json.loads((tmp_path / "a" / "summary.json").read_text())["mpc_prediction"] == "rti"
     m, _ok = run_inprocess(tmp_path / "b", controller="rdo-mpc", loiter_s=2.0,
                            log=lambda s: None)

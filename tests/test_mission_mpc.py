@@ -114,6 +114,26 @@ def test_usv_autopilot_takes_the_controller_option(tmp_path):
         build_parser().parse_args(["--controller", "pid"])
 
 
+def test_the_mission_controllers_files_are_read_and_bad_ones_named(tmp_path):
+    """load_mission_configs: a file not given is the shipped default (None, not read); a file
+    that is missing or has an unknown key raises ConfigError starting with its flag and naming
+    the file and the key."""
+    from autopilot.config import ConfigError
+    from autopilot.mission_mpc import load_mission_configs
+    from explorer_config import default_path
+
+    assert load_mission_configs() == (None, None)
+    ccfg, gcfg = load_mission_configs(default_path("controller.yaml"),
+                                      default_path("guidance.yaml"))
+    assert ccfg.ours.mpc.horizon_np == 60 and gcfg.mission_mpc.prediction == "incremental"
+    with pytest.raises(ConfigError, match=r"^--controller-config: .*nope\.yaml"):
+        load_mission_configs(controller_config=tmp_path / "nope.yaml")
+    bad = tmp_path / "g.yaml"
+    bad.write_text(default_path("guidance.yaml").read_text() + "extra_section: 1\n")
+    with pytest.raises(ConfigError, match=r"^--guidance-config: .*g\.yaml.*extra_section"):
+        load_mission_configs(guidance_config=bad)
+
+
 def test_usv_autopilot_takes_its_controller_and_guidance_files(tmp_path, capsys):
     """``--guidance-config`` / ``--controller-config``: the mission controller is built from
     the files given (here the RTI prediction and another horizon); a missing file or an unknown

@@ -319,6 +319,12 @@ class RdoMpcController:
         return None if sol is None else sol.predicted_y.copy()
 
     @property
+    def prediction(self) -> str:
+        """The MPC's prediction, ``MpcSettings.prediction``: "incremental" (the paper's, and
+        the pre-stabilised MPC's) or "rti" (re-linearised along the plan)."""
+        return self._mpc.s.prediction
+
+    @property
     def horizon_np(self) -> int:
         """N_p, the MPC's prediction horizon in periods (a forecast covers N_p + 1 times)."""
         return self._mpc.s.horizon_np
