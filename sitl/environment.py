@@ -525,6 +525,42 @@ def force_statistics(cfg: EnvironmentConfig, vessel: VesselConfig, *, seed: int 
     return rows
 
 
+def wave_load_series(cfg: EnvironmentConfig, vessel: VesselConfig, *, speed_m_s: float,
+                     heading_rel_waves_deg: float, seed: int = 1, duration_s: float = 600.0,
+                     dt_s: float = 0.2, drift: bool = True) -> np.ndarray:
+    """(n, 3) wave load (X N, Y N, N N·m; first order, plus the drift unless ``drift`` is
+    False; body frame) every ``dt_s`` from t = 0 on a hull held on a straight course at
+    ``speed_m_s`` (``heading_rel_waves_deg``: 180 = head seas, 0 = following, as
+    :func:`force_statistics`). The current and the wind are off.
+
+    Raises ``ValueError`` for a speed < 0, a non-finite heading, a duration or step ≤ 0, or
+    fewer than 64 samples.
+    """
+    for name, v, lo in (("speed_m_s", speed_m_s, 0.0), ("duration_s", duration_s, None),
+                        ("dt_s", dt_s, None)):
+        ok = isinstance(v, int | float) and math.isfinite(v) and (v >= lo if lo is not None
+                                                                   else v > 0.0)
+        if not ok:
+            raise ValueError(f"{name} = {v!r}: must be a finite number "
+                             + (">= 0" if lo is not None else "> 0"))
+    if not (isinstance(heading_rel_waves_deg, int | float)
+            and math.isfinite(heading_rel_waves_deg)):
+        raise ValueError(f"heading_rel_waves_deg = {heading_rel_waves_deg!r}: must be finite")
+    n = round(duration_s / dt_s)
+    if n < 64:
+        raise ValueError(f"duration_s / dt_s = {duration_s}/{dt_s}: need at least 64 samples")
+    psi = math.radians(cfg.waves.direction_deg) + math.radians(180.0 - heading_rel_waves_deg)
+    env = Environment(cfg, vessel, seed=seed, step_s=dt_s,
+                      toggles=EnvironmentToggles(current=False, wind=False))
+    cx, cy = math.cos(psi) * speed_m_s, math.sin(psi) * speed_m_s
+    out = np.empty((n, 3))
+    for k in range(n):
+        t = k * dt_s
+        w = env.wave_forces(t, cx * t, cy * t, psi)
+        out[k] = (w[0] + w[3], w[1] + w[4], w[2] + w[5]) if drift else w[:3]
+    return out
+
+
 def wave_yaw_moment_demand(cfg: EnvironmentConfig, vessel: VesselConfig, *, speed_m_s: float,
                            heading_rel_waves_deg: float, rate_limit_Nm_s: float,
                            seed: int = 1, duration_s: float = 900.0, dt_s: float = 0.05) -> dict:
@@ -542,25 +578,13 @@ def wave_yaw_moment_demand(cfg: EnvironmentConfig, vessel: VesselConfig, *, spee
     differences), the share of time |dN_w/dt| > ``rate_limit_Nm_s``, the spectral peak's
     encounter frequency (Hz) and the share of N_w's variance below 0.25 Hz.
     """
-    for name, v, lo in (("speed_m_s", speed_m_s, 0.0), ("rate_limit_Nm_s", rate_limit_Nm_s, None),
-                        ("duration_s", duration_s, None), ("dt_s", dt_s, None)):
-        ok = isinstance(v, int | float) and math.isfinite(v) and (v >= lo if lo is not None
-                                                                   else v > 0.0)
-        if not ok:
-            raise ValueError(f"{name} = {v!r}: must be a finite number "
-                             + (">= 0" if lo is not None else "> 0"))
-    if not (isinstance(heading_rel_waves_deg, int | float)
-            and math.isfinite(heading_rel_waves_deg)):
-        raise ValueError(f"heading_rel_waves_deg = {heading_rel_waves_deg!r}: must be finite")
-    n = round(duration_s / dt_s)
-    if n < 64:
-        raise ValueError(f"duration_s / dt_s = {duration_s}/{dt_s}: need at least 64 samples")
-    psi = math.radians(cfg.waves.direction_deg) + math.radians(180.0 - heading_rel_waves_deg)
-    env = Environment(cfg, vessel, seed=seed, step_s=dt_s,
-                      toggles=EnvironmentToggles(current=False, wind=False))
-    t = np.arange(n) * dt_s
-    cx, cy = math.cos(psi) * speed_m_s, math.sin(psi) * speed_m_s
-    yaw = np.array([env.wave_forces(float(tk), cx * tk, cy * tk, psi)[2] for tk in t])
+    if not (isinstance(rate_limit_Nm_s, int | float) and math.isfinite(rate_limit_Nm_s)
+            and rate_limit_Nm_s > 0.0):
+        raise ValueError(f"rate_limit_Nm_s = {rate_limit_Nm_s!r}: must be a finite number > 0")
+    yaw = wave_load_series(cfg, vessel, speed_m_s=speed_m_s,
+                           heading_rel_waves_deg=heading_rel_waves_deg, seed=seed,
+                           duration_s=duration_s, dt_s=dt_s, drift=False)[:, 2]
+    n = yaw.size
     rate = np.abs(np.gradient(yaw, dt_s)[1:-1])
     spec = np.abs(np.fft.rfft(yaw - yaw.mean())) ** 2
     freq = np.fft.rfftfreq(n, dt_s)

@@ -31,45 +31,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from autopilot.config import EnvironmentConfig, VesselConfig
-from sitl.environment import Environment, EnvironmentToggles
+from sitl.environment import wave_load_series
+
+__all__ = ["PredictionSkill", "prediction_skill", "sliding_prediction_skill",
+           "wave_load_series"]
 
 AXES = ("X", "Y", "N")  # the load's surge force, sway force and yaw moment (body frame)
-
-
-def wave_load_series(cfg: EnvironmentConfig, vessel: VesselConfig, *, speed_m_s: float,
-                     heading_rel_waves_deg: float, seed: int = 1, duration_s: float = 600.0,
-                     dt_s: float = 0.2) -> np.ndarray:
-    """(n, 3) wave load (X N, Y N, N N·m; first order plus drift, body frame) every ``dt_s``
-    on a hull held on a straight course at ``speed_m_s`` (``heading_rel_waves_deg``: 180 = head
-    seas, 0 = following, as :func:`sitl.environment.wave_yaw_moment_demand`).
-
-    Raises ``ValueError`` for a speed < 0, a non-finite heading, a duration or step ≤ 0, or
-    fewer than 64 samples.
-    """
-    for name, v, lo in (("speed_m_s", speed_m_s, 0.0), ("duration_s", duration_s, None),
-                        ("dt_s", dt_s, None)):
-        ok = isinstance(v, int | float) and math.isfinite(v) and (v >= lo if lo is not None
-                                                                   else v > 0.0)
-        if not ok:
-            raise ValueError(f"{name} = {v!r}: must be a finite number "
-                             + (">= 0" if lo is not None else "> 0"))
-    if not (isinstance(heading_rel_waves_deg, int | float)
-            and math.isfinite(heading_rel_waves_deg)):
-        raise ValueError(f"heading_rel_waves_deg = {heading_rel_waves_deg!r}: must be finite")
-    n = round(duration_s / dt_s)
-    if n < 64:
-        raise ValueError(f"duration_s / dt_s = {duration_s}/{dt_s}: need at least 64 samples")
-    psi = math.radians(cfg.waves.direction_deg) + math.radians(180.0 - heading_rel_waves_deg)
-    env = Environment(cfg, vessel, seed=seed, step_s=dt_s,
-                      toggles=EnvironmentToggles(current=False, wind=False))
-    cx, cy = math.cos(psi) * speed_m_s, math.sin(psi) * speed_m_s
-    out = np.empty((n, 3))
-    for k in range(n):
-        t = k * dt_s
-        w = env.wave_forces(t, cx * t, cy * t, psi)
-        out[k] = (w[0] + w[3], w[1] + w[4], w[2] + w[5])
-    return out
 
 
 @dataclass(frozen=True, slots=True)
