@@ -99,11 +99,15 @@ def prediction_skill(y: np.ndarray, *, dt_s: float, horizon_s: float, history_s:
 
 def sliding_prediction_skill(target: np.ndarray, inputs: list[np.ndarray], *, dt_s: float,
                              horizon_s: float, history_s: float, tap_s: float,
-                             window_s: float, every_s: float) -> float:
+                             window_s: float, every_s: float, ridge: float = 1e-3) -> float:
     """Skill of forecasting ``target`` ``horizon_s`` ahead from the ``inputs``' last
     ``history_s`` (taps every ``tap_s``), refitted every ``every_s`` on the last ``window_s``
     (least squares on the pairs whose target is already in the past): the non-stationary case,
     a boat that turns and changes speed. 1 − MSE / variance over the forecasts made.
+
+    ``ridge`` regularises each fit (Tikhonov: λ = ridge × the mean of diag XᵀX on the taps, the
+    constant not penalised). Closely spaced taps of a smooth series are nearly collinear, and an
+    unregularised fit then extrapolates a change of regime (a turn) with large coefficients.
 
     Raises ``ValueError`` for series of other lengths than ``target`` or not finite, a time
     that is not a positive whole number of ``dt_s`` steps, or too short a record (fewer than
@@ -119,6 +123,8 @@ def sliding_prediction_skill(target: np.ndarray, inputs: list[np.ndarray], *, dt
                              f"got {x.shape}")
     if not (isinstance(dt_s, int | float) and math.isfinite(dt_s) and dt_s > 0.0):
         raise ValueError(f"dt_s = {dt_s!r}: must be a finite number > 0")
+    if not (isinstance(ridge, int | float) and math.isfinite(ridge) and ridge >= 0.0):
+        raise ValueError(f"ridge = {ridge!r}: must be a finite number >= 0")
     st = {}
     for name, v in (("horizon_s", horizon_s), ("history_s", history_s), ("tap_s", tap_s),
                     ("window_s", window_s), ("every_s", every_s)):
@@ -141,9 +147,15 @@ def sliding_prediction_skill(target: np.ndarray, inputs: list[np.ndarray], *, dt
         return np.column_stack([x[k - lag] for x in xs for lag in lags] + [np.ones(k.size)])
 
     err = np.empty(ks.size)
+    penalty = np.ones(n_coef)
+    penalty[-1] = 0.0  # the constant
     for i, k in enumerate(ks):
         js = np.arange(k - win, k - big_p + 1)
-        coef, *_ = np.linalg.lstsq(regressors(js), y[js + big_p], rcond=None)
+        x = regressors(js)
+        xtx = x.T @ x
+        lam = ridge * float(np.mean(np.diag(xtx)[:-1]))
+        coef = np.linalg.lstsq(xtx + lam * np.diag(penalty), x.T @ y[js + big_p],
+                               rcond=None)[0]
         err[i] = y[k + big_p] - float(regressors(np.array([k]))[0] @ coef)
     var = float(np.var(y[ks + big_p]))
     if var <= 0.0:

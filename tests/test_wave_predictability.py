@@ -200,3 +200,19 @@ def test_the_loop_command_refuses_bad_arguments(argv, phrase, capsys):
         loop.main(argv)
     assert e.value.code == 2
     assert phrase in capsys.readouterr().err
+
+
+def test_the_ridge_tames_a_fit_that_extrapolates_a_change_of_regime():
+    # a smooth series that jumps to another frequency and amplitude: unregularised, the
+    # nearly collinear taps give wild forecasts across the change; with the ridge they stay sane
+    t = np.arange(4000) * 0.1
+    y = np.where(t < 200.0, np.sin(2 * math.pi * t / 6.0), 3.0 * np.sin(2 * math.pi * t / 3.0))
+    y = y + 0.01 * np.random.default_rng(2).standard_normal(t.size)
+    kw = {"dt_s": 0.1, "horizon_s": 2.0, "history_s": 3.0, "tap_s": 0.1, "window_s": 60.0,
+          "every_s": 0.5}
+    plain = sliding_prediction_skill(y, [y], ridge=0.0, **kw)
+    tamed = sliding_prediction_skill(y, [y], **kw)
+    assert tamed > plain
+    assert tamed > 0.5
+    with pytest.raises(ValueError, match="ridge"):
+        sliding_prediction_skill(y, [y], ridge=-1.0, **kw)
