@@ -11,8 +11,10 @@ It takes the plant's wave load (first order and drift, the loads
 at a constant speed, **exactly and without noise**, and fits a linear predictor of the load
 ``horizon`` ahead from its last ``history`` seconds (a direct autoregression, least squares on
 the first part of the record, scored on the rest). For a Gaussian sea the best predictor from
-the past is linear, so what a modest history gives here bounds what a real observer, with its
-noise and lag, could give.
+the past is linear, so what it gives here from a few seconds of exact history is about the most
+a real observer of those seconds, with its noise and lag, could give.
+:func:`sliding_prediction_skill` does the same for a record that is not stationary, refitted
+as it goes: the load along a boat's real track (``scripts/wave_predictability_loop.py``).
 
 The skill is 1 − MSE / Var of the load over the scored part: 1 is a perfect forecast, 0 is no
 better than the mean (the incremental MPC's "no waves"), and the **hold** column is the
