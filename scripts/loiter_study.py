@@ -2,7 +2,8 @@
 AUTO (docs/guidance.md, "LOITER" and "LOITER entered under way").
 
     .venv/bin/python scripts/loiter_study.py [--seeds 1-10] [--entries rest,adrift10,auto2]
-        [--loiter-s 300] [--no-waves] [--jobs J] [--json FILE]
+        [--loiter-s 300] [--no-waves] [--controller-config FILE] [--guidance-config FILE]
+        [--jobs J] [--json FILE]
 
 Each run is `usv-demo --inprocess --controller rdo-mpc --seed S --loiter-s 300` with, per entry,
 ``rest`` (nothing else), ``adriftT`` (``--loiter-after-s T``: T s adrift, disarmed, first) or
@@ -13,6 +14,9 @@ hold time from the arrival; also the max over the first 40 s). It prints, per en
 p95 distance from the held point over the whole hold and after its first minute, per seed,
 with the median and how many seeds are within the issue's 3 m. ``--no-waves`` runs them in
 current and wind only (``usv-demo --no-waves``: the issue's setting for station keeping).
+``--controller-config`` / ``--guidance-config`` fly every run on those files, as
+``usv-autopilot`` takes them (e.g. ``mission_mpc.prediction: rti``); they are checked before
+any run starts.
 The runs are deterministic (lockstep on the plant's clock); --jobs J > 1 runs them on a Dask
 LocalCluster of J workers on 127.0.0.1 (the `study` extra), as `usv-sim study` does; --jobs 1
 in this process.
@@ -29,6 +33,9 @@ import sys
 import tempfile
 from pathlib import Path
 
+from autopilot.config import ConfigError
+from autopilot.main import add_mission_config_arguments
+from autopilot.mission_mpc import load_mission_configs
 from sitl.control_cli import _run_jobs
 
 TARGET_M = 3.0  # issue 10: p95 within 3 m
@@ -70,14 +77,18 @@ def parse_seeds(text: str) -> list[int]:
     return seeds
 
 
-def one_run(job: tuple[str, int, float, bool]) -> dict:
+def one_run(job: tuple) -> dict:
     """One LOITER run on the product path; the summary of `usv-demo --inprocess --loiter-s`.
-    ``job`` is (entry, seed, loiter_s, no_waves)."""
+    ``job`` is (entry, seed, loiter_s, no_waves[, controller_config, guidance_config]), the
+    files absolute paths or None (the shipped ones)."""
     from sitl.usv_demo import run_inprocess
 
-    entry, seed, loiter_s, no_waves = job
+    entry, seed, loiter_s, no_waves = job[:4]
+    ccfg, gcfg = job[4:6] if len(job) > 4 else (None, None)
     kind, value = parse_entry(entry)
-    kw: dict = {"loiter_s": loiter_s, "no_waves": no_waves}
+    kw: dict = {"loiter_s": loiter_s, "no_waves": no_waves,
+                "controller_config": None if ccfg is None else Path(ccfg),
+                "guidance_config": None if gcfg is None else Path(gcfg)}
     if kind == "adrift":
         kw["loiter_after_s"] = value
     elif kind == "auto":
@@ -91,7 +102,7 @@ def one_run(job: tuple[str, int, float, bool]) -> dict:
         "p95_distance_m", "p95_distance_after_60s_m", "max_distance_m", "speed_at_switch_m_s",
         "hold_point_ahead_m", "max_past_point_m", "p95_estimate_distance_m",
         "p95_estimate_distance_after_60s_m", "max_distance_first_40s_m", "arrival_s",
-        "waves")}}
+        "waves", "mpc_prediction", "controller_config", "guidance_config")}}
 
 
 def summarise(runs: list[dict], entries: list[str]) -> list[dict]:
@@ -139,6 +150,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--loiter-s", type=float, default=300.0, help="hold time (default 300 s)")
     ap.add_argument("--no-waves", action="store_true",
                     help="current and wind only (the issue's setting for station keeping)")
+    add_mission_config_arguments(ap)  # the autopilot's own, passed on to each run
     ap.add_argument("--jobs", type=int, default=2, help="Dask workers (1: in this process)")
     ap.add_argument("--json", default=None, help="write the runs and the summary here")
     a = ap.parse_args(argv)
@@ -153,10 +165,16 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--loiter-s must be a positive number of seconds, got {a.loiter_s}")
         if a.jobs < 1:
             raise ValueError(f"--jobs must be >= 1, got {a.jobs}")
+        try:  # before any run starts
+            load_mission_configs(a.controller_config, a.guidance_config)
+        except ConfigError as exc:
+            raise ValueError(str(exc)) from None
     except ValueError as exc:
         print(f"loiter_study: {exc}", file=sys.stderr)
         return 2
-    jobs = [(e, s, a.loiter_s, a.no_waves) for e in entries for s in seeds]
+    paths = [None if p is None else str(p.resolve())
+             for p in (a.controller_config, a.guidance_config)]
+    jobs = [(e, s, a.loiter_s, a.no_waves, *paths) for e in entries for s in seeds]
     runs = _run_jobs(jobs, a.jobs, "LOITER study", fn=one_run)
     table = summarise(runs, entries)
     for row in table:
@@ -170,7 +188,8 @@ def main(argv: list[str] | None = None) -> int:
               + (f"; max in the first 40 s, median {row['median_max_first_40s_m']:.2f} m"
                  if row["median_max_first_40s_m"] is not None else ""))
     if a.json:
-        write_json(a.json, {"runs": runs, "summary": table})
+        write_json(a.json, {"controller_config": paths[0], "guidance_config": paths[1],
+                            "runs": runs, "summary": table})
     return 0
 
 

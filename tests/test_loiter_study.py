@@ -3,10 +3,13 @@
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import pytest
 
 from scripts.loiter_study import main, parse_entry, parse_seeds, summarise
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_entries_and_seeds_parse_and_bad_ones_say_what_is_allowed():
@@ -113,3 +116,34 @@ def test_the_guided_entry_flies_guided_to_the_gateway_tests_point(monkeypatch):
     assert seen["loiter_s"] == 120.0 and seen["seed"] == 3
     assert "loiter_from_auto_s" not in seen and "loiter_after_s" not in seen
     assert run["max_distance_first_40s_m"] == 2.0
+
+
+def test_the_mission_controllers_files_reach_every_run(tmp_path):
+    """--guidance-config: each run flies on that file (here the RTI prediction), recorded with
+    its absolute path; without it the shipped file (the paper's incremental prediction)."""
+    text = (ROOT / "config" / "guidance.yaml").read_text()
+    assert "\n  prediction: incremental\n" in text
+    rti = tmp_path / "rti.yaml"
+    rti.write_text(text.replace("\n  prediction: incremental\n", "\n  prediction: rti\n"))
+    out = tmp_path / "study.json"
+    assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "5", "--jobs", "1",
+                 "--guidance-config", str(rti), "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    (run,) = data["runs"]
+    assert run["mpc_prediction"] == "rti"
+    assert run["guidance_config"] == str(rti.resolve()) == data["guidance_config"]
+    assert data["controller_config"] is None
+    plain = tmp_path / "plain.json"
+    assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "5", "--jobs", "1",
+                 "--json", str(plain)]) == 0
+    assert json.loads(plain.read_text())["runs"][0]["mpc_prediction"] == "incremental"
+
+
+def test_a_bad_config_file_is_named_before_any_run(tmp_path, capsys):
+    assert main(["--guidance-config", str(tmp_path / "none.yaml"), "--seeds", "1"]) == 2
+    assert "--guidance-config:" in capsys.readouterr().err
+    bad = tmp_path / "bad.yaml"
+    bad.write_text((ROOT / "config" / "guidance.yaml").read_text().replace(
+        "\n  prediction: incremental\n", "\n  prediction: incremental\n  predicton: rti\n"))
+    assert main(["--controller-config", str(bad), "--seeds", "1"]) == 2
+    assert "--controller-config:" in capsys.readouterr().err
