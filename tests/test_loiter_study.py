@@ -118,16 +118,18 @@ def test_the_guided_entry_flies_guided_to_the_gateway_tests_point(monkeypatch):
     assert run["max_distance_first_40s_m"] == 2.0
 
 
-def test_the_mission_controllers_files_reach_every_run(tmp_path):
-    """--guidance-config: each run flies on that file (here the RTI prediction), recorded with
-    its absolute path; without it the shipped file (the paper's incremental prediction)."""
+def test_the_mission_controllers_files_reach_every_run(tmp_path, monkeypatch):
+    """--guidance-config: each run flies on that file (here the RTI prediction), given relative
+    and recorded with its absolute path (a Dask worker may run elsewhere); without it the
+    shipped file (the paper's incremental prediction)."""
     text = (ROOT / "config" / "guidance.yaml").read_text()
     assert "\n  prediction: incremental\n" in text
     rti = tmp_path / "rti.yaml"
     rti.write_text(text.replace("\n  prediction: incremental\n", "\n  prediction: rti\n"))
     out = tmp_path / "study.json"
+    monkeypatch.chdir(tmp_path)
     assert main(["--seeds", "1", "--entries", "rest", "--loiter-s", "5", "--jobs", "1",
-                 "--guidance-config", str(rti), "--json", str(out)]) == 0
+                 "--guidance-config", "rti.yaml", "--json", str(out)]) == 0
     data = json.loads(out.read_text())
     (run,) = data["runs"]
     assert run["mpc_prediction"] == "rti"
