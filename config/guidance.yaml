@@ -283,5 +283,7 @@ mission_mpc:
   # state, the true current (ours.composite.current_aware) and the waves over its horizon, "rti"
   # tracks guidance's plan at 1.51 m median RMS against 3.51 m for "incremental"; told none of
   # them, as Explorer's autopilot is (no current log, no wave predictor), it is worse: 6.14
-  # against the incremental's 4.83 m from the path (median RMS). So incremental.
+  # against the incremental's 4.83 m from the path (median RMS). It also holds LOITER worse
+  # (from rest in the default sea, median p95 3.60 against 2.92 m), though it brings GUIDED's
+  # approach closer (max over the first 40 s 5.86 against 7.55 m). So incremental.
   prediction: incremental
