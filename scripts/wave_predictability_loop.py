@@ -2,7 +2,7 @@
 loop (docs/guidance.md, "A wave predictor from the boat's own signals").
 
     .venv/bin/python scripts/wave_predictability_loop.py [--cruise 3] [--seeds 1 2 3]
-        [--horizons 1,2,3] [--out results/wave_predictability]
+        [--horizons 1,2,3] [--out results/wave_predictability] [--calm]
 
 Per seed it runs the demonstration mission as ``usv-demo --inprocess --cruise U --seed S`` does
 (the RDO-MPC as shipped, on the navigation filter's estimate) and records every control period:
@@ -22,7 +22,9 @@ sliding_prediction_skill``, taps every 0.2 s over 3 s): from the load's own exac
 the boat's track, from the residual's past, and from the residual band-passed to the waves'
 encounter band (0.08–0.35 Hz, causal); and the hold (today's load) and the straight-line
 oracle. The instrumentation wraps ``RdoMpcController.step`` and the truth log's writer for the
-run; the autopilot's code is not changed.
+run; the autopilot's code is not changed. ``--calm`` flies the same mission in calm water and
+prints only the residual's standard deviation: what of it is not the sea (the estimate's
+noise differenced over a period, the model's error).
 """
 
 from __future__ import annotations
@@ -44,7 +46,7 @@ AXES = {"v": 1, "r": 2}  # sway, yaw (the surge load is small and not what turns
 
 
 def record(seed: int, cruise_m_s: float, horizons_s: list[float], run_dir: Path,
-           sim_limit_s: float = 1500.0) -> dict:
+           sim_limit_s: float = 1500.0, calm: bool = False) -> dict:
     """One mission on the product path; per control period the true load, the residual and the
     straight-line oracle's forecasts (arrays), and the run's summary."""
     import autopilot.control.rdo_mpc as rdo
@@ -87,7 +89,7 @@ def record(seed: int, cruise_m_s: float, horizons_s: list[float], run_dir: Path,
     rdo.RdoMpcController.step, pp.TruthCsv.write = step, write
     try:
         summary, _ = usv_demo.run_inprocess(run_dir, controller="rdo-mpc",
-                                            cruise_m_s=cruise_m_s, seed=seed,
+                                            cruise_m_s=cruise_m_s, seed=seed, calm=calm,
                                             sim_limit_s=sim_limit_s, log=lambda *a: None)
     finally:
         rdo.RdoMpcController.step, pp.TruthCsv.write = orig_step, orig_write
@@ -136,6 +138,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--horizons", default="1,2,3", help="s ahead, comma-separated")
     p.add_argument("--out", type=Path, default=None,
                    help="write one JSON per seed here (default: only print)")
+    p.add_argument("--calm", action="store_true",
+                   help="calm water: print the residual's std only (no load to forecast)")
     a = p.parse_args(argv)
     try:
         horizons = [float(x) for x in a.horizons.split(",")]
@@ -148,12 +152,18 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--cruise {a.cruise}: must be in (0, 6] m/s")
     if a.out is not None:
         a.out.mkdir(parents=True, exist_ok=True)
-    print(f"the true wave load forecast H s ahead, {a.cruise:g} m/s, skill 1 - MSE/var: "
-          "own exact past | the residual's past | band-passed residual | hold | "
-          "straight-line oracle")
+    if not a.calm:
+        print(f"the true wave load forecast H s ahead, {a.cruise:g} m/s, skill 1 - MSE/var: "
+              "own exact past | the residual's past | band-passed residual | hold | "
+              "straight-line oracle")
     for seed in a.seeds:
         with tempfile.TemporaryDirectory() as tmp:
-            rec = record(seed, a.cruise, horizons, Path(tmp))
+            rec = record(seed, a.cruise, horizons, Path(tmp), calm=a.calm)
+        if a.calm:
+            sd = rec["rows"][:, 1:4].std(axis=0)
+            print(f"seed {seed} calm: residual std u {sd[0]:.3g} m/s², v {sd[1]:.3g} m/s², "
+                  f"r {sd[2]:.3g} rad/s²")
+            continue
         result = {"seed": seed, "cruise_m_s": a.cruise,
                   "rms_cross_track_m": rec["summary"].get("rms_cross_track_m"),
                   "axes": score(rec["rows"], horizons, 0.1)}
