@@ -225,3 +225,29 @@ def test_the_loop_in_calm_water_has_no_load_and_still_a_residual(tmp_path, capsy
     rows = rec["rows"]
     assert np.abs(rows[:, 4:]).max() == 0.0
     assert (rows[:, 1:4].std(axis=0) > 1e-3).all()
+
+
+def test_the_recorded_residual_is_the_one_the_controller_low_passes(tmp_path, monkeypatch):
+    """The loop's residual is the RDO-MPC's own: low-passed with the controller's time constant
+    from zero, it is the controller's ``_inc_resid`` (its u, v, r rows) after every period."""
+    seen: dict[float, np.ndarray] = {}
+    ids, consts = set(), set()
+    inner = rdo.RdoMpcController.step
+
+    def spy(self, t_s, state, reference, applied_prev):
+        out = inner(self, t_s, state, reference, applied_prev)
+        ids.add(id(self))
+        consts.add((self.period_s, self.cs.increment_residual_time_constant_s))
+        seen[round(t_s, 6)] = self._inc_resid[3:].copy()
+        return out
+
+    monkeypatch.setattr(rdo.RdoMpcController, "step", spy)
+    rows = loop.record(1, 3.0, [1.0], tmp_path, sim_limit_s=20.0)["rows"]
+    assert len(ids) == 1 and len(consts) == 1  # one controller ran
+    ((ts, tau),) = consts
+    a_r = ts / (tau + ts)
+    lp = np.zeros(3)
+    for row in rows:
+        lp = lp + a_r * (row[1:4] * ts - lp)
+        np.testing.assert_allclose(lp, seen[round(row[0], 6)], rtol=1e-9, atol=1e-12)
+    assert np.abs(lp).max() > 1e-4  # not all zero
