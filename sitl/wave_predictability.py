@@ -185,12 +185,15 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--duration", type=float, default=1200.0, help="s per record (default 1200)")
     a = p.parse_args(argv)
     seeds = a.seeds
-    try:
-        headings = [float(x) for x in a.headings.split(",")]
-        horizons = [float(x) for x in a.horizons.split(",")]
-        histories = [float(x) for x in a.histories.split(",")]
-    except ValueError as exc:
-        p.error(str(exc))
+    lists = {}
+    for flag, text in (("--headings", a.headings), ("--horizons", a.horizons),
+                       ("--histories", a.histories)):
+        try:
+            lists[flag] = [float(x) for x in text.split(",")]
+        except ValueError:
+            p.error(f"{flag} {text!r}: expected comma-separated numbers (degrees for "
+                    "--headings, seconds for the others), e.g. 1,2,3")
+    headings, horizons, histories = lists["--headings"], lists["--horizons"], lists["--histories"]
     cfg = load_config()
     dt = 0.2
     print(f"wave load predicted from its own exact past, {a.speed:g} m/s, straight course, "

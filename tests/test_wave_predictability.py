@@ -251,3 +251,17 @@ def test_the_recorded_residual_is_the_one_the_controller_low_passes(tmp_path, mo
         lp = lp + a_r * (row[1:4] * ts - lp)
         np.testing.assert_allclose(lp, seen[round(row[0], 6)], rtol=1e-9, atol=1e-12)
     assert np.abs(lp).max() > 1e-4  # not all zero
+
+
+@pytest.mark.parametrize(("argv", "phrase"), [
+    (["--headings", "x"], "--headings 'x': expected comma-separated numbers"),
+    (["--histories", "2,,6"], "--histories '2,,6': expected comma-separated numbers"),
+    (["--speed", "-1"], "speed_m_s = -1.0: must be a finite number >= 0"),
+    (["--horizons", "0.3"], "horizon_s = 0.3: must be a positive whole number"),
+    (["--duration", "5"], "need at least 64 samples")])
+def test_the_command_refuses_bad_arguments_and_says_why(argv, phrase, capsys):
+    with pytest.raises(SystemExit) as e:
+        main(["--seeds", "1", "--headings", "30", "--histories", "2", "--duration", "300",
+              *argv])
+    assert e.value.code == 2
+    assert phrase in capsys.readouterr().err
