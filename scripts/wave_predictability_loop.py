@@ -14,7 +14,10 @@ Per seed it runs the demonstration mission as ``usv-demo --inprocess --cruise U 
   the load (its model-based increments low-pass it; docs/controller.md);
 * the forecast ``usv-demo --wave-preview`` would have handed the MPC (the true sea where the
   hull would be if it held its present heading and velocity over ground,
-  :class:`sitl.wave_forecast.WaveLoadForecast`), 1–3 s ahead.
+  :class:`sitl.wave_forecast.WaveLoadForecast`), 1–3 s ahead;
+* the current's and the wind's load at the end of the period, through the plant's own flow
+  model (as accelerations): what the controller's calm-water model on ground velocities does
+  not have, the current's Munk moment most of all.
 
 It then scores forecasts of the true load ``H`` s ahead (1 − MSE / variance; 1 perfect, 0 the
 mean), each refitted every 0.5 s on the last 120 s (``sitl.wave_predictability.
@@ -24,7 +27,9 @@ encounter band (0.08–0.35 Hz, causal); and the hold (today's load) and the str
 oracle. The instrumentation wraps ``RdoMpcController.step`` and the truth log's writer for the
 run; the autopilot's code is not changed. ``--calm`` flies the same mission in calm water and
 prints only the residual's standard deviation: what of it is not the sea (the estimate's
-noise differenced over a period, the model's error).
+noise differenced over a period, the model's error). ``--no-waves`` keeps the current and the
+wind; ``--nav truth`` runs the controller on the plant's true state instead of the estimate.
+Together they split the residual: in calm water on the truth it is the model's error alone.
 """
 
 from __future__ import annotations
@@ -46,7 +51,8 @@ AXES = {"v": 1, "r": 2}  # sway, yaw (the surge load is small and not what turns
 
 
 def record(seed: int, cruise_m_s: float, horizons_s: list[float], run_dir: Path,
-           sim_limit_s: float = 1500.0, calm: bool = False) -> dict:
+           sim_limit_s: float = 1500.0, calm: bool = False, nav: str = "filter",
+           no_waves: bool = False) -> dict:
     """One mission on the product path; per control period the true load, the residual and the
     straight-line oracle's forecasts (arrays), and the run's summary."""
     import autopilot.control.rdo_mpc as rdo
@@ -78,7 +84,13 @@ def record(seed: int, cruise_m_s: float, horizons_s: list[float], run_dir: Path,
             wh = env.wave_forces(st.t_s - 0.5 * self.period_s + h, st.x_m + vn * h,
                                  st.y_m + ve * h, st.psi_rad)
             oracle += [(wh[i] + wh[i + 3]) * inv_m[i] for i in range(3)]
-        ctl_rows.append([t_s, *raw, *true, *oracle])
+        # the current's and the wind's load now, through the plant's own flow model: what the
+        # controller's calm-water, ground-velocity model does not have (the current's Munk
+        # moment, most of all)
+        flow = (p._flow(c, s, st.u_m_s, st.v_m_s, st.r_rad_s, env.flow_velocities_ned_m_s)
+                if p._env_flow else (0.0, 0.0, 0.0))
+        flow_acc = [f * k for f, k in zip(flow, inv_m, strict=True)]
+        ctl_rows.append([t_s, *raw, *true, *oracle, *flow_acc])
         return out
 
     def write(self, node):
@@ -90,6 +102,7 @@ def record(seed: int, cruise_m_s: float, horizons_s: list[float], run_dir: Path,
     try:
         summary, _ = usv_demo.run_inprocess(run_dir, controller="rdo-mpc",
                                             cruise_m_s=cruise_m_s, seed=seed, calm=calm,
+                                            no_waves=no_waves, nav=nav,
                                             sim_limit_s=sim_limit_s, log=lambda *a: None)
     finally:
         rdo.RdoMpcController.step, pp.TruthCsv.write = orig_step, orig_write
@@ -110,10 +123,14 @@ def score(rows: np.ndarray, horizons_s: list[float], dt_s: float) -> dict:
     out: dict = {}
     for name, i in AXES.items():
         res, true = rows[:, 1 + i], rows[:, 4 + i]
+        flow = rows[:, 7 + 3 * len(horizons_s) + i]
         band = lfilter(band_b, band_a, res)
         kw = {"dt_s": dt_s, "history_s": 3.0, "tap_s": 0.2, "window_s": 120.0,
               "every_s": 0.5}
         axis = {"std_true": float(true.std()), "std_residual": float(res.std()),
+                "std_residual_minus_true": float((res - true).std()),
+                "std_flow": float(flow.std()),
+                "std_residual_minus_loads": float((res - true - flow).std()),
                 "corr_residual_true": float(np.corrcoef(res, true)[0, 1]), "horizons": {}}
         for j, h in enumerate(horizons_s):
             k = round(h / dt_s)
@@ -140,7 +157,15 @@ def main(argv: list[str] | None = None) -> int:
                    help="write one JSON per seed here (default: only print)")
     p.add_argument("--calm", action="store_true",
                    help="calm water: print the residual's std only (no load to forecast)")
+    p.add_argument("--no-waves", action="store_true",
+                   help="current and wind, no waves: print the residual's std only (the "
+                        "model's error in the current and wind)")
+    p.add_argument("--nav", choices=("filter", "truth"), default="filter",
+                   help="the controller's state: the navigation filter's estimate (the product, "
+                        "default) or the plant's truth (what of the residual is the estimate's)")
     a = p.parse_args(argv)
+    if a.calm and a.no_waves:
+        p.error("--calm and --no-waves: choose one (calm water has neither current nor wind)")
     try:
         horizons = [float(x) for x in a.horizons.split(",")]
     except ValueError:
@@ -152,24 +177,31 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"--cruise {a.cruise}: must be in (0, 6] m/s")
     if a.out is not None:
         a.out.mkdir(parents=True, exist_ok=True)
-    if not a.calm:
+    if not (a.calm or a.no_waves):
         print(f"the true wave load forecast H s ahead, {a.cruise:g} m/s, skill 1 - MSE/var: "
               "own exact past | the residual's past | band-passed residual | hold | "
               "straight-line oracle")
     for seed in a.seeds:
         with tempfile.TemporaryDirectory() as tmp:
-            rec = record(seed, a.cruise, horizons, Path(tmp), calm=a.calm)
-        if a.calm:
-            sd = rec["rows"][:, 1:4].std(axis=0)
-            print(f"seed {seed} calm: residual std u {sd[0]:.3g} m/s², v {sd[1]:.3g} m/s², "
-                  f"r {sd[2]:.3g} rad/s²")
+            rec = record(seed, a.cruise, horizons, Path(tmp), calm=a.calm, nav=a.nav,
+                         no_waves=a.no_waves)
+        if a.calm or a.no_waves:
+            rows = rec["rows"]
+            sd = rows[:, 1:4].std(axis=0)
+            rest = (rows[:, 1:4] - rows[:, -3:]).std(axis=0)
+            setting = "calm" if a.calm else "no waves"
+            print(f"seed {seed} {setting} ({a.nav}): residual std u {sd[0]:.3g} m/s², "
+                  f"v {sd[1]:.3g} m/s², r {sd[2]:.3g} rad/s²; less the current's and the "
+                  f"wind's load: {rest[0]:.3g}, {rest[1]:.3g}, {rest[2]:.3g}")
             continue
-        result = {"seed": seed, "cruise_m_s": a.cruise,
+        result = {"seed": seed, "cruise_m_s": a.cruise, "nav": a.nav,
                   "rms_cross_track_m": rec["summary"].get("rms_cross_track_m"),
                   "axes": score(rec["rows"], horizons, 0.1)}
         for name, ax in result["axes"].items():
             print(f"seed {seed} {name}: corr(residual, true) {ax['corr_residual_true']:.2f}, "
-                  f"std true {ax['std_true']:.3g}, residual {ax['std_residual']:.3g}")
+                  f"std true {ax['std_true']:.3g}, residual {ax['std_residual']:.3g}, "
+                  f"residual − true {ax['std_residual_minus_true']:.3g}; current and wind "
+                  f"{ax['std_flow']:.3g}, residual − both {ax['std_residual_minus_loads']:.3g}")
             for h, s in ax["horizons"].items():
                 print(f"   {h} s: {s['own_past']:5.2f} | {s['residual']:5.2f} | "
                       f"{s['residual_band']:5.2f} | {s['hold']:5.2f} | "

@@ -155,7 +155,7 @@ def test_the_loop_records_the_residual_and_the_true_load_and_restores_the_code(t
     rec = loop.record(1, 3.0, [1.0], tmp_path, sim_limit_s=40.0)
     assert (rdo.RdoMpcController.step, pp.TruthCsv.write) == orig
     rows = rec["rows"]
-    assert rows.shape[1] == 1 + 3 + 3 + 3
+    assert rows.shape[1] == 1 + 3 + 3 + 3 + 3
     assert np.isfinite(rows).all()
     assert rows.shape[0] > 300  # the controller's periods, arming and 40 s of AUTO
     # the residual sees the load: correlated with it in yaw (0.5–0.6 over whole missions)
@@ -173,7 +173,7 @@ def test_the_loop_scores_each_forecast_against_the_true_load_ahead():
     n, dt = 3000, 0.1
     t = np.arange(n) * dt
     true_r = np.sin(2 * math.pi * t / 6.0)
-    rows = np.zeros((n, 10))
+    rows = np.zeros((n, 13))  # the last three: the current's and wind's load, none here
     rows[:, 0] = t
     rows[:, 3] = true_r + 1.0 * rng.standard_normal(n)  # residual, r
     rows[:, 2] = rng.standard_normal(n)  # residual, v
@@ -190,11 +190,19 @@ def test_the_loop_scores_each_forecast_against_the_true_load_ahead():
     assert 0.5 < r["residual"] < 0.99  # the noise costs it, the sine is still found
     assert s["v"]["horizons"]["1"]["own_past"] < 0.1
     assert s["r"]["corr_residual_true"] == pytest.approx(np.corrcoef(rows[:, 3], true_r)[0, 1])
+    # what is left of the residual once the wave load and the current's and wind's are taken
+    rows[:, 12] = 0.5 * rng.standard_normal(n)
+    rows[:, 3] += rows[:, 12]
+    s = loop.score(rows, [1.0], dt)["r"]
+    assert s["std_flow"] == pytest.approx(rows[:, 12].std())
+    assert s["std_residual_minus_loads"] == pytest.approx((rows[:, 3] - true_r - rows[:, 12]).std())
+    assert s["std_residual_minus_true"] > 1.1 * s["std_residual_minus_loads"]
 
 
 @pytest.mark.parametrize(("argv", "phrase"), [
     (["--horizons", "x"], "expected seconds"), (["--horizons", "0.25"], "multiple of 0.1"),
-    (["--cruise", "9"], "(0, 6] m/s")])
+    (["--cruise", "9"], "(0, 6] m/s"), (["--calm", "--no-waves"], "choose one"),
+    (["--nav", "gps"], "invalid choice")])
 def test_the_loop_command_refuses_bad_arguments(argv, phrase, capsys):
     with pytest.raises(SystemExit) as e:
         loop.main(argv)
@@ -225,6 +233,32 @@ def test_the_loop_in_calm_water_has_no_load_and_still_a_residual(tmp_path, capsy
     rows = rec["rows"]
     assert np.abs(rows[:, 4:]).max() == 0.0
     assert (rows[:, 1:4].std(axis=0) > 1e-3).all()
+    assert rows[:, 3].std() > 0.03  # yaw: the estimate's noise (0.07 rad/s² over a mission)
+
+
+def test_on_the_truth_in_calm_water_the_controllers_model_is_the_plants(tmp_path):
+    """--calm --nav truth: no sea, no current, no wind and no estimate, so the residual is the
+    model's error alone, which is small: the calm-water residual on the filter is its noise."""
+    rows = loop.record(1, 3.0, [1.0], tmp_path, sim_limit_s=30.0, calm=True, nav="truth")["rows"]
+    assert rows.shape[0] > 200
+    assert np.abs(rows[:, 4:]).max() == 0.0  # neither waves nor current nor wind
+    sd = rows[:, 1:4].std(axis=0)
+    assert (sd < 0.01).all(), sd  # 0.002 / 0.006 / 0.003 over a whole mission
+
+
+def test_without_waves_on_the_truth_the_residual_is_the_currents_moment(tmp_path):
+    """--no-waves --nav truth: no wave load, and the yaw residual is still large. It is the
+    current's Munk moment (m11 − m22) u v_c, which the controller's ground-velocity model does
+    not have: up to 0.36 rad/s² for 0.5 m/s across the hull at 3 m/s."""
+    rows = loop.record(1, 3.0, [1.0], tmp_path, sim_limit_s=40.0, no_waves=True,
+                       nav="truth")["rows"]
+    assert np.abs(rows[:, 4:7]).max() == 0.0
+    r, flow_r = rows[:, 3], rows[:, -1]
+    assert np.abs(r).max() > 0.15
+    assert np.abs(r).max() < 0.4  # no more than the moment a 0.5 m/s current can make
+    # and it is the plant's current-and-wind yaw load, to a few thousandths (0.004 rad/s²)
+    assert np.abs(r - flow_r).std() < 0.01
+    assert np.corrcoef(r, flow_r)[0, 1] > 0.99
 
 
 def test_the_recorded_residual_is_the_one_the_controller_low_passes(tmp_path, monkeypatch):
