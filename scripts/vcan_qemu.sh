@@ -9,8 +9,9 @@
 # chroot of it (scratch on a guest tmpfs, no bytecode or pytest cache written). The guest's exit status is
 # read from its serial console.
 #
-# Usage: scripts/vcan_qemu.sh [PYTEST ARGS...]
-#        (default: the vcan tests of tests/test_can_bus.py and tests/test_can_sitl_processes.py)
+# Usage: [VCAN_QEMU_CONTROLLER=rdo-mpc|los-pid] scripts/vcan_qemu.sh [PYTEST ARGS...]
+#        (default: the vcan tests of tests/test_can_bus.py and tests/test_can_sitl_processes.py,
+#        the two-process one flying los-pid)
 # Needs root for apt-get (qemu-system-x86; the kernel and busybox .debs are only downloaded
 # and unpacked, never installed). Cache: $VCAN_QEMU_CACHE (default /var/cache/explorer-vcan-qemu).
 # Exit status: pytest's inside the guest; 3 if the guest gave no result (boot failure/timeout).
@@ -19,6 +20,15 @@ ROOT="$(cd "$(dirname "$0")/.." && pwd)"
 CACHE="${VCAN_QEMU_CACHE:-/var/cache/explorer-vcan-qemu}"
 TIMEOUT_S="${VCAN_QEMU_TIMEOUT_S:-900}"
 MEM_MB="${VCAN_QEMU_MEM_MB:-1536}"
+# The controller the two-process vcan test flies in the guest (its USV_VCAN_TEST_CONTROLLER).
+# los-pid by default: the RDO-MPC passes there too, but its run takes 795 s of guest time
+# against 220–280 s (2026-12-17), more than CI's 20 minutes allow.
+CONTROLLER="${VCAN_QEMU_CONTROLLER:-los-pid}"
+case "$CONTROLLER" in
+    rdo-mpc|los-pid) ;;
+    *) echo "vcan_qemu: VCAN_QEMU_CONTROLLER=$CONTROLLER: expected rdo-mpc or los-pid" >&2
+       exit 64 ;;  # not 2 or 3, which .ci/run reads as "no guest on this machine"
+esac
 if [[ $# -eq 0 ]]; then
     set -- -q -p no:cacheprovider -rs -s tests/test_can_bus.py tests/test_can_sitl_processes.py \
         -k "socketcan_vcan_round_trip or socketcan_open_error or socketcan-vcan0"
@@ -115,6 +125,20 @@ SITE="$STAGE/repo/.venv/lib/python$PYVER/site-packages"
 for pat in $EXCLUDE; do
     for x in "$SITE"/$pat; do [[ -e "$x" ]] && rm -rf "$x"; done
 done
+# The RDO-MPC's numba kernels, compiled here for a generic x86-64 into a cache inside the
+# image. The checkout's own cache (beside the code) is for this machine's CPU; the emulated
+# CPU is another, so the guest would compile them afresh, 20-40x slower than here (what kept
+# the default controller out of the guest until 2026-12-17). NUMBA_CPU_NAME=generic makes
+# the cache's key the same on both; the guest's run.sh sets the same variable and copies the
+# cache to a folder it can write. The cache is keyed on the sources' paths and stamps, which
+# the guest binds at the same place.
+if [[ "$CONTROLLER" == rdo-mpc ]]; then
+    NB_START=$(date +%s)
+    NUMBA_CPU_NAME=generic NUMBA_CACHE_DIR="$STAGE/repo/.vcan-numba-cache" \
+        "$ROOT/.venv/bin/python" -m autopilot.control.warm_kernels 2>&1 \
+        | sed 's/^/vcan_qemu: /' >&2
+    log "generic kernels for the guest in $(( $(date +%s) - NB_START )) s"
+fi
 IMG_MB=$(( $(du -sm "$STAGE" | cut -f1) * 13 / 10 + 64 ))
 mke2fs -q -t ext4 -O ^has_journal -L vcanfiles -d "$STAGE" "$WORK/files.img" "${IMG_MB}M"
 rm -rf "$STAGE"
@@ -132,6 +156,12 @@ cd '$ROOT'
 # Scratch space on the guest's own tmpfs at /run: the host's /tmp stays visible (read-only)
 # when the checkout itself lives under /tmp, as CI clones may.
 export HOME=/run/vcan-home TMPDIR=/run/vcan-tmp PYTHONDONTWRITEBYTECODE=1 CI="\${CI:-}"
+export USV_VCAN_TEST_CONTROLLER='$CONTROLLER'
+# numba takes a cache folder only where it can write: the image's copy goes to the tmpfs
+if [ -d '$ROOT/.vcan-numba-cache' ]; then
+    cp -a '$ROOT/.vcan-numba-cache' /run/vcan-numba-cache
+    export NUMBA_CPU_NAME=generic NUMBA_CACHE_DIR=/run/vcan-numba-cache
+fi
 mkdir -p "\$HOME" "\$TMPDIR"
 .venv/bin/python -m pytest$ARGS
 echo "VCAN_QEMU_RESULT=\$?"

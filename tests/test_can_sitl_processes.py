@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import csv
 import math
+import os
 import re
 import subprocess
 import sys
@@ -38,6 +39,11 @@ CAN_SITL = ROOT / "config" / "can_sitl.yaml"
 SPEEDUP = 2.0  # the shared 2-core CI machine keeps up with 2x; the docs measure more
 GUIDED = 15
 HOLD_S = 40.0  # simulated seconds the station is watched after arrival
+# The controller the SocketCAN case flies: the autopilot's default (guidance + the RDO-MPC)
+# unless this names another. scripts/vcan_qemu.sh sets it to los-pid in CI's emulated guest,
+# where the RDO-MPC's run takes 795 s of the guest's 900 (docs/can.md, "SocketCAN and vcan").
+VCAN_CONTROLLER_ENV = "USV_VCAN_TEST_CONTROLLER"
+VCAN_CONTROLLERS = ("rdo-mpc", "los-pid")
 
 
 @pytest.fixture()
@@ -151,6 +157,27 @@ def test_can_plant_process_watchdog_zeroes_thrust_after_commands_stop(gateway, t
 
 
 # =============================================================================== two processes
+def vcan_test_controller(environ=None) -> str | None:
+    """The controller $USV_VCAN_TEST_CONTROLLER names for the SocketCAN case (None: unset or
+    empty, the autopilot's default); anything else is an error that says what is allowed."""
+    value = (os.environ if environ is None else environ).get(VCAN_CONTROLLER_ENV, "").strip()
+    if not value:
+        return None
+    if value not in VCAN_CONTROLLERS:
+        raise ValueError(f"{VCAN_CONTROLLER_ENV}={value!r}: expected one of "
+                         f"{', '.join(VCAN_CONTROLLERS)} (or unset for the default)")
+    return value
+
+
+def test_the_vcan_cases_controller_comes_from_the_environment():
+    assert vcan_test_controller({}) is None
+    assert vcan_test_controller({VCAN_CONTROLLER_ENV: " "}) is None
+    assert vcan_test_controller({VCAN_CONTROLLER_ENV: "los-pid"}) == "los-pid"
+    assert vcan_test_controller({VCAN_CONTROLLER_ENV: "rdo-mpc"}) == "rdo-mpc"
+    with pytest.raises(ValueError, match="expected one of rdo-mpc, los-pid"):
+        vcan_test_controller({VCAN_CONTROLLER_ENV: "pid"})
+
+
 def _truth(path: Path) -> list[dict[str, float]]:
     with path.open() as f:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]
@@ -159,14 +186,12 @@ def _truth(path: Path) -> list[dict[str, float]]:
 @pytest.mark.slow
 @pytest.mark.parametrize(("bus", "speedup", "target_ned", "hold_s", "slack", "controller"), [
     pytest.param(None, SPEEDUP, (28.0, 28.0), HOLD_S, 1.0, None, id="gateway"),
-    # In the CI's qemu guest (scripts/vcan_qemu.sh: software emulation, measured 20-40x slower
-    # than this machine) the plant runs at a quarter of real time, the point is nearer and
-    # the hold shorter, and the wall-clock deadlines are eight times longer. The autopilot
-    # flies the LOS + PID fallback there: with the default RDO-MPC the guest gave no result in
-    # its 900 s, against 310 s (2026-12-16); likely its numba kernels, compiled afresh at each
-    # boot (20 s on this machine, idle; docs/deployment.md "The first start compiles").
+    # Sized for CI's qemu guest (scripts/vcan_qemu.sh: software emulation, measured 20-40x
+    # slower than this machine): the plant runs at a quarter of real time, the point is nearer
+    # and the hold shorter, and the wall-clock deadlines are eight times longer. The
+    # controller is $USV_VCAN_TEST_CONTROLLER's, else the default (the test reads it).
     # What runs on vcan0 is the bus; the controllers are the same code on either bus.
-    pytest.param("socketcan:vcan0", 0.25, (10.0, 10.0), 15.0, 8.0, "los-pid",
+    pytest.param("socketcan:vcan0", 0.25, (10.0, 10.0), 15.0, 8.0, "from-env",
                  id="socketcan-vcan0"),
 ])
 def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path, bus, speedup,
@@ -187,6 +212,8 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path, bus,
         ok, why = socketcan_available(bus.partition(":")[2])
         if not ok:
             pytest.skip(f"SocketCAN/{bus.partition(':')[2]} not available here: {why}")
+    if controller == "from-env":
+        controller = vcan_test_controller()
     cfg = load_config()
     h = cfg.vehicle.home
     origin = GeoOrigin(h.latitude_deg, h.longitude_deg)
@@ -266,7 +293,8 @@ def test_can_two_processes_hold_a_position_commanded_over_mavlink(tmp_path, bus,
     assert codes.autopilot == 0 and "stopped cleanly" in ap_err, ap_err[-3000:]
     assert codes.sitl == 0 and "stopped cleanly" in sitl_err, sitl_err[-3000:]
     assert "on the sim clock" in ap_err
-    flown = {"los-pid": "waypoint-los-pid", None: cfg.vehicle.navigation.controller}[controller]
+    flown = {"los-pid": "waypoint-los-pid", "rdo-mpc": "rdo-mpc",
+             None: cfg.vehicle.navigation.controller}[controller]
     assert f"controller {flown}" in ap_err, ap_err[:2000]  # the one the test meant to fly
     # The truth agrees: the boat really is on station (the estimate is within a few metres).
     rows = _truth(tmp_path / "truth.csv")
