@@ -315,9 +315,10 @@ class MpcMissionController:
         bearing = math.atan2(req.y_m - state.y_m, req.x_m - state.x_m)
         dist = math.hypot(req.x_m - state.x_m, req.y_m - state.y_m)
         xt = out.status.cross_track_m
+        on_path = out.status.phase == "path" and math.isfinite(xt)
         return WrenchDemand(t_s, *self._demand), NavStatus(
             t_s, r0.psi_rad, bearing, dist, xt if math.isfinite(xt) else 0.0, r0.u_m_s,
-            r0.u_m_s - state.u_m_s,
+            r0.u_m_s - state.u_m_s, xt if on_path else None,
         )
 
     def _idle(self, t_s: float, state: VesselState) -> None:

@@ -109,6 +109,9 @@ ALLOWED_ACTIONS: dict[str, tuple[FailsafeAction, ...]] = {
     # offers Hold and report only; RTL/LOITER would need the position that is in doubt
     "estimator_action": (FailsafeAction.REPORT, FailsafeAction.HOLD, FailsafeAction.DISARM),
     "fence_action": tuple(FailsafeAction),
+    # off the planned track (the cross-track alarm of a marine track-control system): tell the
+    # operator, or stop where the boat is; RTL would sail a new plan from a boat that lost this one
+    "track_action": (FailsafeAction.REPORT, FailsafeAction.HOLD, FailsafeAction.LOITER),
     # mission complete (the last item done): REPORT would leave AUTO with nothing to do
     "mission_done_action": (
         FailsafeAction.RTL, FailsafeAction.HOLD, FailsafeAction.DISARM, FailsafeAction.LOITER,
@@ -149,10 +152,15 @@ class FailsafeConfig(_Section):
     fence_action: int = _action("fence_action")
     # the mission's last item done, in AUTO
     mission_done_action: int = _action("mission_done_action")
+    # off track: the boat farther than this from the path guidance planned (m; 0 = off) for
+    # track_delay_s, while AUTO, GUIDED or RTL sail it (not while holding a point)
+    track_limit_m: float = Field(default=0.0, ge=0.0, le=1000.0, allow_inf_nan=False)
+    track_delay_s: float = Field(default=2.0, ge=0.0, le=60.0, allow_inf_nan=False)
+    track_action: int = Field(default=0, ge=0, le=6)
 
     @field_validator(
         "gcs_action", "drive_action", "estimator_action", "fence_action", "mission_done_action",
-        mode="before",
+        "track_action", mode="before",
     )
     @classmethod
     def _allowed(cls, v: object, info: ValidationInfo) -> object:

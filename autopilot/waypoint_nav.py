@@ -64,7 +64,8 @@ class NavRequest:
 
 @dataclass(frozen=True, slots=True)
 class NavStatus:
-    """For telemetry (NAV_CONTROLLER_OUTPUT) and logs; consumed by no controller."""
+    """For telemetry (NAV_CONTROLLER_OUTPUT), logs and the off-track alarm (the vehicle's
+    failsafes); consumed by no controller."""
 
     t_s: float
     desired_heading_rad: float  # ψ_d, clockwise from north
@@ -73,6 +74,9 @@ class NavStatus:
     cross_track_m: float  # positive: boat to starboard of the path
     desired_speed_m_s: float
     speed_error_m_s: float  # u_d − u
+    # the boat's distance from the path it is sailing (m, starboard +), what the off-track
+    # alarm watches; None while it sails none (holding or braking to a point, idle, MANUAL)
+    path_cross_track_m: float | None = None
 
 
 def los_geometry(
@@ -234,6 +238,8 @@ class WaypointNav:
             - nav.heading_kd_Nm_s_rad * state.r_rad_s
         )
         w = self._limit(tau_u, tau_r, dt_s)
+        # a leg (from the previous waypoint) is a path; a goto or a loiter drive is not
+        on_leg = start is not None and req.kind is not NavKind.LOITER
         return WrenchDemand(t_s, w.tau_u_N, w.tau_r_Nm), NavStatus(
-            t_s, psi_d, bearing, dist, xte, speed, e_u
+            t_s, psi_d, bearing, dist, xte, speed, e_u, xte if on_leg else None
         )

@@ -214,6 +214,15 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     fence_enabled: true    # enforce the uploaded fence (no fence uploaded: nothing to enforce)
     fence_action: 2        # HOLD (allowed 0, 1, 2, 5, 6): stop at the line rather than cross it
     mission_done_action: 2 # HOLD after the last item (allowed 1, 2, 5, 6), as before
+    # Off-track alarm (a marine track-control system's cross-track alarm, IEC 62065): the boat
+    # farther than this from the path guidance planned, for track_delay_s, while AUTO, GUIDED or
+    # RTL sail it. 25 m, 2.5 hull lengths: above the RDO-MPC's largest distance from its plan
+    # on the demonstration mission in the default sea (seeds 1-10: 18 / 20 / 22 m at 2 / 3 /
+    # 4 m/s, no alarm in the 30 runs; docs/mavlink.md "Failsafes"), so it sounds when the track
+    # is lost rather than at every wave's swing.
+    track_limit_m: 25.0    # m; 0 = off
+    track_delay_s: 2.0     # s beyond the limit before it sounds (the waves' swing is ~6 s)
+    track_action: 0        # report only (allowed 0, 2, 6): the operator decides
   telemetry:               # default stream rates, Hz (0 = off); SET_MESSAGE_INTERVAL overrides
     sys_status_hz: 1.0     # Hz; health bits change slowly
     gps_raw_int_hz: 2.0    # Hz; a 5 Hz receiver is typical, 2 Hz keeps a 57 600 Bd radio light

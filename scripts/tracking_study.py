@@ -47,7 +47,7 @@ CONTROLLERS = ("rdo-mpc", "los-pid")
 KEYS = ("waypoints_total", "waypoints_reached", "rms_cross_track_m", "max_cross_track_m",
         "rms_path_error_m", "max_path_error_m",
         "rms_cross_track_to_plan_m", "max_cross_track_to_plan_m", "worst_turn_overshoot_m",
-        "sim_time_s", "controller", "mpc_prediction")
+        "sim_time_s", "controller", "mpc_prediction", "track_alarms")
 
 
 def parse_speeds(text: str) -> list[float]:

@@ -529,6 +529,10 @@ def run_inprocess(run_dir: Path, *, controller: str | None = None,
         round(math.sqrt(sum(e * e for e in to_plan) / len(to_plan)), 3) if to_plan else None)
     summary["max_cross_track_to_plan_m"] = (
         round(max(abs(e) for e in to_plan), 3) if to_plan else None)
+    # the off-track alarm (vehicle.failsafe.track_limit_m): how often it sounded, when
+    alarms = [e for e in ap.vehicle.failsafes.events if e.name == "track" and e.active]
+    summary["track_alarms"] = len(alarms)
+    summary["track_alarm_times_s"] = [round(e.t_s - t_auto, 1) for e in alarms]
     summary["harness"] = "inprocess-lockstep"
     summary["seed"] = seed
     summary["calm"] = calm

@@ -570,3 +570,99 @@ def test_rtl_on_gcs_loss_takes_the_nearest_rally_point(cfg, tmp_path):
     assert v.mode is Mode.RTL, v.mode
     req = v.nav_request(t)
     assert (req.x_m, req.y_m) == pytest.approx((150.0, 20.0), abs=0.02)
+
+
+# ------------------------------------------------------------------------------ off track
+def _track_cfg(cfg, **kw):
+    return _cfg_with(cfg, **{"track_limit_m": 10.0, "track_delay_s": 2.0, **kw}).vehicle.failsafe
+
+
+def test_track_condition_needs_the_limit_exceeded_for_its_delay_while_armed(cfg):
+    fs, f = Failsafes(), _track_cfg(cfg)
+    assert fs.evaluate(f, inputs(0.0, cross_track_m=9.9)) == []
+    assert fs.evaluate(f, inputs(1.0, cross_track_m=-12.0)) == [] and fs["track"].pending
+    (tr,) = fs.evaluate(f, inputs(3.0, cross_track_m=-12.5))
+    assert tr.name == "track" and tr.active
+    assert tr.reason == "12.5 m port of the planned track (limit 10 m)"  # when it sounds
+    # back within the limit: cleared only after TRACK_CLEAR_S (5 s) of it, so a swing back
+    # out in between is no new alarm
+    assert fs.evaluate(f, inputs(4.0, cross_track_m=8.0)) == []
+    assert fs.evaluate(f, inputs(6.0, cross_track_m=11.0)) == []
+    assert fs.evaluate(f, inputs(7.0, cross_track_m=3.0)) == []
+    (tr,) = fs.evaluate(f, inputs(12.0, cross_track_m=3.0))
+    assert not tr.active
+    # not sailing a plan (None), or disarmed: no alarm, however far off
+    fs2 = Failsafes()
+    for t in (0.0, 5.0):
+        assert fs2.evaluate(f, inputs(t, cross_track_m=None)) == []
+        assert fs2.evaluate(f, inputs(t + 1, armed=False, cross_track_m=50.0)) == []
+    assert not fs2["track"].pending
+    # a limit of 0 turns it off
+    fs3, off = Failsafes(), _track_cfg(cfg, track_limit_m=0.0)
+    assert fs3.evaluate(off, inputs(0.0, cross_track_m=500.0)) == []
+    assert fs3.evaluate(off, inputs(10.0, cross_track_m=500.0)) == []
+
+
+def test_track_alarm_clears_at_once_when_the_boat_stops_sailing_a_plan(cfg):
+    fs, f = Failsafes(), _track_cfg(cfg, track_delay_s=0.0)
+    (tr,) = fs.evaluate(f, inputs(0.0, cross_track_m=20.0))
+    assert tr.active
+    (tr,) = fs.evaluate(f, inputs(0.1, cross_track_m=None))  # e.g. switched to LOITER
+    assert not tr.active
+
+
+def _nav(t: float, xt: float | None):
+    from autopilot.waypoint_nav import NavStatus
+
+    return NavStatus(t, 0.0, 0.0, 100.0, 0.0 if xt is None else xt, 2.0, 0.0, xt)
+
+
+@pytest.mark.parametrize(("action", "mode", "done"), [
+    (FailsafeAction.REPORT, Mode.AUTO, "reported only"),
+    (FailsafeAction.HOLD, Mode.HOLD, "HOLD"),
+    (FailsafeAction.LOITER, Mode.LOITER, "LOITER")])
+def test_off_track_in_auto_is_announced_and_takes_its_action(cfg, tmp_path, action, mode, done):
+    v = make_vehicle(cfg, tmp_path, track_limit_m=10.0, track_delay_s=1.0,
+                     track_action=int(action))
+    v.step(0.0, _state(0.0), health=_ok(0.0))
+    _arm(v)
+    v.mode = Mode.AUTO  # the mode alone: no mission is needed to watch the track
+    out = v.step(1.0, _state(1.0), nav_status=_nav(1.0, 14.0), health=_ok(1.0))
+    assert "Track failsafe" not in _texts(out)
+    out = v.step(2.0, _state(2.0), nav_status=_nav(2.0, 14.5), health=_ok(2.0))
+    assert "Track failsafe: 14.5 m starboard of the planned track (limit 10 m)" in _texts(out)
+    assert v.mode is mode and v.armed
+    ev = [e for e in v.failsafes.events if e.name == "track"][-1]
+    assert ev.active and ev.action == done
+    assert v.heartbeat().system_status == M.MAV_STATE_CRITICAL
+
+
+def test_off_track_is_not_watched_in_loiter_or_on_a_stale_status(cfg, tmp_path):
+    v = make_vehicle(cfg, tmp_path, track_limit_m=10.0, track_delay_s=0.0, track_action=2)
+    v.step(0.0, _state(0.0), health=_ok(0.0))
+    _arm(v)
+    assert v.set_mode(Mode.LOITER) is None
+    out = v.step(1.0, _state(1.0), nav_status=_nav(1.0, 30.0), health=_ok(1.0))
+    assert "Track failsafe" not in _texts(out) and v.mode is Mode.LOITER
+    v.mode = Mode.AUTO
+    # the controller's last status is 2 s old (it has not reported since): not the track now
+    out = v.step(3.0, _state(3.0), health=_ok(3.0))
+    assert "Track failsafe" not in _texts(out) and v.mode is Mode.AUTO
+    # a status that sails no path (holding a waypoint's hold time): nothing either
+    out = v.step(3.1, _state(3.1), nav_status=_nav(3.1, None), health=_ok(3.1))
+    assert "Track failsafe" not in _texts(out) and v.mode is Mode.AUTO
+    out = v.step(3.2, _state(3.2), nav_status=_nav(3.2, -30.0), health=_ok(3.2))
+    assert "Track failsafe: 30.0 m port" in _texts(out) and v.mode is Mode.HOLD
+
+
+def test_track_parameters_are_mavlink_parameters_with_their_allowed_actions(cfg):
+    from autopilot.vehicle.param_table import ParamTable, explorer_source
+
+    t = ParamTable([explorer_source(cfg)])
+    assert t.get("FS_XTRACK_M") == cfg.vehicle.failsafe.track_limit_m
+    assert t.apply("FS_XTRACK_M", 40.0) is None and t.get("FS_XTRACK_M") == 40.0
+    assert t.apply("FS_XTRACK_TIME", 3.0) is None
+    why = t.apply("FS_XTRACK_ACT", 1.0)  # RTL: not for this one
+    assert why is not None and "allowed: 0 = report only, 2 = HOLD, 6 = LOITER" in why
+    why = t.apply("FS_XTRACK_M", -1.0)
+    assert why is not None and "FS_XTRACK_M" in why

@@ -460,3 +460,51 @@ def test_warm_kernels_builds_the_rdo_mpc_and_rejects_a_bad_config(tmp_path, caps
     bad = tmp_path / "nope.yaml"
     assert warm_kernels.main(["--config", str(bad)]) == 2
     assert str(bad) in capsys.readouterr().err
+
+
+def test_the_controllers_report_the_path_they_sail_for_the_off_track_alarm(cfg):
+    """NavStatus.path_cross_track_m: the RDO-MPC's is guidance's distance from its plan while
+    it sails one and None while it holds a point; the LOS + PID's the distance from a
+    mission leg, None for a goto."""
+    from autopilot.messages import VesselState
+    from autopilot.waypoint_nav import WaypointNav
+
+    h = cfg.vehicle.home
+    ctrl = MpcMissionController(cfg, None, GeoOrigin(h.latitude_deg, h.longitude_deg))
+    s = VesselState(0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0)  # 3 m east of the line to the target
+    go = NavRequest(0.0, NavKind.GOTO, 200.0, 0.0, speed_m_s=2.0, mode="GUIDED")
+    _d, st = ctrl.update(0.0, s, go, 0.1)
+    assert ctrl.last_guidance.phase == "path"
+    assert st.path_cross_track_m is not None and math.isfinite(st.path_cross_track_m)
+    assert st.path_cross_track_m == ctrl.last_guidance.cross_track_m
+    # a follower 0.5 m off the reference until guidance holds the point: its plan's
+    # cross-track stays finite there, and is no path to sail
+    ctrl = MpcMissionController(cfg, None, GeoOrigin(h.latitude_deg, h.longitude_deg))
+    go = NavRequest(0.0, NavKind.GOTO, 20.0, 0.0, speed_m_s=2.0, stop_at_target=True,
+                    mode="GUIDED")
+    s = VesselState(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+    phases = []
+    for k in range(400):
+        t = 0.1 * k
+        _d, st = ctrl.update(t, s, go, 0.1)
+        g = ctrl.last_guidance
+        phases.append(g.phase)
+        if g.phase == "path" and k > 5:
+            assert st.path_cross_track_m == pytest.approx(0.5, abs=0.05)
+        if g.phase == "station":
+            assert math.isfinite(g.cross_track_m) and st.path_cross_track_m is None
+        r = ctrl.last_reference.sample(t + 0.1)
+        s = VesselState(t + 0.1, r.x_m, r.y_m + 0.5, r.psi_rad, r.u_m_s, 0.0, r.r_rad_s)
+    assert "path" in phases and phases[-1] == "station"
+
+    los = WaypointNav(cfg)
+    s = VesselState(0.0, 0.0, 3.0, 0.0, 0.0, 0.0, 0.0)
+    leg = NavRequest(0.0, NavKind.GOTO, 100.0, 0.0, from_x_m=0.0, from_y_m=0.0,
+                     speed_m_s=2.0, mode="AUTO")
+    _d, st = los.update(0.0, s, leg, 0.1)
+    assert st.path_cross_track_m == pytest.approx(st.cross_track_m)
+    assert abs(st.path_cross_track_m) == pytest.approx(3.0)
+    direct = NavRequest(0.0, NavKind.GOTO, 100.0, 0.0, speed_m_s=2.0, stop_at_target=True,
+                        mode="GUIDED")
+    _d, st = los.update(0.1, s, direct, 0.1)
+    assert st.path_cross_track_m is None

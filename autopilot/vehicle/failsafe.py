@@ -21,10 +21,13 @@ drives     the thruster driver reports a fault or stale     drive_timeout  ``dri
 estimator  armed and the navigation filter unhealthy        estimator_     ``estimator_action``
                                                             timeout        (moving modes only)
 fence      the position is outside the fence                0              ``fence_action``
+track      armed, sailing a plan (AUTO, GUIDED, RTL under   track_delay_s  ``track_action``
+           way) and farther than track_limit_m from it
 ========== ================================================ ============== ====================
 
-GCS and drives clear at the first good sample; the fence after 2 s back inside and the
-estimator after 1 s healthy (:data:`FENCE_CLEAR_S`, :data:`ESTIMATOR_CLEAR_S`).
+GCS and drives clear at the first good sample; the fence after 2 s back inside, the
+estimator after 1 s healthy and the track after 5 s back within its limit
+(:data:`FENCE_CLEAR_S`, :data:`ESTIMATOR_CLEAR_S`, :data:`TRACK_CLEAR_S`).
 
 A transition to ACTIVE takes its action (:func:`take_action`) once; the vehicle announces
 every transition by STATUSTEXT and keeps it in its event log (:class:`FailsafeEvent`), which
@@ -37,6 +40,7 @@ Nothing here reads a clock.
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass
 from typing import Protocol
@@ -53,6 +57,12 @@ EVENT_LOG_LENGTH = 200  # transitions kept in memory (the process log has them a
 # are being rejected, as at a sensor's noise edge) would otherwise flap.
 FENCE_CLEAR_S = 2.0
 ESTIMATOR_CLEAR_S = 1.0
+# The cross-track error swings with the waves (from astern at 3 m/s at 0.15 Hz, 7 s, on the
+# demonstration mission): back within the limit this long before the off-track alarm clears,
+# so one excursion across the limit is announced once.
+TRACK_CLEAR_S = 5.0
+# The controller's NavStatus older than this is not the boat's track any more (a mode change).
+TRACK_STATUS_MAX_AGE_S = 1.0
 
 
 @dataclass(frozen=True, slots=True)
@@ -60,7 +70,7 @@ class Transition:
     """One monitor changed state."""
 
     t_s: float  # when, s (the clock passed in)
-    name: str  # "gcs", "drives", "estimator", "fence"
+    name: str  # "gcs", "drives", "estimator", "fence", "track"
     active: bool  # True: triggered; False: cleared
     reason: str  # why it triggered (the condition's own words); on clearing, why it had
 
@@ -70,7 +80,7 @@ class FailsafeEvent:
     """A transition with what the vehicle did about it (logged, never consumed)."""
 
     t_s: float  # s
-    name: str  # failsafe ("gcs", "drives", "estimator", "fence", "mission")
+    name: str  # failsafe ("gcs", "drives", "estimator", "fence", "track", "mission")
     active: bool  # triggered (True) or cleared (False)
     reason: str
     action: str  # what was done: "HOLD", "RTL", "none (disarmed)", "cleared" …
@@ -134,6 +144,9 @@ class FailsafeInputs:
     # now on the links' clock (None: t_s). A simulation run faster than real time counts the
     # station's silence on the wall clock, where the station lives (Vehicle.link_now).
     link_t_s: float | None = None
+    # the boat's distance from the path it sails (m, starboard +; None: not sailing one now:
+    # holding a point, a mode that follows no plan, or no fresh controller status)
+    cross_track_m: float | None = None
 
 
 LABELS: dict[str, str] = {
@@ -141,17 +154,19 @@ LABELS: dict[str, str] = {
     "drives": "Drive",
     "estimator": "Estimator",
     "fence": "Fence",
+    "track": "Track",
 }
 ACTION_FIELDS: dict[str, str] = {
     "gcs": "gcs_action",
     "drives": "drive_action",
     "estimator": "estimator_action",
     "fence": "fence_action",
+    "track": "track_action",
 }
 
 
 class Failsafes:
-    """The four monitors and the event log."""
+    """The five monitors and the event log."""
 
     def __init__(self) -> None:
         self.monitors: dict[str, Monitor] = {n: Monitor(n) for n in LABELS}
@@ -180,7 +195,7 @@ class Failsafes:
         return None
 
     def evaluate(self, cfg: FailsafeConfig, x: FailsafeInputs) -> list[Transition]:
-        """This tick's transitions, in a fixed order (gcs, drives, estimator, fence)."""
+        """This tick's transitions, in a fixed order (gcs, drives, estimator, fence, track)."""
         t = x.t_s
         out: list[Transition | None] = []
 
@@ -204,6 +219,16 @@ class Failsafes:
 
         out.append(self.monitors["fence"].update(
             t, x.fence_breach is not None, x.fence_breach or "", 0.0, FENCE_CLEAR_S))
+
+        xt, limit = x.cross_track_m, cfg.track_limit_m
+        off = (limit > 0.0 and x.armed and xt is not None and math.isfinite(xt)
+               and abs(xt) > limit)
+        reason = (f"{abs(xt):.1f} m {'starboard' if xt > 0 else 'port'} of the planned track "
+                  f"(limit {limit:g} m)") if off and xt is not None else ""
+        # disarmed, or no longer sailing a plan, there is no track to be off: cleared at once
+        sailing = x.armed and xt is not None
+        out.append(self.monitors["track"].update(
+            t, off, reason, cfg.track_delay_s, TRACK_CLEAR_S if sailing else 0.0))
         return [tr for tr in out if tr is not None]
 
     def record(self, ev: FailsafeEvent) -> None:

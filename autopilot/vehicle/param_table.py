@@ -105,6 +105,11 @@ FAILSAFE_BINDINGS: tuple[ParamBinding, ...] = (
                  "breach: 0 report, 1 RTL, 2 HOLD, 5 +disarm, 6 LOITER"),
     ParamBinding("MIS_DONE_ACTION", (*_FS, "mission_done_action"), "",
                  "mission done: 1 RTL, 2 HOLD, 5 +disarm, 6 LOITER"),
+    ParamBinding("FS_XTRACK_M", (*_FS, "track_limit_m"), "m",
+                 "off-track alarm: farther from the planned track (0 = off)"),
+    ParamBinding("FS_XTRACK_TIME", (*_FS, "track_delay_s"), "s", "off-track alarm delay"),
+    ParamBinding("FS_XTRACK_ACT", (*_FS, "track_action"), "",
+                 "off track: 0 report, 2 HOLD, 6 LOITER"),
 )
 
 _TEL = ("vehicle", "telemetry")

@@ -31,6 +31,7 @@ from autopilot.vehicle import dispatch, navigation, reports
 from autopilot.vehicle import telemetry as tm
 from autopilot.vehicle.failsafe import (
     LABELS,
+    TRACK_STATUS_MAX_AGE_S,
     FailsafeEvent,
     FailsafeInputs,
     Failsafes,
@@ -48,6 +49,8 @@ from mission.params import ParamProtocol
 from mission.statustext import next_text_id, statustext_messages
 
 MAV = mavlink2
+# the modes that sail a plan, whose track the off-track alarm watches (LOITER holds a point)
+TRACK_MODES = frozenset({Mode.AUTO, Mode.GUIDED, Mode.RTL})
 
 POSITION_STALE_S = 1.0  # a navigation state older than this is "no position"
 REJECT_NOTICE_INTERVAL_S = 5.0  # at most one "signing: rejected …" STATUSTEXT per interval
@@ -455,6 +458,7 @@ class Vehicle:
             drives=h.drives if h is not None else None,
             estimator=h.estimator if h is not None else None,
             fence_breach=self.fence_breach(),
+            cross_track_m=self._path_cross_track(t_s),
         )
         out: list[Message] = []
         for tr in self.failsafes.evaluate(fs, inputs):
@@ -471,6 +475,16 @@ class Vehicle:
             out.extend(self._pending)
             self._pending = []
         return out
+
+    def _path_cross_track(self, t_s: float) -> float | None:
+        """The boat's distance from the path it sails, for the off-track alarm: from this
+        tick's controller status, in the modes that sail a plan; None otherwise."""
+        ns = self.nav_status
+        if ns is None or self.mode not in TRACK_MODES:
+            return None
+        if t_s - ns.t_s > TRACK_STATUS_MAX_AGE_S + 1e-9:
+            return None
+        return ns.path_cross_track_m
 
     def _reject_notice(self, t_s: float) -> list[Message]:
         total = self.signing.rejected_total
