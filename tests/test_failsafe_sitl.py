@@ -345,3 +345,30 @@ def test_our_own_stall_trips_the_drive_watchdog_without_a_drive_failsafe(system_
     assert not any(e.name == "drives" for e in s.vehicle.failsafes.events)
     s.until(lambda: s.thrust_N() > 100.0 and not s.io.node.drives.watchdog_tripped(s.t_s),
             2.0, "drives driving again")
+
+
+def test_off_track_alarm_set_over_mavlink_sounds_in_auto_and_takes_its_action(system_factory):
+    """A station sets the off-track alarm with PARAM_SET (FS_XTRACK_M 0.5 m, FS_XTRACK_ACT 2
+    = HOLD) and starts the mission: on the filter's estimate in the default sea the boat is
+    soon more than 0.5 m from the path guidance planned, and 2 s later (FS_XTRACK_TIME) the
+    vehicle says so by STATUSTEXT and holds."""
+    s = system_factory(mission=_mission(load_config()))
+    for _ in range(5):  # the station heard first, as a real one is
+        s.step()
+    for name, value, kind in (("FS_XTRACK_M", 0.5, MAV.MAV_PARAM_TYPE_REAL32),
+                              ("FS_XTRACK_ACT", 2.0, MAV.MAV_PARAM_TYPE_INT32)):
+        s.gcs.mav.param_set_send(1, 1, name.encode(), value, kind)
+    fs = lambda: s.vehicle.vcfg.failsafe  # noqa: E731
+    s.until(lambda: fs().track_limit_m == 0.5 and fs().track_action == 2, 2.0, "params set")
+    s.arm()
+    assert s.command(MAV.MAV_CMD_MISSION_START, 0, 0) == 0
+    t0 = s.until(lambda: s.vehicle.mode is Mode.AUTO, 1.0, "AUTO")
+    s.until(lambda: s.vehicle.mode is Mode.HOLD, 60.0, "HOLD off the track")
+    ev = next(e for e in s.vehicle.failsafes.events if e.name == "track" and e.active)
+    assert ev.action == "HOLD" and ev.t_s >= t0 + fs().track_delay_s - 0.1  # its 2 s delay
+    assert "of the planned track (limit 0.5 m)" in ev.reason
+    s.until(lambda: any(x.startswith("Track failsafe:") for x in s.texts), 3.0,
+            "notice at the station")
+    assert any("failsafe track triggered" in line for line in s.log)
+    # in HOLD there is no track: the alarm clears, and arming stays allowed
+    s.until(lambda: not s.vehicle.failsafes["track"].active, 1.0, "cleared in HOLD")
