@@ -155,17 +155,16 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--horizons", default="1,2,3", help="s ahead, comma-separated")
     p.add_argument("--out", type=Path, default=None,
                    help="write one JSON per seed here (default: only print)")
-    p.add_argument("--calm", action="store_true",
-                   help="calm water: print the residual's std only (no load to forecast)")
-    p.add_argument("--no-waves", action="store_true",
-                   help="current and wind, no waves: print the residual's std only (the "
-                        "model's error in the current and wind)")
+    sea = p.add_mutually_exclusive_group()  # as tracking_study's: one sea at a time
+    sea.add_argument("--calm", action="store_true",
+                     help="calm water: print the residual's std only (no load to forecast)")
+    sea.add_argument("--no-waves", action="store_true",
+                     help="current and wind, no waves: print the residual's std only (the "
+                          "model's error in the current and wind)")
     p.add_argument("--nav", choices=("filter", "truth"), default="filter",
                    help="the controller's state: the navigation filter's estimate (the product, "
                         "default) or the plant's truth (what of the residual is the estimate's)")
     a = p.parse_args(argv)
-    if a.calm and a.no_waves:
-        p.error("--calm and --no-waves: choose one (calm water has neither current nor wind)")
     try:
         horizons = [float(x) for x in a.horizons.split(",")]
     except ValueError:

@@ -201,7 +201,8 @@ def test_the_loop_scores_each_forecast_against_the_true_load_ahead():
 
 @pytest.mark.parametrize(("argv", "phrase"), [
     (["--horizons", "x"], "expected seconds"), (["--horizons", "0.25"], "multiple of 0.1"),
-    (["--cruise", "9"], "(0, 6] m/s"), (["--calm", "--no-waves"], "choose one"),
+    (["--cruise", "9"], "(0, 6] m/s"),
+    (["--calm", "--no-waves"], "not allowed with argument --calm"),
     (["--nav", "gps"], "invalid choice")])
 def test_the_loop_command_refuses_bad_arguments(argv, phrase, capsys):
     with pytest.raises(SystemExit) as e:
