@@ -153,7 +153,9 @@ class FailsafeConfig(_Section):
     # the mission's last item done, in AUTO
     mission_done_action: int = _action("mission_done_action")
     # off track: the boat farther than this from the path guidance planned (m; 0 = off) for
-    # track_delay_s, while AUTO, GUIDED or RTL sail it (not while holding a point)
+    # track_delay_s, while AUTO, GUIDED or RTL sail it (not while holding a point). A config
+    # written before the alarm existed has none of the three keys: the alarm is then off (the
+    # shipped config/explorer.yaml sets 25 m, report only).
     track_limit_m: float = Field(default=0.0, ge=0.0, le=1000.0, allow_inf_nan=False)
     track_delay_s: float = Field(default=2.0, ge=0.0, le=60.0, allow_inf_nan=False)
     track_action: int = Field(default=0, ge=0, le=6)

@@ -221,7 +221,7 @@ vehicle:                   # MAVLink vehicle (autopilot/vehicle_config.py, docs/
     # 4 m/s, no alarm in the 30 runs; docs/mavlink.md "Failsafes"), so it sounds when the track
     # is lost rather than at every wave's swing.
     track_limit_m: 25.0    # m; 0 = off
-    track_delay_s: 2.0     # s beyond the limit before it sounds (the waves' swing is ~6 s)
+    track_delay_s: 2.0     # s beyond the limit before it sounds (the waves' swing is ~7 s)
     track_action: 0        # report only (allowed 0, 2, 6): the operator decides
   telemetry:               # default stream rates, Hz (0 = off); SET_MESSAGE_INTERVAL overrides
     sys_status_hz: 1.0     # Hz; health bits change slowly

@@ -666,3 +666,21 @@ def test_track_parameters_are_mavlink_parameters_with_their_allowed_actions(cfg)
     assert why is not None and "allowed: 0 = report only, 2 = HOLD, 6 = LOITER" in why
     why = t.apply("FS_XTRACK_M", -1.0)
     assert why is not None and "FS_XTRACK_M" in why
+
+
+def test_a_config_without_the_track_keys_has_the_alarm_off_and_bad_ones_are_named(cfg):
+    from pydantic import ValidationError
+
+    from autopilot.vehicle_config import FailsafeConfig
+
+    raw = cfg.vehicle.failsafe.model_dump()
+    assert raw["track_limit_m"] == 25.0 and raw["track_action"] == 0  # the shipped config
+    old = {k: v for k, v in raw.items() if not k.startswith("track_")}
+    f = FailsafeConfig.model_validate(old)
+    assert f.track_limit_m == 0.0  # written before the alarm existed: off
+    fs = Failsafes()
+    assert fs.evaluate(f, inputs(0.0, cross_track_m=900.0)) == []
+    with pytest.raises(ValidationError, match="allowed: 0 = report only, 2 = HOLD, 6 = LOITER"):
+        FailsafeConfig.model_validate({**raw, "track_action": 1})
+    with pytest.raises(ValidationError, match="track_limit_m"):
+        FailsafeConfig.model_validate({**raw, "track_limit_m": -5.0})
