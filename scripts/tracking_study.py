@@ -109,6 +109,12 @@ def summarise(runs: list[dict], controllers: list[str], speeds: list[float]) -> 
                 "median_rms_to_plan_m": statistics.median(plan) if plan else None,
                 "median_sim_time_s": statistics.median(r["sim_time_s"] for r in rows),
                 "completed": sum(r["completed"] for r in rows),
+                # the off-track alarm (vehicle.failsafe.track_limit_m): how many sounded, on
+                # how many runs (None: the runs did not record it)
+                "track_alarms": (sum(r["track_alarms"] for r in rows)
+                                 if all(r.get("track_alarms") is not None for r in rows)
+                                 else None),
+                "runs_with_track_alarms": sum(bool(r.get("track_alarms")) for r in rows),
                 "target_met": None, "target_met_path": None,
             }
             if c == "rdo-mpc" and u == TARGET_CRUISE_M_S:
@@ -176,6 +182,9 @@ def main(argv: list[str] | None = None) -> int:
                 f"overshoot {_fmt(row['worst_turn_overshoot_m'])} m, to plan "
                 f"{_fmt(row['median_rms_to_plan_m'])} m, time {row['median_sim_time_s']:.0f} s, "
                 f"completed {row['completed']}/{len(row['rms_m'])}")
+        if row["track_alarms"] is not None:
+            line += (f", off-track alarms {row['track_alarms']} on "
+                     f"{row['runs_with_track_alarms']}/{len(row['rms_m'])} runs")
         if row["median_path_rms_m"] is not None:
             line += (f"; path error median {row['median_path_rms_m']:.2f} / max "
                      f"{row['median_path_max_m']:.2f} m, worst max {max(row['path_max_m']):.2f} m")

@@ -50,6 +50,14 @@ def test_summary_counts_lost_seeds_and_the_target_only_for_the_rdo_mpc_at_3_m_s(
     assert rows[("rdo-mpc", 2.0)]["target_met"] is None  # the target is the 3 m/s one
     assert rows[("los-pid", 3.0)]["target_met"] is None
     assert rows[("los-pid", 3.0)]["median_rms_to_plan_m"] is None  # the LOS + PID has no plan
+    assert r["track_alarms"] is None  # these runs did not record the off-track alarm
+
+
+def test_summary_counts_the_off_track_alarms_and_the_runs_that_sounded_them():
+    runs = [{**_run("los-pid", 4.0, s, 9.0, 25.0), "track_alarms": n}
+            for s, n in ((1, 2), (2, 0), (3, 1))]
+    (r,) = summarise(runs, ["los-pid"], [4.0])
+    assert r["track_alarms"] == 3 and r["runs_with_track_alarms"] == 2
 
 
 def test_no_waves_reaches_the_run_and_excludes_calm(monkeypatch, capsys):

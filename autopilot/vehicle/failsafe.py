@@ -9,7 +9,8 @@ Each failsafe is a :class:`Monitor`, a small state machine on the times it is gi
      └────────────┘
 
 :meth:`Failsafes.evaluate` turns this tick's inputs (:class:`FailsafeInputs`: last GCS
-heartbeat, drive and estimator health, fence breach) into the transitions of the four monitors:
+heartbeat, drive and estimator health, fence breach, the distance from the path sailed) into
+the transitions of the five monitors:
 
 ========== ================================================ ============== ====================
 failsafe   condition                                        delay          action (config)
