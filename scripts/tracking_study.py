@@ -97,6 +97,7 @@ def summarise(runs: list[dict], controllers: list[str], speeds: list[float]) -> 
             prms = [r["rms_path_error_m"] for r in rows if r.get("rms_path_error_m") is not None]
             pmax = [r["max_path_error_m"] for r in rows if r.get("max_path_error_m") is not None]
             paths = len(prms) == len(rows) and len(pmax) == len(rows)
+            recorded = all(r.get("track_alarms") is not None for r in rows)
             row = {
                 "controller": c, "cruise_m_s": u, "seeds": [r["seed"] for r in rows],
                 "rms_m": rms, "max_m": mx,
@@ -111,10 +112,9 @@ def summarise(runs: list[dict], controllers: list[str], speeds: list[float]) -> 
                 "completed": sum(r["completed"] for r in rows),
                 # the off-track alarm (vehicle.failsafe.track_limit_m): how many sounded, on
                 # how many runs (None: the runs did not record it)
-                "track_alarms": (sum(r["track_alarms"] for r in rows)
-                                 if all(r.get("track_alarms") is not None for r in rows)
-                                 else None),
-                "runs_with_track_alarms": sum(bool(r.get("track_alarms")) for r in rows),
+                "track_alarms": sum(r["track_alarms"] for r in rows) if recorded else None,
+                "runs_with_track_alarms": (sum(r["track_alarms"] > 0 for r in rows)
+                                           if recorded else None),
                 "target_met": None, "target_met_path": None,
             }
             if c == "rdo-mpc" and u == TARGET_CRUISE_M_S:

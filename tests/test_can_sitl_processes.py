@@ -178,6 +178,17 @@ def test_the_vcan_cases_controller_comes_from_the_environment():
         vcan_test_controller({VCAN_CONTROLLER_ENV: "pid"})
 
 
+def test_vcan_qemu_refuses_an_unknown_controller_before_it_does_anything(tmp_path):
+    """scripts/vcan_qemu.sh names a bad VCAN_QEMU_CONTROLLER and exits 64 (not 2 or 3, which
+    .ci/run reads as "no guest here"), before it installs, downloads or boots anything."""
+    env = {**os.environ, "VCAN_QEMU_CONTROLLER": "pid", "VCAN_QEMU_CACHE": str(tmp_path / "c")}
+    r = subprocess.run(["bash", str(ROOT / "scripts" / "vcan_qemu.sh")], env=env,
+                       capture_output=True, text=True, timeout=30)
+    assert r.returncode == 64, r.stderr
+    assert "VCAN_QEMU_CONTROLLER=pid: expected rdo-mpc or los-pid" in r.stderr
+    assert not (tmp_path / "c").exists()
+
+
 def _truth(path: Path) -> list[dict[str, float]]:
     with path.open() as f:
         return [{k: float(v) for k, v in row.items()} for row in csv.DictReader(f)]

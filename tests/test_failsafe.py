@@ -665,7 +665,11 @@ def test_track_parameters_are_mavlink_parameters_with_their_allowed_actions(cfg)
     why = t.apply("FS_XTRACK_ACT", 1.0)  # RTL: not for this one
     assert why is not None and "allowed: 0 = report only, 2 = HOLD, 6 = LOITER" in why
     why = t.apply("FS_XTRACK_M", -1.0)
-    assert why is not None and "FS_XTRACK_M" in why
+    assert why == "FS_XTRACK_M: Input should be greater than or equal to 0 (got -1.0)"
+    why = t.apply("FS_XTRACK_TIME", 90.0)  # beyond its 60 s
+    assert why is not None and why.startswith("FS_XTRACK_TIME:") and "60" in why
+    assert "(got 90.0)" in why
+    assert t.get("FS_XTRACK_M") == 40.0 and t.get("FS_XTRACK_TIME") == 3.0  # kept
 
 
 def test_a_config_without_the_track_keys_has_the_alarm_off_and_bad_ones_are_named(cfg):

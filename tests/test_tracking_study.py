@@ -51,6 +51,7 @@ def test_summary_counts_lost_seeds_and_the_target_only_for_the_rdo_mpc_at_3_m_s(
     assert rows[("los-pid", 3.0)]["target_met"] is None
     assert rows[("los-pid", 3.0)]["median_rms_to_plan_m"] is None  # the LOS + PID has no plan
     assert r["track_alarms"] is None  # these runs did not record the off-track alarm
+    assert r["runs_with_track_alarms"] is None
 
 
 def test_summary_counts_the_off_track_alarms_and_the_runs_that_sounded_them():
