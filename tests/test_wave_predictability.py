@@ -227,7 +227,7 @@ def test_the_ridge_tames_a_fit_that_extrapolates_a_change_of_regime():
         sliding_prediction_skill(y, [y], ridge=-1.0, **kw)
 
 
-def test_the_loop_in_calm_water_has_no_load_and_still_a_residual(tmp_path, capsys):
+def test_the_loop_in_calm_water_has_no_load_and_still_a_residual(tmp_path):
     """--calm: no waves, so the true load is zero, and what the residual still holds is not the
     sea (the estimate's noise, the model's error)."""
     rec = loop.record(1, 3.0, [1.0], tmp_path, sim_limit_s=30.0, calm=True)
